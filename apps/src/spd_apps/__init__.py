@@ -1,0 +1,1 @@
+"""spd_apps: the `spd` command."""
