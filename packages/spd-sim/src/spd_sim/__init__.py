@@ -1,5 +1,31 @@
-"""spd_sim: see this package's README.md."""
+"""spd_sim: the 56-DoF bimanual robot, scenes, task registry, rubrics and contact queries.
+
+The package API is what this module re-exports; submodules starting with `_` are internal.
+"""
+
+from spd_sim import joints as joints
+from spd_sim import rates as rates
+from spd_sim.errors import InvalidTaskSample as InvalidTaskSample
+from spd_sim.errors import MenagerieModelError as MenagerieModelError
+from spd_sim.errors import SpdSimError as SpdSimError
+from spd_sim.errors import UnknownNameError as UnknownNameError
+from spd_sim.physics import DEFAULT_PHYSICS as DEFAULT_PHYSICS
+from spd_sim.physics import PhysicsOptions as PhysicsOptions
+from spd_sim.physics import apply_physics_options as apply_physics_options
+from spd_sim.robot import CAMERA_NAMES as CAMERA_NAMES
+from spd_sim.robot import D405 as D405
+from spd_sim.robot import FINGERTIP_SITES as FINGERTIP_SITES
+from spd_sim.robot import HOME_ARM_Q_RAD as HOME_ARM_Q_RAD
+from spd_sim.robot import PALM_BODIES as PALM_BODIES
+from spd_sim.robot import WRIST_SITES as WRIST_SITES
+from spd_sim.robot import CameraIntrinsics as CameraIntrinsics
+from spd_sim.robot import RobotConfig as RobotConfig
+from spd_sim.robot import actuator_ids as actuator_ids
+from spd_sim.robot import add_robot as add_robot
+from spd_sim.robot import home_qpos as home_qpos
+from spd_sim.robot import joint_dof_adr as joint_dof_adr
+from spd_sim.robot import joint_qpos_adr as joint_qpos_adr
+from spd_sim.robot import robot_model as robot_model
+from spd_sim.robot import robot_spec as robot_spec
 
 __version__ = "0.1.0"
-
-__all__ = ["__version__"]

@@ -1,0 +1,30 @@
+"""Errors of spd-sim. Each names what was asked for and the valid choices."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class SpdSimError(Exception):
+    """Root of every error raised by spd_sim."""
+
+
+class UnknownNameError(SpdSimError, KeyError):
+    """A scene, task, camera or asset name that does not exist; lists the names that do."""
+
+    def __init__(self, kind: str, name: str, valid: Iterable[str]):
+        self.kind = kind
+        self.name = name
+        self.valid = sorted(valid)
+        super().__init__(f"unknown {kind} {name!r}; valid {kind}s: {', '.join(self.valid)}")
+
+    def __str__(self) -> str:  # KeyError would repr() the message
+        return self.args[0]
+
+
+class InvalidTaskSample(SpdSimError, ValueError):
+    """A task sample that does not match the registry (wrong task, scene, version or fields)."""
+
+
+class MenagerieModelError(SpdSimError):
+    """A robot model could not be resolved through mujoco-menagerie."""
