@@ -19,7 +19,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="spd", description="SPD: simulation pre-training of dexterous policies.")
+    parser = argparse.ArgumentParser(
+        prog="spd", description="SPD: simulation pre-training of dexterous policies."
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
