@@ -1,0 +1,26 @@
+"""Errors raised by spd_policy. Every error derives from :class:`SpdPolicyError`."""
+
+from __future__ import annotations
+
+
+class SpdPolicyError(Exception):
+    """Root of every error this package raises."""
+
+
+class PolicyBatchError(SpdPolicyError, ValueError):
+    """A batch field is missing or has the wrong shape or dtype; the message names the field."""
+
+
+class CheckpointError(SpdPolicyError):
+    """A checkpoint is missing, incomplete or does not match the model."""
+
+
+class WeightLoadingError(SpdPolicyError):
+    """A vision-encoder checkpoint could not be mapped onto the encoder; the message lists the keys."""
+
+
+class UnknownChoiceError(SpdPolicyError, ValueError):
+    """A string option is not one of the valid choices; the message lists them."""
+
+    def __init__(self, what: str, value: object, choices: list[str] | tuple[str, ...]) -> None:
+        super().__init__(f"unknown {what} {value!r}; valid choices: {', '.join(map(str, choices))}")

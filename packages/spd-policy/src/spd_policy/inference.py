@@ -1,0 +1,224 @@
+"""Incremental inference over a rolling KV cache matched to the attention window.
+
+Each control tick appends that tick's observation tokens (proprio, previous action and, on image
+ticks, the 12 pooled camera tokens) to a per-layer ring buffer of keys and values; the ring holds as
+many tokens as fit in one window (`2 * W + ceil(W / 8) * 12` = 112 for W = 32), so a token is only
+overwritten after it has left every future query's window. Slots are masked by their timestamps, the
+same rule the training mask uses, so the engine reproduces a full forward pass over the same history
+(tests/test_inference.py). On image ticks (chunk boundaries) it integrates the flow ODE with
+`n_euler_steps` Euler steps, the chunk tokens attending to the cache and to each other, and emits the
+first `execute_steps` actions.
+
+On CUDA the three static-shape programs (tick, image tick, denoise) are captured as CUDA graphs and
+replayed; on CPU they run eagerly.
+
+    engine = InferenceEngine(policy)            # policy: a trained Policy (EMA weights), eval mode
+    engine.reset()
+    for tick in control_loop:                    # 30 Hz, all inputs normalised as in training
+        actions = engine.step(proprio, prev_action, timestamp_s, images=frames_or_None)
+        if actions is not None:                  # (B, 8, 56) on image ticks
+            ...
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+
+import torch
+import torch.nn.functional as F
+
+from spd_policy.model import Policy, rope_cos_sin
+
+_EMPTY_POS = -1.0e9  # position of an empty cache slot: outside every window
+
+
+class InferenceEngine:
+    """Rolling-KV-cache policy inference for `batch_size` robots sharing one clock."""
+
+    def __init__(
+        self,
+        model: Policy,
+        batch_size: int = 1,
+        *,
+        use_cuda_graphs: bool | None = None,
+        autocast_dtype: torch.dtype | None = None,
+    ) -> None:
+        cfg = model.cfg
+        self.model = model.eval()
+        self.cfg = cfg
+        self.device = next(model.parameters()).device
+        on_cuda = self.device.type == "cuda"
+        self.use_cuda_graphs = on_cuda if use_cuda_graphs is None else use_cuda_graphs
+        self.autocast_dtype = (
+            autocast_dtype if autocast_dtype is not None else (torch.bfloat16 if on_cuda else None)
+        )
+        B, L, H = batch_size, cfg.n_layer, cfg.n_head
+        hs = cfg.d_model // H
+        W = cfg.attn_window_steps
+        self.batch_size = B
+        self.capacity = 2 * W + math.ceil(W / cfg.image_every_steps) * cfg.image_tokens_per_step
+        dt = self.autocast_dtype or torch.float32
+        dev = self.device
+        self.k_cache = torch.zeros(L, B, H, self.capacity, hs, device=dev, dtype=dt)  # (L, B, nh, C, hs)
+        self.v_cache = torch.zeros_like(self.k_cache)
+        self.slot_pos = torch.full((self.capacity,), _EMPTY_POS, device=dev)  # (C,) steps
+        self.ptr = torch.zeros((), dtype=torch.long, device=dev)
+        self.origin_s: float | None = None
+        # static inputs (CUDA graphs read these buffers)
+        A, K = cfg.action_dim, cfg.n_cameras
+        h, w = cfg.image_hw
+        self._proprio = torch.zeros(B, cfg.proprio_dim, device=dev)
+        self._prev = torch.zeros(B, A, device=dev)
+        self._pos = torch.zeros(1, device=dev)
+        self._images = torch.zeros(B, K, 3, h, w, dtype=torch.uint8, device=dev)
+        self._noise = torch.zeros(B, cfg.chunk_size, A, device=dev)
+        self._actions = torch.zeros(B, cfg.execute_steps, A, device=dev)
+        self._graphs: dict[str, torch.cuda.CUDAGraph] = {}
+        if self.use_cuda_graphs:
+            self._capture()
+        self.reset()
+
+    # --- public API
+
+    def reset(self) -> None:
+        """Forget the history (new episode)."""
+        self.k_cache.zero_()
+        self.v_cache.zero_()
+        self.slot_pos.fill_(_EMPTY_POS)
+        self.ptr.zero_()
+        self.origin_s = None
+
+    @torch.no_grad()
+    def observe(
+        self,
+        proprio: torch.Tensor,
+        prev_action: torch.Tensor,
+        timestamp_s: float,
+        images: torch.Tensor | None = None,
+    ) -> None:
+        """Append one tick: proprio, prev_action (B, 56) normalised; images (B, K, 3, H, W) uint8 or None."""
+        if self.origin_s is None:
+            self.origin_s = float(timestamp_s)
+        self._proprio.copy_(proprio)
+        self._prev.copy_(prev_action)
+        self._pos.fill_((float(timestamp_s) - self.origin_s) * self.cfg.rate_hz)
+        if images is not None:
+            self._images.copy_(images)
+        self._run("observe_images" if images is not None else "observe")
+
+    @torch.no_grad()
+    def act(self, noise: torch.Tensor | None = None) -> torch.Tensor:
+        """Denoise a chunk at the last observed timestamp -> (B, execute_steps, 56) normalised actions."""
+        if noise is None:
+            self._noise.normal_()
+        else:
+            self._noise.copy_(noise)
+        self._run("act")
+        return self._actions.clone()
+
+    def step(
+        self,
+        proprio: torch.Tensor,
+        prev_action: torch.Tensor,
+        timestamp_s: float,
+        images: torch.Tensor | None = None,
+        noise: torch.Tensor | None = None,
+    ) -> torch.Tensor | None:
+        """One control tick; on image ticks (chunk boundaries) returns the next actions, else None."""
+        self.observe(proprio, prev_action, timestamp_s, images)
+        return self.act(noise) if images is not None else None
+
+    # --- the three static programs
+
+    def _autocast(self):
+        if self.autocast_dtype is None:
+            return contextlib.nullcontext()
+        return torch.autocast(self.device.type, dtype=self.autocast_dtype, cache_enabled=False)
+
+    def _run(self, name: str) -> None:
+        if name in self._graphs:
+            self._graphs[name].replay()
+            return
+        with self._autocast():
+            self._programs()[name]()
+
+    def _programs(self):
+        return {
+            "observe": lambda: self._observe(with_images=False),
+            "observe_images": lambda: self._observe(with_images=True),
+            "act": self._act,
+        }
+
+    def _window_mask(self) -> torch.Tensor:
+        dt = self._pos - self.slot_pos  # (C,)
+        return ((dt > -0.5) & (dt < self.cfg.attn_window_steps - 0.5)).view(1, 1, 1, -1)
+
+    def _observe(self, with_images: bool) -> None:
+        m, cfg = self.model, self.cfg
+        B = self.batch_size
+        tokens = [m.proprio_in(self._proprio)[:, None], m.prev_action_in(self._prev)[:, None]]
+        if with_images:
+            patches = m.encode_images(self._images[:, None])  # (B, 1, K, P, E)
+            patches = patches.to(m.patch_pos.dtype) + m.patch_pos
+            img = m.image_in(m.pool_patches(patches))  # (B, 1, K, Q, D)
+            tokens.append(img.flatten(1, 3))
+        h = torch.cat(tokens, dim=1)  # (B, n, D)
+        n = h.shape[1]
+        slots = (self.ptr + torch.arange(n, device=self.device)) % self.capacity
+        self.slot_pos.index_copy_(0, slots, self._pos.expand(n))
+        self.ptr.add_(n)
+        cos, sin = rope_cos_sin(self._pos.expand(n), cfg.d_model // cfg.n_head, cfg.rope_base)
+        mask = self._window_mask()
+        K, Q = cfg.n_cameras, cfg.n_pool_queries
+        for i, block in enumerate(m.blocks):
+            q, k, v = block.obs.qkv_heads(h, cos, sin)  # (B, nh, n, hs)
+            self.k_cache[i].index_copy_(2, slots, k.to(self.k_cache.dtype))
+            self.v_cache[i].index_copy_(2, slots, v.to(self.v_cache.dtype))
+            if not block.obs.has_output:
+                break
+            kc, vc = self.k_cache[i].to(q.dtype), self.v_cache[i].to(q.dtype)
+            h = block.obs.finish(h, F.scaled_dot_product_attention(q, kc, vc, attn_mask=mask))
+            if with_images and i in cfg.xattn_after:
+                img = m.perceiver(cfg.xattn_after.index(i), h[:, 2:].reshape(B, 1, K, Q, -1), patches)
+                h = torch.cat((h[:, :2], img.reshape(B, K * Q, -1)), dim=1)
+
+    def _act(self) -> None:
+        m, cfg = self.model, self.cfg
+        B, c = self.batch_size, cfg.chunk_size
+        cos, sin = rope_cos_sin(self._pos.expand(c), cfg.d_model // cfg.n_head, cfg.rope_base)
+        obs_mask = self._window_mask()
+        mask = torch.cat((obs_mask, torch.ones(1, 1, 1, c, dtype=torch.bool, device=self.device)), dim=-1)
+        x = self._noise
+        dt = 1.0 / cfg.n_euler_steps
+        for step in range(cfg.n_euler_steps):
+            t = torch.full((B, 1), step * dt, device=self.device)
+            h = (m.action_in(x[:, None]) + m.flow_embed(t)).reshape(B, c, -1)  # (B, c, D)
+            for i, block in enumerate(m.blocks):
+                q, k, v = block.act.qkv_heads(h, cos, sin)
+                kk = torch.cat((self.k_cache[i].to(q.dtype), k), dim=2)
+                vv = torch.cat((self.v_cache[i].to(q.dtype), v), dim=2)
+                h = block.act.finish(h, F.scaled_dot_product_attention(q, kk, vv, attn_mask=mask))
+            x = x + dt * m.action_out(m.action_norm(h)).float()
+        self._actions.copy_(x[:, : cfg.execute_steps])
+
+    def _capture(self) -> None:
+        """Warm up each program on a side stream, then capture it as a CUDA graph."""
+        programs = self._programs()
+        stream = torch.cuda.Stream()
+        stream.wait_stream(torch.cuda.current_stream())
+        with torch.no_grad(), torch.cuda.stream(stream):
+            for name in ("observe_images", "observe", "act"):
+                for _ in range(2):
+                    with self._autocast():
+                        programs[name]()
+        torch.cuda.current_stream().wait_stream(stream)
+        torch.cuda.synchronize()
+        pool = None
+        for name in ("observe_images", "observe", "act"):
+            g = torch.cuda.CUDAGraph()
+            with torch.no_grad(), torch.cuda.graph(g, pool=pool), self._autocast():
+                programs[name]()
+            pool = g.pool()
+            self._graphs[name] = g
+        torch.cuda.synchronize()
