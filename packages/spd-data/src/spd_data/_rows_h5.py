@@ -1,0 +1,100 @@
+"""Crash-safe row appends to chunked HDF5 datasets (internal; both episode writers use it).
+
+The file is opened with `libver="latest"` and switched to SWMR mode once its datasets exist, so that the
+file on disk is consistent after every flush: a writer killed at any point leaves a file that opens with
+`h5py.File(path, "r", swmr=True)` and holds every row up to the last flush. Rows are buffered in memory
+and written + flushed when `flush_every_s` of wall time has passed (checked at each append) or a chunk is
+full, whichever comes first; the `n_rows` counter is written after the data, so rows below it are whole.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import h5py
+import numpy as np
+
+
+class RowTable:
+    """Resizable datasets sharing the row axis, plus an `n_rows` counter and a `complete` marker dataset."""
+
+    def __init__(
+        self,
+        f: h5py.File,
+        columns: dict[str, tuple[tuple[int, ...], Any]],
+        *,
+        chunk_rows: int,
+        flush_every_s: float,
+        group: str = "/",
+        compression: str | None = None,
+    ):
+        self._f = f
+        self._group = f.require_group(group)
+        self._columns = columns
+        self._chunk_rows = int(chunk_rows)
+        self._flush_every_s = float(flush_every_s)
+        self._buffers: dict[str, list[Any]] = {name: [] for name in columns}
+        for name, (tail, dtype) in columns.items():
+            vlen = h5py.check_vlen_dtype(np.dtype(dtype)) is not None
+            self._group.create_dataset(
+                name,
+                shape=(0, *tail),
+                maxshape=(None, *tail),
+                chunks=(self._chunk_rows, *tail),
+                dtype=dtype,
+                compression=None if vlen else compression,
+            )
+        self._n_rows_ds = self._group.create_dataset("n_rows", data=np.zeros(1, np.int64))
+        self._complete_ds = self._group.create_dataset("complete", data=np.zeros(1, np.uint8))
+        self.n_written = 0
+        self._last_flush = time.monotonic()
+
+    @property
+    def n_buffered(self) -> int:
+        return len(next(iter(self._buffers.values()))) if self._buffers else 0
+
+    def append(self, **row: Any) -> None:
+        if row.keys() != self._buffers.keys():
+            missing = sorted(set(self._buffers) - set(row))
+            extra = sorted(set(row) - set(self._buffers))
+            raise ValueError(f"row fields differ: missing {missing}, unknown {extra}")
+        for name, value in row.items():
+            self._buffers[name].append(value)
+        if self.n_buffered >= self._chunk_rows or time.monotonic() - self._last_flush >= self._flush_every_s:
+            self.flush()
+
+    def flush(self) -> None:
+        n_new = self.n_buffered
+        if n_new:
+            n0 = self.n_written
+            for name, values in self._buffers.items():
+                ds = self._group[name]
+                ds.resize(n0 + n_new, axis=0)
+                if h5py.check_vlen_dtype(ds.dtype) is not None:
+                    for i, v in enumerate(values):
+                        ds[n0 + i] = np.asarray(v, dtype=np.uint8)
+                else:
+                    ds[n0:] = np.asarray(values, dtype=ds.dtype)
+                values.clear()
+            self.n_written = n0 + n_new
+            self._n_rows_ds[0] = self.n_written
+        self._f.flush()
+        self._last_flush = time.monotonic()
+
+    def mark_complete(self) -> None:
+        """Flush, then write the completion marker and flush again: the marker is the last thing written."""
+        self.flush()
+        self._complete_ds[0] = 1
+        self._f.flush()
+
+
+def open_for_read(path: str) -> tuple[h5py.File, bool]:
+    """Open an HDF5 file for reading; returns (file, opened_via_swmr). A writer that is still running or was
+    killed leaves the file flagged as open for writing: such a file is opened in SWMR read mode."""
+    try:
+        return h5py.File(path, "r"), False
+    except OSError as e:
+        if "already open for write" not in str(e):
+            raise
+        return h5py.File(path, "r", swmr=True, libver="latest"), True

@@ -1,0 +1,148 @@
+import json
+import os
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from spd_data import (
+    EpisodeFormatError,
+    IncompleteEpisodeError,
+    ReplayMismatchError,
+    SchemaVersionError,
+    SimEpisodeWriter,
+    read_sim_episode,
+    replay_sim_episode,
+)
+
+
+def build_robot_scene(task_sample):
+    import spd_sim
+
+    return spd_sim.robot_model()
+
+
+def test_scripted_episode_replays_bit_exactly(tmp_path, record_sim_episode):
+    path = record_sim_episode(tmp_path / "ep.h5", n_ticks=120)
+    ep = read_sim_episode(path)
+    assert ep.complete and ep.n_ticks == 120
+    assert ep.task_sample["params"] == {"amp_rad": 0.3}
+    assert ep.versions["spd_vr"] == "test" and "mujoco" in ep.versions
+    assert [e.kind for e in ep.events] == ["checkpoint", "revert"]
+    assert ep.reset[0] and ep.reset[60] and ep.reset.sum() == 2
+    report = replay_sim_episode(ep, build_robot_scene)
+    assert report.bit_exact
+    assert report.ticks_compared == 118 and report.ticks_reset == 2
+    # the robot actually moved: the replay compared non-trivial motion
+    assert np.ptp(ep.robot_q_rad()[:, 0]) > 0.05
+
+
+def test_replay_reports_the_tick_where_a_recorded_state_was_altered(tmp_path, record_sim_episode):
+    path = record_sim_episode(tmp_path / "ep.h5", n_ticks=40, revert_at=None)
+    ep = read_sim_episode(path)
+    qvel0 = ep.state_layout["qvel"][0]
+    ep.state[25, qvel0 + 3] += 1e-12
+    with pytest.raises(ReplayMismatchError, match=r"tick 25 .*'qvel'"):
+        replay_sim_episode(ep, build_robot_scene)
+    report = replay_sim_episode(ep, build_robot_scene, strict=False)
+    assert report.first_mismatch_tick == 25 and not report.bit_exact
+
+
+def test_replay_rejects_a_model_of_another_scene(tmp_path, record_sim_episode):
+    import mujoco
+
+    path = record_sim_episode(tmp_path / "ep.h5", n_ticks=5)
+    other = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>"
+    )
+    with pytest.raises(ReplayMismatchError, match="dims"):
+        replay_sim_episode(path, lambda s: other)
+
+
+def test_writer_refuses_to_overwrite_an_episode(tmp_path, record_sim_episode, robot):
+    path = record_sim_episode(tmp_path / "ep.h5", n_ticks=3)
+    with pytest.raises(EpisodeFormatError, match="overwrite"):
+        SimEpisodeWriter(path, robot, {})
+
+
+def test_file_of_another_schema_version_names_both_versions(tmp_path, record_sim_episode):
+    path = record_sim_episode(tmp_path / "ep.h5", n_ticks=3)
+    with h5py.File(path, "a") as f:
+        f.attrs["schema_version"] = 7
+    with pytest.raises(SchemaVersionError, match="version 7.*version 1") as e:
+        read_sim_episode(path)
+    assert str(path) in str(e.value)
+
+
+def test_truncated_file_fails_naming_the_file(tmp_path, record_sim_episode):
+    path = record_sim_episode(tmp_path / "ep.h5", n_ticks=300, revert_at=None)
+    size = path.stat().st_size
+    with open(path, "r+b") as f:
+        f.truncate(size // 2)
+    with pytest.raises(EpisodeFormatError) as e:
+        read_sim_episode(path)
+    assert str(path) in str(e.value)
+
+
+def test_file_that_is_not_hdf5_fails_naming_the_file(tmp_path):
+    path = tmp_path / "junk.h5"
+    path.write_bytes(b"not an hdf5 file" * 100)
+    with pytest.raises(EpisodeFormatError, match="junk.h5.*not a readable HDF5"):
+        read_sim_episode(path)
+
+
+def test_file_of_another_schema_is_rejected(tmp_path):
+    path = tmp_path / "other.h5"
+    with h5py.File(path, "w") as f:
+        f.attrs["schema"] = "someone.else"
+    with pytest.raises(EpisodeFormatError, match="schema is 'someone.else'"):
+        read_sim_episode(path)
+
+
+_KILLED_WRITER = r"""
+import os, sys, time
+import mujoco, numpy as np, spd_sim
+from spd_data import SimEpisodeWriter
+model = spd_sim.robot_model()
+data = mujoco.MjData(model)
+w = SimEpisodeWriter(sys.argv[1], model, {"task": "killed"})
+i = 0
+while True:
+    w.append(10**9 + i * 16_666_667, spd_sim.home_qpos(), data, (False, False))
+    data.ctrl[:56] = spd_sim.home_qpos()
+    for _ in range(8):
+        mujoco.mj_step(model, data)
+    if w._rows.n_buffered == 0:
+        print(w.n_ticks, flush=True)  # rows on disk after this flush
+    i += 1
+    time.sleep(1 / 240)
+"""
+
+
+def test_killed_writer_loses_at_most_the_rows_since_the_last_flush(tmp_path):
+    path = tmp_path / "killed.h5"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _KILLED_WRITER, str(path)],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=os.environ.copy(),
+    )
+    flushed = []
+    try:
+        for line in proc.stdout:
+            flushed.append(int(line))
+            if len(flushed) >= 4:
+                break
+    finally:
+        proc.kill()
+        proc.wait()
+    with pytest.raises(IncompleteEpisodeError, match="no completion marker"):
+        read_sim_episode(path)
+    ep = read_sim_episode(path, allow_incomplete=True)
+    assert not ep.complete
+    # every row reported as flushed is on disk (flushes come every 0.5 s or 60 rows, whichever is first)
+    assert ep.n_ticks >= flushed[-1]
+    assert np.all(np.diff(ep.t_ns) == 16_666_667)
+    assert json.loads(json.dumps(ep.task_sample)) == {"task": "killed"}
