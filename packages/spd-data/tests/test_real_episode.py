@@ -28,14 +28,14 @@ def test_real_episode_reads_every_stream_with_its_own_timestamps(tmp_path, make_
 
 def test_missing_stream_fails_naming_folder_and_stream(tmp_path, make_real_episode):
     ep = make_real_episode(tmp_path, skip=("right_hand",))
-    with pytest.raises(MissingStreamError, match="right_hand") as e:
+    with pytest.raises(MissingStreamError, match=r"right_hand") as e:
         read_real_episode(ep)
     assert str(ep) in str(e.value)
 
 
 def test_episode_without_complete_marker_is_incomplete(tmp_path, make_real_episode):
     ep = make_real_episode(tmp_path, complete=False)
-    with pytest.raises(IncompleteEpisodeError, match="COMPLETE"):
+    with pytest.raises(IncompleteEpisodeError, match=r"COMPLETE"):
         read_real_episode(ep)
     assert not read_real_episode(ep, allow_incomplete=True).complete
 
@@ -44,7 +44,7 @@ def test_stream_of_another_schema_version_names_both_versions(tmp_path, make_rea
     ep = make_real_episode(tmp_path)
     with h5py.File(ep / "left_arm.h5", "a") as f:
         f.attrs["schema_version"] = 2
-    with pytest.raises(SchemaVersionError, match="version 2 found.*reads version 1") as e:
+    with pytest.raises(SchemaVersionError, match=r"version 2 found.*reads version 1") as e:
         read_real_episode(ep)
     assert "left_arm.h5" in str(e.value)
 
@@ -65,7 +65,7 @@ def test_non_monotonic_timestamps_are_rejected(tmp_path, make_real_episode):
         t = f["t_ns"][:]
         t[10] = t[9]
         f["t_ns"][:] = t
-    with pytest.raises(EpisodeFormatError, match="command.h5.*not strictly increasing at sample 10"):
+    with pytest.raises(EpisodeFormatError, match=r"command.h5.*not strictly increasing at sample 10"):
         read_real_episode(ep)
 
 

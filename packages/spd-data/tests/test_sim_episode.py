@@ -57,13 +57,13 @@ def test_replay_rejects_a_model_of_another_scene(tmp_path, record_sim_episode):
     other = mujoco.MjModel.from_xml_string(
         "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>"
     )
-    with pytest.raises(ReplayMismatchError, match="dims"):
+    with pytest.raises(ReplayMismatchError, match=r"dims"):
         replay_sim_episode(path, lambda s: other)
 
 
 def test_writer_refuses_to_overwrite_an_episode(tmp_path, record_sim_episode, robot):
     path = record_sim_episode(tmp_path / "ep.h5", n_ticks=3)
-    with pytest.raises(EpisodeFormatError, match="overwrite"):
+    with pytest.raises(EpisodeFormatError, match=r"overwrite"):
         SimEpisodeWriter(path, robot, {})
 
 
@@ -71,7 +71,7 @@ def test_file_of_another_schema_version_names_both_versions(tmp_path, record_sim
     path = record_sim_episode(tmp_path / "ep.h5", n_ticks=3)
     with h5py.File(path, "a") as f:
         f.attrs["schema_version"] = 7
-    with pytest.raises(SchemaVersionError, match="version 7.*version 1") as e:
+    with pytest.raises(SchemaVersionError, match=r"version 7.*version 1") as e:
         read_sim_episode(path)
     assert str(path) in str(e.value)
 
@@ -89,7 +89,7 @@ def test_truncated_file_fails_naming_the_file(tmp_path, record_sim_episode):
 def test_file_that_is_not_hdf5_fails_naming_the_file(tmp_path):
     path = tmp_path / "junk.h5"
     path.write_bytes(b"not an hdf5 file" * 100)
-    with pytest.raises(EpisodeFormatError, match="junk.h5.*not a readable HDF5"):
+    with pytest.raises(EpisodeFormatError, match=r"junk.h5.*not a readable HDF5"):
         read_sim_episode(path)
 
 
@@ -97,7 +97,7 @@ def test_file_of_another_schema_is_rejected(tmp_path):
     path = tmp_path / "other.h5"
     with h5py.File(path, "w") as f:
         f.attrs["schema"] = "someone.else"
-    with pytest.raises(EpisodeFormatError, match="schema is 'someone.else'"):
+    with pytest.raises(EpisodeFormatError, match=r"schema is 'someone.else'"):
         read_sim_episode(path)
 
 
@@ -138,7 +138,7 @@ def test_killed_writer_loses_at_most_the_rows_since_the_last_flush(tmp_path):
     finally:
         proc.kill()
         proc.wait()
-    with pytest.raises(IncompleteEpisodeError, match="no completion marker"):
+    with pytest.raises(IncompleteEpisodeError, match=r"no completion marker"):
         read_sim_episode(path)
     ep = read_sim_episode(path, allow_incomplete=True)
     assert not ep.complete
