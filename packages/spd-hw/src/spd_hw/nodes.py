@@ -1,0 +1,56 @@
+"""The process kinds of the graph: a literal registry kind -> "module:function", and the process entry point.
+
+Each entry function has the signature `run(name: str, params: dict, graph: GraphConfig) -> int` and builds a
+`spd_hw.node.Node`. `python -m spd_hw.nodes --graph G --name N` runs process N of graph file G.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import os
+import sys
+from pathlib import Path
+
+from spd_hw.errors import UnknownNameError
+from spd_hw.launcher import GraphConfig
+
+KINDS: dict[str, str] = {
+    "arm": "spd_hw.arm_node:run_arm_node",
+    "hand": "spd_hw.hand:run_hand_node",
+    "camera": "spd_hw.camera:run_camera_node",
+    "leader": "spd_hw.leader:run_leader_node",
+    "operator_replay": "spd_hw.operator_replay:run_operator_replay_node",
+    "webxr": "spd_hw.webxr:run_webxr_node",
+    "pedal": "spd_hw.pedal:run_pedal_node",
+    "recorder": "spd_hw.recorder:run_recorder_node",
+    "heartbeat": "spd_hw.heartbeat:run_heartbeat_node",
+}
+
+
+def entry(kind: str):
+    """The entry function of process kind `kind`."""
+    if kind not in KINDS:
+        raise UnknownNameError("process kind", kind, KINDS)
+    module, func = KINDS[kind].split(":")
+    return getattr(importlib.import_module(module), func)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m spd_hw.nodes", description=__doc__)
+    parser.add_argument("--graph", required=True, type=Path)
+    parser.add_argument("--name", required=True)
+    args = parser.parse_args(argv)
+    graph = GraphConfig.from_json(args.graph.read_text())
+    spec = graph.process(args.name)
+    logging.basicConfig(
+        level=os.environ.get("SPD_HW_LOG", "INFO"),
+        format=f"%(asctime)s {spec.name} %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    return int(entry(spec.kind)(spec.name, spec.params, graph) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
