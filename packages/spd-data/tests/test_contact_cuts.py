@@ -5,7 +5,7 @@ from spd_data.contact_cuts import ContactCutConfig, contact_free_runs, kept_span
 
 def _contact(pattern: list[tuple[bool, float]]) -> np.ndarray:
     """Concatenate (touching, seconds) runs at 30 Hz into a (T, 2) flag array (left hand only)."""
-    rows = [np.full(int(round(s * 30)), on) for on, s in pattern]
+    rows = [np.full(round(s * 30), on) for on, s in pattern]
     c = np.concatenate(rows)
     return np.stack([c, np.zeros_like(c)], axis=1)
 

@@ -68,7 +68,10 @@ def test_real_episode_resamples_to_30_hz_with_the_right_counts_and_timestamps(tm
     assert set(np.diff(g.t_ns).tolist()) <= {33_333_333, 33_333_334}
     # the fixture's joint value is its own timestamp in seconds: linear in time, so causal extrapolation is exact
     base = 5_000_000_000
-    np.testing.assert_allclose(g.q_rad, np.repeat(((g.t_ns - base) * 1e-9)[:, None], 56, 1), atol=1e-9)
+    # (from step 1: at step 0 a stream may have only one sample, which is then held)
+    np.testing.assert_allclose(
+        g.q_rad[1:], np.repeat(((g.t_ns[1:] - base) * 1e-9)[:, None], 56, 1), atol=1e-9
+    )
     for cam, idx in g.source_index.items():
         t_cam = ep.streams[f"cam_{cam}"].t_ns
         assert np.all(t_cam[idx] <= g.t_ns) and np.all(

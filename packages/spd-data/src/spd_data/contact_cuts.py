@@ -41,7 +41,7 @@ def kept_spans(contact: np.ndarray, config: ContactCutConfig = ContactCutConfig(
     """[start, stop) spans of the (T,) or (T, 2) grid kept after cutting long contact-free runs."""
     n = int(np.asarray(contact).shape[0])
     max_steps = config.max_no_contact_s * config.hz
-    keep = int(round(config.keep_s * config.hz))
+    keep = round(config.keep_s * config.hz)
     cuts = []
     for a, b in contact_free_runs(contact):
         if b - a > max_steps:
