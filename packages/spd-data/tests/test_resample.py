@@ -51,6 +51,7 @@ def test_linear_causal_falls_back_to_hold_across_a_dropout():
     v = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
     assert resample(t, v, np.array([1005]), "linear_causal", nominal_period_ns=10)[0] == 3.0
     assert resample(t, v, np.array([1015]), "linear_causal", nominal_period_ns=10)[0] == pytest.approx(4.5)
+    assert resample(t, v, np.array([1030]), "linear_causal", nominal_period_ns=10)[0] == 4.0  # stale: hold
 
 
 def test_grid_time_before_the_first_sample_is_an_error():

@@ -9,7 +9,8 @@ The rule (documented in README.md, tested in tests/test_resample.py):
 * `linear_causal` (joint measurements `q_rad`): the line through the latest two samples at or before `t_k`,
   evaluated at `t_k` (causal first-order extrapolation over less than one sample period). It uses no future
   sample, removes hold's lag bias of ~v*dt/2 on moving joints (up to 8.3 ms of staleness at 120 Hz) and is
-  used only where the two samples are less than `max_gap_periods` nominal periods apart (else hold).
+  used only where the two samples are 0.5 to `max_gap_periods` nominal periods apart and the latest is at
+  most 1.5 periods old (else hold), so a dropout or a doubled stamp never amplifies noise.
 * Time comes only from `t_ns`; sample indices are never used as time. `tolerance_ns` (0 for real streams)
   lets a sample stamped up to that much after `t_k` count as at `t_k`: sim ticks stamped k * 16_666_667 ns
   land 1 ns after the 30 Hz grid, which is timestamp rounding, not latency.
@@ -77,10 +78,15 @@ def resample(
     dt_ns = (t_ns[i] - t_ns[prev]).astype(np.float64)
     if nominal_period_ns is None:
         nominal_period_ns = float(np.median(np.diff(t_ns))) if t_ns.size > 1 else 1.0
-    ok = (i > 0) & (dt_ns > 0) & (dt_ns < max_gap_periods * nominal_period_ns)
-    # fraction past the latest sample, in units of the last sample interval (>= 0: extrapolation, causal)
-    frac = np.where(ok, (np.asarray(grid_ns) - t_ns[i]) / np.where(ok, dt_ns, 1.0), 0.0)
-    frac = np.clip(frac, 0.0, 1.0)
+    since_ns = (np.asarray(grid_ns) - t_ns[i]).astype(np.float64)
+    # extrapolate only from a regular pair of recent samples: no dropout, no near-duplicate stamps
+    ok = (
+        (i > 0)
+        & (dt_ns >= 0.5 * nominal_period_ns)
+        & (dt_ns < max_gap_periods * nominal_period_ns)
+        & (since_ns <= 1.5 * nominal_period_ns)
+    )
+    frac = np.where(ok, since_ns / np.where(ok, dt_ns, 1.0), 0.0)
     frac = frac.reshape(frac.shape + (1,) * (values.ndim - 1))
     out = held.astype(np.float64) + frac * (held.astype(np.float64) - values[prev].astype(np.float64))
     return out.astype(values.dtype) if np.issubdtype(values.dtype, np.floating) else out
