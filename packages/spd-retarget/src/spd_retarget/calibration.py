@@ -21,11 +21,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from spd_sim import joints
 
 from spd_retarget.errors import CalibrationError, CalibrationFileError, InvalidInputError, check_choice
 from spd_retarget.keypoints import fingertips_in_palm, keypoints_valid
 from spd_retarget.synthetic_hand import CALIBRATION_POSES
+from spd_sim import joints
 
 CALIBRATION_FORMAT = "spd-retarget-hand-calibration"
 CALIBRATION_VERSION = 1
@@ -69,7 +69,9 @@ class HandCalibration:
 def scaled_identity_calibration(side: str, scale: float = 1.0, operator: str = "default") -> HandCalibration:
     """A = scale * I, b = 0 for every digit (no operator data)."""
     check_choice("side", side, joints.SIDES)
-    return HandCalibration(operator, side, np.tile(scale * np.eye(3), (5, 1, 1)), np.zeros((5, 3)), np.zeros(5))
+    return HandCalibration(
+        operator, side, np.tile(scale * np.eye(3), (5, 1, 1)), np.zeros((5, 3)), np.zeros(5)
+    )
 
 
 def fit_calibration(
@@ -147,7 +149,9 @@ def calibration_path(directory: str | Path, operator: str, side: str) -> Path:
     """`<directory>/<operator>_<side>_hand.json`; operator names may use letters, digits, '-', '_' and '.'."""
     check_choice("side", side, joints.SIDES)
     if not operator or not all(c.isalnum() or c in "-_." for c in operator) or operator.startswith("."):
-        raise InvalidInputError(f"operator name {operator!r} must be non-empty letters, digits, '-', '_', '.'")
+        raise InvalidInputError(
+            f"operator name {operator!r} must be non-empty letters, digits, '-', '_', '.'"
+        )
     return Path(directory) / f"{operator}_{side}_hand.json"
 
 
@@ -187,7 +191,13 @@ def load_calibration(path: str | Path) -> HandCalibration:
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
             raise ValueError("non-finite A or b_m")
         return HandCalibration(
-            str(data["operator"]), side, A, b, residual, int(data["num_samples"]), float(data["created_unix_s"])
+            str(data["operator"]),
+            side,
+            A,
+            b,
+            residual,
+            int(data["num_samples"]),
+            float(data["created_unix_s"]),
         )
     except (KeyError, TypeError, ValueError) as e:
         raise CalibrationFileError(f"{path}: malformed calibration: {e}") from e

@@ -60,7 +60,11 @@ class DiffIK:
         qp_path: str = "lean",
         solver: str = "daqp",
         damping: float = 1e-12,
+        posture_cost: float = 0.0,
+        posture_q_rad: np.ndarray | None = None,
     ):
+        """`posture_cost`/`posture_q_rad` (nq,): a posture task (as `mink.PostureTask(cost)`), written into the
+        lean QP directly (H += c^2 I, f += c^2 (q - q*)) and passed to mink as a PostureTask on the mink path."""
         check_choice("QP path", qp_path, QP_PATHS)
         model = configuration.model
         if model.nq != model.nv or np.any(
@@ -71,7 +75,9 @@ class DiffIK:
             if "daqp" not in qpsolvers.available_solvers:
                 raise SolverError("qp_path 'lean' needs the daqp package (pip install daqp)")
             if solver != "daqp":
-                raise SolverError(f"qp_path 'lean' always uses daqp; got solver {solver!r} (use qp_path='mink')")
+                raise SolverError(
+                    f"qp_path 'lean' always uses daqp; got solver {solver!r} (use qp_path='mink')"
+                )
         else:
             check_choice("QP solver (installed)", solver, installed_qp_solvers())
         for name in ("q_lower_rad", "q_upper_rad", "v_max_rad_s"):
@@ -79,6 +85,20 @@ class DiffIK:
                 raise InvalidInputError(f"BoxLimits.{name} must have shape ({model.nv},)")
         self.configuration = configuration
         self.tasks = list(tasks)
+        self.posture_cost = float(posture_cost)
+        self.posture_q_rad = (
+            np.zeros(model.nq)
+            if posture_q_rad is None
+            else np.asarray(posture_q_rad, dtype=np.float64).copy()
+        )
+        if self.posture_q_rad.shape != (model.nq,):
+            raise InvalidInputError(
+                f"posture_q_rad must have shape ({model.nq},), got {self.posture_q_rad.shape}"
+            )
+        if qp_path == "mink" and self.posture_cost > 0.0:
+            posture = mink.PostureTask(model, cost=self.posture_cost)
+            posture.set_target(self.posture_q_rad)
+            self.tasks.append(posture)
         self.limits = limits
         self.qp_path = qp_path
         self.solver = solver
@@ -94,36 +114,52 @@ class DiffIK:
     def _mink_limits_of(self, model: mujoco.MjModel) -> list[mink.Limit]:
         # A model-wide ConfigurationLimit uses the model's ranges; check they match ours.
         limited = model.jnt_limited.astype(bool)
-        if not (np.allclose(model.jnt_range[limited, 0], self._lo[limited])
-                and np.allclose(model.jnt_range[limited, 1], self._hi[limited])):
-            raise InvalidInputError("qp_path 'mink' needs BoxLimits positions equal to the model's joint ranges")
+        if not (
+            np.allclose(model.jnt_range[limited, 0], self._lo[limited])
+            and np.allclose(model.jnt_range[limited, 1], self._hi[limited])
+        ):
+            raise InvalidInputError(
+                "qp_path 'mink' needs BoxLimits positions equal to the model's joint ranges"
+            )
         velocities = {model.joint(j).name: float(self._vmax[model.jnt_dofadr[j]]) for j in range(model.njnt)}
-        return [mink.ConfigurationLimit(model, gain=self.limits.position_gain), mink.VelocityLimit(model, velocities)]
+        return [
+            mink.ConfigurationLimit(model, gain=self.limits.position_gain),
+            mink.VelocityLimit(model, velocities),
+        ]
 
     def velocity(self, dt_s: float) -> np.ndarray:
         """Tangent velocity (nv,) [rad/s] for one step of `dt_s` [s] from the configuration's current q."""
         conf = self.configuration
         if self.qp_path == "mink":
             try:
-                return mink.solve_ik(conf, self.tasks, dt_s, self.solver, damping=self.damping,
-                                     limits=self._mink_limits)
+                return mink.solve_ik(
+                    conf, self.tasks, dt_s, self.solver, damping=self.damping, limits=self._mink_limits
+                )
             except mink.NoSolutionFound as e:
                 raise SolverError(f"QP solver {self.solver!r} found no solution: {e}") from e
         import daqp
 
-        jacobians = []
-        errors = []
-        mu = self.damping
-        for task in self.tasks:
-            w_jac, w_err, task_mu = task.compute_qp_residual(conf)
-            jacobians.append(w_jac)
-            errors.append(w_err)
-            mu += task_mu
-        W = np.vstack(jacobians)
-        H = W.T @ W
-        H.flat[self._diag] += mu
-        f = -(np.concatenate(errors) @ W)
         q = conf.data.qpos
+        c2 = self.posture_cost * self.posture_cost
+        if len(self.tasks) == 1:
+            W, w_err, mu = self.tasks[0].compute_qp_residual(conf)
+            H = W.T @ W
+            f = -(w_err @ W)
+        else:
+            jacobians = []
+            errors = []
+            mu = 0.0
+            for task in self.tasks:
+                w_jac, w_e, task_mu = task.compute_qp_residual(conf)
+                jacobians.append(w_jac)
+                errors.append(w_e)
+                mu += task_mu
+            W = np.vstack(jacobians)
+            H = W.T @ W
+            f = -(np.concatenate(errors) @ W)
+        H.flat[self._diag] += mu + self.damping + c2
+        if c2 > 0.0:
+            f += c2 * (q - self.posture_q_rad)
         gain = self.limits.position_gain
         step = self._vmax * dt_s
         upper = np.minimum(gain * (self._hi - q), step)

@@ -17,8 +17,14 @@ from spd_retarget.errors import InvalidInputError
 class FingertipPositionsTask(mink.Task):
     """Drive k sites to k target points. `cost` [1/m] weights every coordinate, or per site with shape (k,)."""
 
-    def __init__(self, model: mujoco.MjModel, site_names: tuple[str, ...], cost: float | np.ndarray = 1.0,
-                 gain: float = 1.0, lm_damping: float = 0.0):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        site_names: tuple[str, ...],
+        cost: float | np.ndarray = 1.0,
+        gain: float = 1.0,
+        lm_damping: float = 0.0,
+    ):
         self.k = len(site_names)
         self.site_ids = np.array([model.site(n).id for n in site_names])
         cost = np.broadcast_to(np.asarray(cost, dtype=np.float64), (self.k,))

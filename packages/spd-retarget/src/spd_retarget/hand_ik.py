@@ -23,8 +23,6 @@ from typing import Literal
 import mink
 import mujoco
 import numpy as np
-from spd_sim import joints
-from spd_sim.rates import CONTROL_DT_S
 
 from spd_retarget.diff_ik import BoxLimits, DiffIK
 from spd_retarget.errors import InvalidInputError, check_choice
@@ -38,6 +36,8 @@ from spd_retarget.hand_model import (
     kinematic_hand_model,
     mocap_hand_model,
 )
+from spd_sim import joints
+from spd_sim.rates import CONTROL_DT_S
 
 HandIKMethod = Literal["mink", "mocap"]
 HAND_IK_METHODS: tuple[str, ...] = ("mink", "mocap")
@@ -81,24 +81,35 @@ class HandIK:
             self.configuration = mink.Configuration(self.model)
             self.data = self.configuration.data
             self.tips = FingertipPositionsTask(
-                self.model, fingertip_site_names(side), cost=config.fingertip_cost, lm_damping=config.lm_damping
+                self.model,
+                fingertip_site_names(side),
+                cost=config.fingertip_cost,
+                lm_damping=config.lm_damping,
             )
-            self.posture = mink.PostureTask(self.model, cost=config.posture_cost)
             posture = np.zeros(self.model.nq)
             self.qpos_adr = hand_qpos_adr(self.model, side)
             posture[self.qpos_adr] = np.clip(config.posture_q_rad, *self.limits_rad.T)
-            self.posture.set_target(posture)
             box = BoxLimits(
                 q_lower_rad=self.model.jnt_range[:, 0].copy(),
                 q_upper_rad=self.model.jnt_range[:, 1].copy(),
                 v_max_rad_s=np.full(self.model.nv, config.max_velocity_rad_s),
             )
-            self.ik = DiffIK(self.configuration, [self.tips, self.posture], box, config.qp_path, config.solver)
+            self.ik = DiffIK(
+                self.configuration,
+                [self.tips],
+                box,
+                config.qp_path,
+                config.solver,
+                posture_cost=config.posture_cost,
+                posture_q_rad=posture,
+            )
         else:
             self.model = mocap_hand_model(side, config.mocap)
             self.data = mujoco.MjData(self.model)
             self.qpos_adr = hand_qpos_adr(self.model, side)
-            self.mocap_ids = np.array([self.model.body_mocapid[self.model.body(b).id] for b in TIP_TARGET_BODIES])
+            self.mocap_ids = np.array(
+                [self.model.body_mocapid[self.model.body(b).id] for b in TIP_TARGET_BODIES]
+            )
         self.tip_site_ids = np.array([self.model.site(n).id for n in fingertip_site_names(side)])
         self.reset(np.zeros(joints.NUM_HAND_JOINTS))
 
@@ -127,7 +138,9 @@ class HandIK:
         """One tick: fingertip targets (5, 3) [m] in the robot palm frame (thumb..pinky) -> joints (22,) [rad]."""
         targets = np.asarray(p_palm_tips_m, dtype=np.float64)
         if targets.shape != (5, 3) or not np.all(np.isfinite(targets)):
-            raise InvalidInputError(f"fingertip targets must be finite with shape (5, 3), got {targets.shape}")
+            raise InvalidInputError(
+                f"fingertip targets must be finite with shape (5, 3), got {targets.shape}"
+            )
         if self.config.method == "mink":
             self.tips.set_target(targets)
             self.ik.iterate(self.config.iterations, self.config.dt_s)

@@ -18,10 +18,10 @@ import dataclasses
 
 import mujoco
 import numpy as np
-from spd_sim import joints
-from spd_sim.errors import MenagerieModelError
 
 from spd_retarget.errors import SpdRetargetError, check_choice
+from spd_sim import joints
+from spd_sim.errors import MenagerieModelError
 
 HAND_ROBOT = "sharpa_wave"
 TIP_TARGET_BODIES: tuple[str, ...] = tuple(f"{f}_tip_target" for f in joints.FINGERS)
@@ -40,7 +40,9 @@ def hand_spec(side: str) -> mujoco.MjSpec:
 
         spec = mujoco_menagerie.get(HAND_ROBOT).spec(f"{side}_hand")
     except Exception as e:
-        raise SpdRetargetError(f"could not load Menagerie {HAND_ROBOT}/{side}_hand (set MENAGERIE_ROOT?): {e}") from e
+        raise SpdRetargetError(
+            f"could not load Menagerie {HAND_ROBOT}/{side}_hand (set MENAGERIE_ROOT?): {e}"
+        ) from e
     for element in (*spec.keys, *spec.lights):
         spec.delete(element)
     return spec
@@ -49,7 +51,9 @@ def hand_spec(side: str) -> mujoco.MjSpec:
 def _strip_to_kinematics(spec: mujoco.MjSpec) -> None:
     for element in (*spec.geoms, *spec.actuators, *spec.excludes, *spec.sensors, *spec.cameras):
         spec.delete(element)
-    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(
+        mujoco.mjtDisableBit.mjDSBL_GRAVITY
+    )
 
 
 def kinematic_hand_model(side: str) -> mujoco.MjModel:

@@ -26,9 +26,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from spd_sim import joints
 
 from spd_retarget.errors import InvalidInputError, check_choice
+from spd_sim import joints
 
 _FINGER_PARTS = ("metacarpal", "phalanx-proximal", "phalanx-intermediate", "phalanx-distal", "tip")
 XRHAND_JOINTS: tuple[str, ...] = (
@@ -76,7 +76,9 @@ class KeypointConvention:
 CONVENTIONS: dict[str, KeypointConvention] = {
     "webxr": KeypointConvention("webxr", XRHAND_JOINTS, right_handed=True, unit_m=1.0, up_axis="+y"),
     "manus": KeypointConvention("manus", MANUS_KEYPOINTS, right_handed=True, unit_m=1.0, up_axis="+z"),
-    "manus_unreal": KeypointConvention("manus_unreal", MANUS_KEYPOINTS, right_handed=False, unit_m=0.01, up_axis="+z"),
+    "manus_unreal": KeypointConvention(
+        "manus_unreal", MANUS_KEYPOINTS, right_handed=False, unit_m=0.01, up_axis="+z"
+    ),
 }
 
 

@@ -13,12 +13,12 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from spd_sim import joints
 
 from spd_retarget.errors import check_choice
 from spd_retarget.hand_ik import HandIK, HandIKConfig
 from spd_retarget.hand_model import HandKinematics
 from spd_retarget.synthetic_hand import CALIBRATION_POSES, fingertips_of, pose_keypoints_palm
+from spd_sim import joints
 
 _SOLVE_TICKS = 150
 _PINCH_ROUNDS = 4
@@ -62,3 +62,18 @@ def robot_reference_poses(side: str) -> dict[str, tuple[np.ndarray, np.ndarray]]
 def robot_reference_fingertips(side: str) -> dict[str, np.ndarray]:
     """pose -> fingertips (5, 3) [m] in the robot palm frame."""
     return {pose: tips for pose, (_, tips) in robot_reference_poses(side).items()}
+
+
+@functools.lru_cache(maxsize=4)
+def nominal_calibration(side: str):
+    """The calibration of the nominal synthetic operator hand (no noise): the default before an operator calibrates."""
+    from spd_retarget.calibration import fit_calibration
+
+    samples = {pose: fingertips_of(pose_keypoints_palm(pose, side))[None] for pose in CALIBRATION_POSES}
+    return fit_calibration(
+        samples,
+        robot_reference_fingertips(side),
+        side,
+        operator="nominal",
+        ridge_scale=robot_hand_scale(side),
+    )

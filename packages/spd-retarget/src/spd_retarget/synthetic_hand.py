@@ -15,11 +15,11 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from spd_sim import joints
 
 from spd_retarget.errors import check_choice
 from spd_retarget.keypoints import NUM_KEYPOINTS, TIPS
 from spd_retarget.quaternion import wxyz_from_mat, wxyz_to_xyzw
+from spd_sim import joints
 
 CALIBRATION_POSES: tuple[str, ...] = (
     "flat",
@@ -35,7 +35,9 @@ CALIBRATION_POSES: tuple[str, ...] = (
 # Right hand, palm frame [m]: metacarpal bases and knuckles (x = 0 is the palm plane), phalanx lengths.
 _BASES = np.array([[0.0, 0.020, 0.012], [0.0, 0.006, 0.012], [0.0, -0.008, 0.012], [0.0, -0.020, 0.012]])
 _KNUCKLES = np.array([[0.0, 0.024, 0.088], [0.0, 0.0, 0.092], [0.0, -0.021, 0.087], [0.0, -0.040, 0.077]])
-_PHALANGES = np.array([[0.044, 0.026, 0.022], [0.049, 0.030, 0.024], [0.046, 0.028, 0.023], [0.035, 0.020, 0.020]])
+_PHALANGES = np.array(
+    [[0.044, 0.026, 0.022], [0.049, 0.030, 0.024], [0.046, 0.028, 0.023], [0.035, 0.020, 0.020]]
+)
 _THUMB_BASE = np.array([0.012, 0.022, 0.022])
 
 # Finger angles [rad] per pose: (mcp_flex, abduction towards the thumb, pip, dip) for index..pinky.
@@ -100,7 +102,9 @@ R_WEBXR_PALM_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.
 """Right-hand palm frame in WebXR coordinates for a palm facing down (volar = -y), fingers forward (-z)."""
 
 
-def palm_to_world(keypoints_palm: np.ndarray, p_world_palm: np.ndarray, R_world_palm: np.ndarray) -> np.ndarray:
+def palm_to_world(
+    keypoints_palm: np.ndarray, p_world_palm: np.ndarray, R_world_palm: np.ndarray
+) -> np.ndarray:
     """(25, 3) palm-frame points -> world (e.g. WebXR) points."""
     return keypoints_palm @ R_world_palm.T + p_world_palm
 
@@ -158,7 +162,9 @@ class SyntheticOperator:
         c = self.config
         w = 2 * np.pi * t_s / c.circle_period_s
         sign = 1.0 if side == "right" else -1.0
-        p = np.array(c.center_m[side]) + c.circle_radius_m * np.array([sign * np.cos(w) - sign, np.sin(w), 0.0])
+        p = np.array(c.center_m[side]) + c.circle_radius_m * np.array(
+            [sign * np.cos(w) - sign, np.sin(w), 0.0]
+        )
         roll = c.rock_amplitude_rad * np.sin(0.7 * w)
         cr, sr = np.cos(roll), np.sin(roll)
         R_roll = np.array([[cr, -sr, 0.0], [sr, cr, 0.0], [0.0, 0.0, 1.0]])  # about the palm z (fingers)

@@ -20,13 +20,13 @@ from typing import Literal
 import mink
 import mujoco
 import numpy as np
-from spd_sim import WRIST_SITES, RobotConfig, joints, robot_spec
-from spd_sim.rates import CONTROL_DT_S
-from spd_sim.robot import HOME_ARM_Q_RAD
 
 from spd_retarget.diff_ik import BoxLimits, DiffIK
 from spd_retarget.errors import InvalidInputError, check_choice
 from spd_retarget.quaternion import mat_from_wxyz, normalized_wxyz, wxyz_from_mat
+from spd_sim import WRIST_SITES, RobotConfig, joints, robot_spec
+from spd_sim.rates import CONTROL_DT_S
+from spd_sim.robot import HOME_ARM_Q_RAD
 
 WristModel = Literal["per_arm", "full"]
 WRIST_MODELS: tuple[str, ...] = ("per_arm", "full")
@@ -99,7 +99,8 @@ class _ArmProblem:
         self.sides = sides
         self.configuration = mink.Configuration(model)
         self.q_adr = {
-            s: np.array([model.jnt_qposadr[model.joint(f"{s}_{n}").id] for n in joints.ARM_JOINTS]) for s in sides
+            s: np.array([model.jnt_qposadr[model.joint(f"{s}_{n}").id] for n in joints.ARM_JOINTS])
+            for s in sides
         }
         self.frame_tasks = {
             s: mink.FrameTask(
@@ -111,24 +112,26 @@ class _ArmProblem:
             )
             for s in sides
         }
-        self.posture = mink.PostureTask(model, cost=config.posture_cost)
         q0 = np.zeros(model.nq)
         for s in sides:
             q0[self.q_adr[s]] = _side_arm_posture(s, config)
-        self.posture.set_target(q0)
         v_max = np.zeros(model.nv)  # hand dofs on the full model stay 0: frozen
         for s in sides:
             for n, v in zip(joints.ARM_JOINTS, config.max_velocity_rad_s, strict=True):
                 v_max[model.jnt_dofadr[model.joint(f"{s}_{n}").id]] = v
         limits = BoxLimits(
-            q_lower_rad=model.jnt_range[:, 0].copy(), q_upper_rad=model.jnt_range[:, 1].copy(), v_max_rad_s=v_max
+            q_lower_rad=model.jnt_range[:, 0].copy(),
+            q_upper_rad=model.jnt_range[:, 1].copy(),
+            v_max_rad_s=v_max,
         )
         self.ik = DiffIK(
             self.configuration,
-            [*self.frame_tasks.values(), self.posture],
+            list(self.frame_tasks.values()),
             limits,
             qp_path=config.qp_path,
             solver=config.solver,
+            posture_cost=config.posture_cost,
+            posture_q_rad=q0,
         )
         self.site_ids = {s: model.site(WRIST_SITES[s]).id for s in sides}
 
@@ -200,7 +203,9 @@ class WristIK:
                 if pos.shape != (3,) or not np.all(np.isfinite(pos)):
                     raise InvalidInputError(f"target position of {side!r} must be finite with shape (3,)")
                 quat = normalized_wxyz(quat, f"target wxyz of {side!r}")
-                problem.frame_tasks[side].set_target(mink.SE3.from_rotation_and_translation(mink.SO3(quat), pos))
+                problem.frame_tasks[side].set_target(
+                    mink.SE3.from_rotation_and_translation(mink.SO3(quat), pos)
+                )
                 active.append(side)
             if not active:
                 continue
