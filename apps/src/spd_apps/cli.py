@@ -43,7 +43,13 @@ def main(argv: list[str] | None = None) -> int:
     sub = argparse.ArgumentParser(prog=f"spd {name}", description=COMMANDS[name][1])
     module.add_arguments(sub)
     args = sub.parse_args(argv[1:])
-    return int(module.run(args) or 0)
+    try:
+        return int(module.run(args) or 0)
+    except (LookupError, ValueError, FileNotFoundError, PermissionError) as e:
+        # Library errors name the problem and the valid choices; show them without a traceback.
+        message = e.args[0] if isinstance(e, KeyError) and e.args else e
+        print(f"spd {name}: error: {message}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -28,9 +28,15 @@ class PhysicsOptions:
     tolerance: float = 1e-8
     ls_iterations: int = 50
     noslip_tolerance: float = 1e-6
-    sleep: bool = False
-    """Let resting free bodies sleep (MuJoCo >= 3.3.5). Off by default; see spd bench sim."""
-    sleep_tolerance: float = 1e-4
+    sleep: bool = True
+    """Let resting bodies sleep (MuJoCo's island sleeping): a tree whose velocity stays below
+    `sleep_tolerance` stops being simulated until something touches it. A settled Jenga tower costs nothing
+    until a hand reaches it; what an operator touches is always awake, so nothing they feel changes.
+    Caveat: MuJoCo's sleep counters are not part of `mjSTATE_INTEGRATION`, so a state restored with
+    `mj_setState` wakes everything and continues within ~0.1 mm of the original timeline, not bit-exactly;
+    replays that start from the recorded initial state and apply the same operations are bit-exact."""
+    sleep_tolerance: float = 2e-3
+    """Measured on the Jenga tower: settling jitter falls below 2e-3 after ~0.4 s; 1e-3 never sleeps."""
 
 
 DEFAULT_PHYSICS = PhysicsOptions()

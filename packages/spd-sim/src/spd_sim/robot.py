@@ -101,8 +101,9 @@ class RobotConfig:
     top_camera_target_m: tuple[float, float, float] = (0.42, 0.0, 0.0)
 
 
-HOME_ARM_Q_RAD = np.array([0.0, 1.05, 0.55, 0.37, 0.0, 0.0])
-"""Arm home pose (joint1..joint6) for both sides: hands above the table, palms down."""
+HOME_ARM_Q_RAD = np.array([-0.3, 0.37, 0.63, -0.39, -0.3, 0.0])
+"""Left arm home pose (joint1..joint6); the right arm mirrors it. Wrists at about (0.14, +-0.28, 0.30) m,
+fingers pointing forward and palms down, fingertips above and behind the workspace."""
 
 
 def home_qpos() -> np.ndarray:

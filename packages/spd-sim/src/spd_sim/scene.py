@@ -63,7 +63,7 @@ def add_table(spec: mujoco.MjSpec, sampler: Sampler | None = None) -> None:
     spec.worldbody.add_geom(
         name="floor",
         type=mujoco.mjtGeom.mjGEOM_PLANE,
-        size=[3.0, 3.0, 0.1],
+        size=[1.2, 1.2, 0.1],
         pos=[0.0, 0.0, -0.75],
         rgba=[0.3, 0.3, 0.32, 1.0],
         contype=0,
@@ -94,6 +94,12 @@ class Scene:
         self.qpos_adr = joint_qpos_adr(model)
         """(56,) qpos addresses of the robot joints in canonical order."""
         self.dof_adr = joint_dof_adr(model)
+        arm_roots = [
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{side}_arm") for side in joints.SIDES
+        ]
+        self.robot_root_ids = np.array(arm_roots, dtype=np.int64)
+        """Root bodies of the two arms: a body is part of the robot iff `model.body_rootid` is one of them."""
+        self.robot_body_ids = np.flatnonzero(np.isin(model.body_rootid, self.robot_root_ids))
         self.object_body_ids = np.array(
             [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, o.body) for o in objects], dtype=np.int64
         )

@@ -56,7 +56,8 @@ def add_brick(
         mass=params.mass_kg,
         rgba=list(params.rgba),
         friction=[params.friction, 0.005, 0.0001],
-        condim=4,
+        condim=3,  # sliding friction only: torsional friction (condim 4) adds a row per contact (~1.4x slower
+        # on the tower's ~600 contacts) and wooden bricks pivot freely enough without it
     )
     return body
 

@@ -1,0 +1,184 @@
+"""`spd bench sim`: physics speed per scene with the robot moving and touching objects, on one core.
+
+For every scene: a scripted 60 Hz command trajectory (`spd_sim.motion`) brings both hands from home onto the
+scene's objects and sweeps through them. The same commands run twice on the same compiled model from the
+same initial state: through `Scene.step` (the wrapper every tool uses) and through a bare `mujoco.mj_step`
+loop; the ratio is the wrapper's overhead. Jenga additionally runs with MuJoCo's defaults ("naive") against
+SPD's tuned physics options, on the same tower, to show what the tuning buys.
+
+    spd bench sim --json [--seconds 3] [--scenes jenga,mugs]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import sys
+import time
+
+import mujoco
+import numpy as np
+
+from spd_sim import motion
+from spd_sim.physics import DEFAULT_PHYSICS, PhysicsOptions
+from spd_sim.rates import SIM_HZ, SUBSTEPS_PER_CONTROL
+from spd_sim.scene import Scene, SceneConfig
+from spd_sim.scenes.registry import scene_names
+from spd_sim.tasks import build_scene
+
+NAIVE_PHYSICS = dataclasses.replace(DEFAULT_PHYSICS, sleep=False)
+"""MuJoCo's solver defaults with SPD's fixed settings (480 Hz, implicitfast, elliptic, 1 no-slip pass)."""
+
+
+def _pin_one_core() -> str:
+    try:
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+        return "pinned to 1 core"
+    except (AttributeError, OSError):  # pragma: no cover - non-Linux
+        return "not pinned"
+
+
+def contact_trajectory(scene: Scene, seconds: float) -> np.ndarray:
+    """(n_ticks, 56) commands: both hands descend onto the objects' centroid region and sweep through it."""
+    pos = scene.object_positions()
+    free = [i for i, o in enumerate(scene.objects) if o.free]
+    centre = pos[free].mean(axis=0) if free else np.array([0.42, 0.0, 0.05])
+    top = float(pos[free, 2].max()) if free else 0.05
+    n_ticks = int(seconds * SIM_HZ / SUBSTEPS_PER_CONTROL)
+    z_touch = max(0.06, min(top, 0.20))
+    waypoints = [
+        {"right": centre + [-0.16, -0.10, 0.15], "left": centre + [-0.16, 0.10, 0.15]},
+        {
+            "right": np.array([centre[0] - 0.12, centre[1] - 0.06, z_touch + 0.02]),
+            "left": np.array([centre[0] - 0.12, centre[1] + 0.06, z_touch + 0.02]),
+        },
+        {
+            "right": np.array([centre[0] - 0.05, centre[1] - 0.02, z_touch]),
+            "left": np.array([centre[0] - 0.05, centre[1] + 0.02, z_touch]),
+        },
+        {
+            "right": np.array([centre[0] - 0.02, centre[1] + 0.04, z_touch]),
+            "left": np.array([centre[0] - 0.02, centre[1] - 0.04, z_touch]),
+        },
+    ]
+    traj = motion.reach_trajectory(scene.model, waypoints, max(2, n_ticks // len(waypoints)))
+    return (
+        traj[:n_ticks]
+        if len(traj) >= n_ticks
+        else np.vstack([traj, np.repeat(traj[-1:], n_ticks - len(traj), 0)])
+    )
+
+
+def _robot_object_contact(scene: Scene) -> bool:
+    d, m = scene.data, scene.model
+    if d.ncon == 0:
+        return False
+    geoms = np.array([[c.geom1, c.geom2] for c in d.contact[: d.ncon]])
+    bodies = m.geom_bodyid[geoms]
+    robot = np.isin(m.body_rootid[bodies], scene.robot_root_ids)
+    obj = np.isin(bodies, scene.object_body_ids)
+    return bool(np.any((robot[:, 0] & obj[:, 1]) | (robot[:, 1] & obj[:, 0])))
+
+
+def _run_wrapper(scene: Scene, traj: np.ndarray) -> dict:
+    scene.set_state(scene.initial_state)
+    ncon, touching = [], 0
+    t0 = time.perf_counter()
+    for cmd in traj:
+        scene.step(cmd)
+        ncon.append(scene.data.ncon)
+    wall = time.perf_counter() - t0
+    # Contact fraction measured on a second pass so the bookkeeping is not in the timed loop.
+    scene.set_state(scene.initial_state)
+    for cmd in traj:
+        scene.step(cmd)
+        touching += _robot_object_contact(scene)
+    steps = len(traj) * SUBSTEPS_PER_CONTROL
+    stable = bool(np.all(np.isfinite(scene.data.qpos)))
+    return {
+        "steps_per_s": steps / wall,
+        "realtime_factor": steps / wall / SIM_HZ,
+        "mean_contacts": float(np.mean(ncon)),
+        "hand_object_contact_fraction": touching / len(traj),
+        "stable": stable,
+    }
+
+
+def _run_bare(scene: Scene, traj: np.ndarray) -> float:
+    m = scene.model
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, scene.initial_state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_forward(m, d)
+    t0 = time.perf_counter()
+    for cmd in traj:
+        d.ctrl[:56] = cmd
+        mujoco.mj_step(m, d, nstep=SUBSTEPS_PER_CONTROL)
+    return len(traj) * SUBSTEPS_PER_CONTROL / (time.perf_counter() - t0)
+
+
+def bench_scene(name: str, seconds: float, physics: PhysicsOptions = DEFAULT_PHYSICS) -> dict:
+    scene = build_scene(name, seed=0, config=SceneConfig(physics=physics))
+    traj = contact_trajectory(scene, seconds)
+    _run_bare(scene, traj[: len(traj) // 4])  # warm caches
+    # Interleave wrapper and bare runs and take the best of 2 each, so background load hits both alike.
+    wrapper = [_run_wrapper(scene, traj) for _ in range(2)]
+    bare = [_run_bare(scene, traj) for _ in range(2)]
+    best = max(wrapper, key=lambda r: r["steps_per_s"])
+    bare_sps = max(bare)
+    best["bare_mj_step_steps_per_s"] = bare_sps
+    best["bare_realtime_factor"] = bare_sps / SIM_HZ
+    best["wrapper_overhead_pct"] = 100.0 * (bare_sps / best["steps_per_s"] - 1.0)
+    best["sim_seconds"] = seconds
+    return best
+
+
+def run(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(prog="spd bench sim")
+    parser.add_argument("--seconds", type=float, default=3.0, help="sim seconds per measurement")
+    parser.add_argument("--scenes", default=",".join(scene_names()), help="comma-separated scene names")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv or [])
+    pinned = _pin_one_core()
+    names = [n for n in args.scenes.split(",") if n]
+    result: dict = {
+        "machine": {
+            "cpu": platform.processor() or platform.machine(),
+            "cores_used": 1,
+            "affinity": pinned,
+            "mujoco": mujoco.__version__,
+            "sim_hz": SIM_HZ,
+        },
+        "scenes": {},
+    }
+    for name in names:
+        if not args.quiet:
+            print(f"[bench sim] {name} ...", file=sys.stderr, flush=True)
+        result["scenes"][name] = bench_scene(name, args.seconds)
+    if "jenga" in names:
+        if not args.quiet:
+            print("[bench sim] jenga naive vs tuned ...", file=sys.stderr, flush=True)
+        naive = bench_scene("jenga", args.seconds, NAIVE_PHYSICS)
+        tuned = result["scenes"]["jenga"]
+        result["jenga_tuning"] = {
+            "naive_steps_per_s": naive["steps_per_s"],
+            "naive_realtime_factor": naive["realtime_factor"],
+            "tuned_steps_per_s": tuned["steps_per_s"],
+            "tuned_realtime_factor": tuned["realtime_factor"],
+            "speedup": tuned["steps_per_s"] / naive["steps_per_s"],
+            "tuned_settings": {
+                f.name: str(getattr(DEFAULT_PHYSICS, f.name)) for f in dataclasses.fields(DEFAULT_PHYSICS)
+            },
+        }
+    return result
+
+
+def main() -> None:  # `spd-sim-bench`
+    import json
+
+    print(json.dumps(run(sys.argv[1:])))
+
+
+if __name__ == "__main__":
+    main()

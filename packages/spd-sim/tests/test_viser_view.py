@@ -1,0 +1,60 @@
+"""The Viser view in a real headless Chromium: the page connects and draws the scene (not a blank canvas)."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from spd_sim import body_meshes, tasks
+from spd_sim.viser_view import serve_scene
+
+
+def test_every_robot_body_has_geometry_to_draw_even_without_visual_meshes():
+    scene = tasks.build_scene("jenga", seed=0)
+    drawn = {m.body_name for m in body_meshes.body_meshes(scene.model)}
+    for side in ("left", "right"):
+        for body in (f"{side}_link_2", f"{side}_hand_C_MC", f"{side}_index_DP"):
+            assert body in drawn
+    assert "brick_00" in drawn
+
+
+def test_meshes_are_in_body_frames_with_colours():
+    scene = tasks.build_scene("jenga", seed=0)
+    mesh = next(m for m in body_meshes.body_meshes(scene.model) if m.body_name == "brick_00")
+    extent = mesh.vertices_m.max(0) - mesh.vertices_m.min(0)
+    np.testing.assert_allclose(sorted(extent), sorted([0.015, 0.025, 0.075]), atol=1e-3)
+    assert mesh.colors_rgba.shape == (len(mesh.vertices_m), 4) and mesh.colors_rgba.dtype == np.uint8
+
+
+def _screenshot_stats(png: bytes) -> tuple[float, int]:
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+    return float(img.std()), len(np.unique(img.reshape(-1, 3) // 16, axis=0))
+
+
+@pytest.mark.browser
+def test_viser_page_renders_the_scene_in_chromium(browser, free_port, tmp_path):
+    scene = tasks.build_scene("jenga", seed=0)
+    ready, stop = threading.Event(), threading.Event()
+    thread = threading.Thread(
+        target=serve_scene, kwargs=dict(scene=scene, port=free_port, ready=ready, stop=stop), daemon=True
+    )
+    thread.start()
+    try:
+        assert ready.wait(60)
+        page = browser.new_page(viewport={"width": 960, "height": 640})
+        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load", timeout=60_000)
+        page.wait_for_selector("canvas", timeout=60_000)
+        time.sleep(6)  # meshes arrive over the WebSocket; SwiftShader draws them
+        png = page.screenshot(path=str(tmp_path / "viser.png"))
+        empty = browser.new_page(viewport={"width": 960, "height": 640})
+        empty.set_content("<html><body style='background:#fff'></body></html>")
+        _, blank_colours = _screenshot_stats(empty.screenshot())
+        std, colours = _screenshot_stats(png)
+        assert std > 10 and colours > blank_colours + 20, (std, colours)
+        assert float(scene.data.time) > 0.0  # the sim ran while being viewed
+    finally:
+        stop.set()
+        thread.join(10)
