@@ -61,6 +61,7 @@ def test_malformed_frames_are_counted_and_the_subscriber_keeps_working(tmp_path)
     raw.send_multipart([b"command", b'{"v":1,"topic":"command","seq":0,"t_ns":0,"fields":[]}', b""])
     pub.publish_msg(messages.JointCommand(q_rad=np.ones(56)))
     got = _wait(sub, 2)
+    got = [m for m in got]
     assert sub.rejects.counts["bad_json"] == 1 and sub.rejects.counts["frame_count"] == 1
     assert sub.get("command", messages.JointCommand)[0].q_rad[0] == 1.0
     # A well-formed message that does not match the schema is rejected by `get`.

@@ -140,7 +140,8 @@ class PedalState(_Base):
 class ArmState(_Base):
     """One arm's observation at 120 Hz: joint positions [rad], velocities [rad/s], torques [Nm] (6,),
     DM state codes and temperatures [degC] (6,), the follower's commanded target `q_target_rad (6,)`,
-    `safety` (a `Safety` code) and the monotonic time of the last leader command applied."""
+    `safety` (a `Safety` code), `fault` (a `spd_hw.watchdog.FAULT_CODES` value) and `command_t_ns`, the
+    header time of the last leader command applied (0 = none yet)."""
 
     SCHEMA: ClassVar = {
         "q_rad": ("<f8", (6,)),
@@ -151,6 +152,8 @@ class ArmState(_Base):
         "temp_mosfet_c": ("<f4", (6,)),
         "temp_rotor_c": ("<f4", (6,)),
         "safety": ("|u1", ()),
+        "fault": ("|u1", ()),
+        "command_t_ns": ("<i8", ()),
     }
     q_rad: np.ndarray
     dq_rad_s: np.ndarray
@@ -160,6 +163,8 @@ class ArmState(_Base):
     temp_mosfet_c: np.ndarray
     temp_rotor_c: np.ndarray
     safety: np.ndarray
+    fault: np.ndarray
+    command_t_ns: np.ndarray
 
     @staticmethod
     def topic(side: str) -> str:

@@ -4,7 +4,7 @@ Endpoints: node `name` publishes on `ipc://<run_dir>/<name>.ipc` (PUB, bound); s
 publisher's endpoint by node name. IPC only: nothing binds a network address.
 
 Subscriptions are latest-value-wins by default: each `poll()` drains every queued message and keeps only the
-newest per topic, and the receive high-water mark is small, so a slow follower never works through a FIFO
+newest per topic (bounded queue, older ones dropped unread), so a slow follower never works through a FIFO
 backlog of stale commands. (ZMQ_CONFLATE cannot be used: it breaks multipart messages.) The recorder uses
 `mode="all"` to receive every sample.
 
@@ -33,8 +33,11 @@ from spd_hw.rate_loop import LoopStats, RateLoop
 _log = logging.getLogger(__name__)
 T = TypeVar("T")
 
-LATEST_RCVHWM = 8
-"""Messages queued per latest-value subscription before ZeroMQ drops new ones (drained every tick)."""
+LATEST_RCVHWM = 1000
+"""Bound of a latest-value subscription's queue. ZeroMQ drops the *newest* messages when a queue is full, so
+the bound is generous (seconds of commands) and every tick drains the queue completely, decoding only the
+newest message per topic. A message that is old by its header time is caught by the reader's staleness
+check (the arm watchdog judges the command's header `t_ns`)."""
 ALL_RCVHWM = 100_000
 
 
@@ -72,28 +75,43 @@ class Subscription:
         self.received = 0
 
     def poll(self, timeout_ms: int = 0) -> list[wire.Message]:
-        """Drain the socket. Returns every new message (oldest first); `latest` keeps the newest per topic."""
-        out: list[wire.Message] = []
+        """Drain the socket and return the new messages, oldest first.
+
+        `latest` mode decodes only the newest valid message per topic (older queued ones are dropped
+        unread) and keeps it in `self.latest`; `all` mode decodes and returns every message.
+        """
         if timeout_ms and not self.sock.poll(timeout_ms):
-            return out
+            return []
+        raw: list[list[zmq.Frame]] = []
         while True:
             try:
-                frames = self.sock.recv_multipart(zmq.NOBLOCK, copy=False)
+                raw.append(self.sock.recv_multipart(zmq.NOBLOCK, copy=False))
             except zmq.Again:
                 break
-            try:
-                msg = wire.decode(frames)
-            except MalformedMessage as e:
-                self.rejects.reject(e)
-                continue
-            if msg.topic not in self.topics:  # prefix match of another topic
-                continue
-            self.received += 1
-            self.latest[msg.topic] = msg
-            out.append(msg)
         if self.mode == "latest":
-            return [m for m in out if self.latest.get(m.topic) is m]
+            newest: dict[bytes, wire.Message] = {}
+            for frames in reversed(raw):
+                key = frames[0].bytes if frames else b""
+                if key in newest:
+                    continue
+                msg = self._decode(frames)
+                if msg is not None:
+                    newest[key] = msg
+            out = sorted(newest.values(), key=lambda m: m.t_ns)
+        else:
+            out = [m for m in map(self._decode, raw) if m is not None]
+        for msg in out:
+            self.latest[msg.topic] = msg
+        self.received += len(raw)
         return out
+
+    def _decode(self, frames: list) -> wire.Message | None:
+        try:
+            msg = wire.decode(frames)
+        except MalformedMessage as e:
+            self.rejects.reject(e)
+            return None
+        return msg if msg.topic in self.topics else None
 
     def get(self, topic: str, cls: Callable[..., T] | type[T]) -> tuple[T, int] | None:
         """The newest message on `topic` decoded as message class `cls` with its `t_ns`, or None."""
