@@ -5,13 +5,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+os.environ.setdefault("MENAGERIE_ROOT", "/work/shared/menagerie")
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported: headless OpenGL
+
 import h5py
 import mujoco
 import numpy as np
 import pytest
-
-os.environ.setdefault("MENAGERIE_ROOT", "/work/shared/menagerie")
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 import spd_sim
 from spd_data.schema import REAL_STREAMS

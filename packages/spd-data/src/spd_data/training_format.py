@@ -1,0 +1,377 @@
+"""The training format: a folder of per-episode chunked HDF5 files on the 30 Hz grid, plus an index.
+
+Layout (`spd.training` v1):
+
+    <dataset>/index.json        episodes in order: id, file, n_steps, scene, task, source, rendered; the
+                                loader reads only this and the files it names (`rebuild_index` writes it)
+    <dataset>/stats.json        normalisation statistics of proprio and actions over every step
+    <dataset>/episodes/<id>.h5  one training episode (a contact-cut span of one source episode):
+        attrs    schema, schema_version, episode_id, scene, task, source_kind, source_path, source_span
+                 ([start, stop) steps of the source grid), image_stride, cameras, instances_json
+        t_ns     (T,) int64 grid times [ns]
+        proprio  (T, 56) float32 measured joint positions [rad]          chunks (256, 56), lzf
+        actions  (T, 56) float32 commanded joint positions [rad]         chunks (256, 56), lzf
+        contact  (T, 2) bool per hand (sim) / absent (real)
+        source_index/<name> (T,) int64: sim "tick" rows / real per-camera frame indices
+        images   (I, K, 168, 224, 3) uint8, I = ceil(T / image_stride): image i is step i * image_stride;
+                 chunks of one image step (all K cameras), gzip level 1
+        masks    (I, K, 168, 224) int16 instance ids, same chunks, gzip level 1 (sim only)
+        rendered (I,) bool: which image steps hold pixels (the resume point of `render_dataset`)
+
+Why: HDF5 is already the episode format (h5py in the core, no new dependency); one file per episode keeps
+editing (delete/split/merge) to file operations plus an index rewrite; a chunk of one image step is the
+unit a 256-step window reads (every 8th step), so a window reads exactly its 32 image steps and no more,
+and per-chunk gzip-1 stays cheap to decode in loader workers. Low-dim data is read as one 256-step chunk.
+Sizes per hour and the 75 h scaling are measured by `spd bench data` and written in README.md.
+
+Writes are crash-safe: an episode is written as `<id>.h5.partial` and renamed when whole; a build or render
+that stopped resumes by skipping whole files / rendered image steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from spd_data.contact_cuts import ContactCutConfig, kept_spans
+from spd_data.errors import DatasetError, EpisodeFormatError, MissingDependencyError, SpdDataError
+from spd_data.resample import GridEpisode, grid_real_episode, grid_sim_episode
+from spd_data.schema import TRAINING_SCHEMA, TRAINING_SCHEMA_VERSION, check_version
+from spd_data.validate import InvalidEpisode, episode_kind, find_episodes
+from spd_sim import CAMERA_NAMES
+from spd_sim.joints import NUM_JOINTS
+
+INDEX_JSON = "index.json"
+STATS_JSON = "stats.json"
+EPISODES_DIR = "episodes"
+IMAGE_HW = (168, 224)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainingFormatConfig:
+    image_stride: int = 1
+    """Store images every this many grid steps. 1 = every step (windows may start anywhere); 8 = only the
+    steps a window aligned to 8 uses (1/8 of the storage and rendering; windows then start at multiples of 8)."""
+    lowdim_chunk_steps: int = 256
+    image_gzip_level: int = 1
+    cuts: ContactCutConfig = ContactCutConfig()
+    cameras: tuple[str, ...] = CAMERA_NAMES
+
+
+@dataclasses.dataclass
+class BuildReport:
+    written: list[str]
+    """Training episode ids written in this call."""
+    kept: list[str]
+    """Already complete from an earlier (stopped) build: left as they were."""
+    invalid: list[InvalidEpisode]
+    """Source episodes skipped, with the reason (naming the file)."""
+    cut_steps: int
+    """Grid steps removed by contact cuts."""
+
+
+def _atomic_write_json(path: Path, obj: Any) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def _grid_episode(path: Path) -> tuple[GridEpisode, Any]:
+    if episode_kind(path) == "sim":
+        from spd_data.sim_episode import read_sim_episode
+
+        ep = read_sim_episode(path)
+        return grid_sim_episode(ep), ep
+    from spd_data.real_episode import read_real_episode
+
+    ep = read_real_episode(path)
+    return grid_real_episode(ep), ep
+
+
+def _decode_frames(jpegs: list[np.ndarray], idx: np.ndarray, path: Path) -> np.ndarray:
+    try:
+        import cv2
+    except ImportError as e:
+        raise MissingDependencyError("cv2", "lerobot", "decoding real camera JPEG frames") from e
+    h, w = IMAGE_HW
+    out = np.empty((len(idx), h, w, 3), np.uint8)
+    for j, i in enumerate(idx):
+        img = cv2.imdecode(jpegs[int(i)], cv2.IMREAD_COLOR)
+        if img is None:
+            raise EpisodeFormatError(path, f"camera frame {int(i)} is not a decodable JPEG")
+        if img.shape[:2] != (h, w):
+            img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+        out[j] = img[..., ::-1]  # BGR -> RGB
+    return out
+
+
+def write_training_episode(
+    out_dir: Path,
+    grid: GridEpisode,
+    span: tuple[int, int],
+    episode_id: str,
+    config: TrainingFormatConfig,
+    source: Any = None,
+    instances: dict[str, Any] | None = None,
+) -> Path:
+    """Write steps [span) of `grid` as one training episode file (atomically); returns its path."""
+    g = grid.slice(span[0], span[1], episode_id)
+    final = out_dir / EPISODES_DIR / f"{episode_id}.h5"
+    tmp = final.with_suffix(".h5.partial")
+    tmp.parent.mkdir(parents=True, exist_ok=True)
+    if tmp.exists():
+        tmp.unlink()  # a partial file of a stopped build: rewritten from its source
+    T, K = g.n_steps, len(config.cameras)
+    n_img = -(-T // config.image_stride)
+    h, w = IMAGE_HW
+    with h5py.File(tmp, "w") as f:
+        a = f.attrs
+        a["schema"] = TRAINING_SCHEMA
+        a["schema_version"] = TRAINING_SCHEMA_VERSION
+        a["episode_id"] = episode_id
+        a["scene"], a["task"] = g.scene, g.task
+        a["source_kind"], a["source_path"] = g.source_kind, g.source_path
+        a["source_episode_id"] = grid.episode_id
+        a["source_span"] = np.array(span, np.int64)
+        a["image_stride"] = config.image_stride
+        a["cameras"] = json.dumps(list(config.cameras))
+        a["instances_json"] = json.dumps(instances or {"names": ["background"], "kinds": ["background"]})
+        chunk = (min(config.lowdim_chunk_steps, T), NUM_JOINTS)
+        f.create_dataset("t_ns", data=g.t_ns.astype(np.int64))
+        f.create_dataset("proprio", data=g.q_rad.astype(np.float32), chunks=chunk, compression="lzf")
+        f.create_dataset("actions", data=g.command.astype(np.float32), chunks=chunk, compression="lzf")
+        if g.contact is not None:
+            f.create_dataset("contact", data=g.contact)
+        for name, idx in g.source_index.items():
+            f.create_dataset(f"source_index/{name}", data=idx.astype(np.int64))
+        gz = {"compression": "gzip", "compression_opts": config.image_gzip_level}
+        images = f.create_dataset(
+            "images", shape=(n_img, K, h, w, 3), dtype=np.uint8, chunks=(1, K, h, w, 3), **gz
+        )
+        rendered = np.zeros(n_img, bool)
+        if g.source_kind == "real":
+            steps = np.arange(n_img) * config.image_stride
+            for k, cam in enumerate(config.cameras):
+                stream = source.streams[f"cam_{cam}"]
+                images[:, k] = _decode_frames(
+                    stream.data["jpeg"],
+                    g.source_index[cam][steps],
+                    stream.path if hasattr(stream, "path") else Path(g.source_path),
+                )
+            rendered[:] = True
+        else:
+            f.create_dataset("masks", shape=(n_img, K, h, w), dtype=np.int16, chunks=(1, K, h, w), **gz)
+        f.create_dataset("rendered", data=rendered, maxshape=(n_img,))
+    os.replace(tmp, final)
+    return final
+
+
+def build_training_dataset(
+    episodes: Iterable[str | os.PathLike] | str | os.PathLike,
+    out_dir: str | os.PathLike,
+    config: TrainingFormatConfig = TrainingFormatConfig(),
+    *,
+    progress: bool = False,
+    instances_for: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+) -> BuildReport:
+    """Validate, resample, contact-cut and write every source episode; skip and report invalid ones.
+
+    `episodes`: a root folder (searched with `find_episodes`) or a list of episode paths. Episodes already
+    written whole by an earlier call are kept as they are (resume). Sim episodes get empty `images`/`masks`
+    to be filled by `render_dataset`; real episodes get their decoded camera frames (needs OpenCV).
+    `instances_for(task_sample)` may give the instance table (`InstanceMap.to_json()`) of a sim scene;
+    `render_dataset` writes it in any case. Finishes with `rebuild_index`.
+    """
+    out = Path(out_dir)
+    (out / EPISODES_DIR).mkdir(parents=True, exist_ok=True)
+    paths = (
+        find_episodes(episodes) if isinstance(episodes, (str, os.PathLike)) else [Path(p) for p in episodes]
+    )
+    report = BuildReport([], [], [], 0)
+    for n, path in enumerate(paths):
+        if progress:
+            sys.stderr.write(f"\rbuild: {n + 1}/{len(paths)} {path.name}   ")
+        try:
+            grid, source = _grid_episode(path)
+        except SpdDataError as e:
+            report.invalid.append(InvalidEpisode(path, str(e)))
+            continue
+        spans = kept_spans(grid.contact, config.cuts) if grid.contact is not None else [(0, grid.n_steps)]
+        report.cut_steps += grid.n_steps - sum(b - a for a, b in spans)
+        instances = (
+            instances_for(source.task_sample) if (instances_for and grid.source_kind == "sim") else None
+        )
+        for s, span in enumerate(spans):
+            eid = f"{grid.episode_id}_s{s}"
+            if (out / EPISODES_DIR / f"{eid}.h5").exists():
+                report.kept.append(eid)
+                continue
+            try:
+                write_training_episode(out, grid, span, eid, config, source, instances)
+            except SpdDataError as e:
+                report.invalid.append(InvalidEpisode(path, str(e)))
+                break
+            report.written.append(eid)
+    if progress:
+        sys.stderr.write("\n")
+    rebuild_index(out)
+    return report
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeEntry:
+    episode_id: str
+    file: str
+    n_steps: int
+    scene: str
+    task: str
+    source_kind: str
+    source_path: str
+    image_stride: int
+    rendered: bool
+
+
+def read_episode_entry(path: Path) -> EpisodeEntry:
+    """Header of one training episode file (validated)."""
+    try:
+        with h5py.File(path, "r") as f:
+            a = f.attrs
+            if a.get("schema") != TRAINING_SCHEMA:
+                raise EpisodeFormatError(path, f"schema is {a.get('schema')!r}, expected {TRAINING_SCHEMA!r}")
+            check_version(str(path), TRAINING_SCHEMA, int(a["schema_version"]), TRAINING_SCHEMA_VERSION)
+            return EpisodeEntry(
+                episode_id=str(a["episode_id"]),
+                file=f"{EPISODES_DIR}/{path.name}",
+                n_steps=int(f["t_ns"].shape[0]),
+                scene=str(a["scene"]),
+                task=str(a["task"]),
+                source_kind=str(a["source_kind"]),
+                source_path=str(a["source_path"]),
+                image_stride=int(a["image_stride"]),
+                rendered=bool(np.all(f["rendered"][:])),
+            )
+    except (OSError, KeyError) as e:
+        raise EpisodeFormatError(path, f"corrupt training episode: {e}") from e
+
+
+def rebuild_index(dataset: str | os.PathLike) -> dict[str, Any]:
+    """Rewrite `index.json` and `stats.json` from the whole episode files in `<dataset>/episodes/`.
+
+    Touches nothing else: episode files are only read. Corrupt episode files are listed under "invalid"
+    and left out of the index.
+    """
+    from spd_data.stats import compute_norm_stats
+
+    root = Path(dataset)
+    entries, invalid = [], []
+    for p in sorted((root / EPISODES_DIR).glob("*.h5")):
+        try:
+            entries.append(read_episode_entry(p))
+        except SpdDataError as e:
+            invalid.append({"file": f"{EPISODES_DIR}/{p.name}", "error": str(e)})
+    index = {
+        "schema": TRAINING_SCHEMA,
+        "schema_version": TRAINING_SCHEMA_VERSION,
+        "hz": 30,
+        "cameras": list(CAMERA_NAMES),
+        "image_hw": list(IMAGE_HW),
+        "episodes": [dataclasses.asdict(e) for e in entries],
+        "invalid": invalid,
+    }
+    _atomic_write_json(root / INDEX_JSON, index)
+    _atomic_write_json(root / STATS_JSON, compute_norm_stats(root, entries).to_json())
+    return index
+
+
+def read_index(dataset: str | os.PathLike) -> tuple[list[EpisodeEntry], dict[str, Any]]:
+    root = Path(dataset)
+    path = root / INDEX_JSON
+    if not path.is_file():
+        raise DatasetError(f"{root}: no {INDEX_JSON} (not a training dataset, or run rebuild_index)")
+    try:
+        index = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise DatasetError(f"{path}: not valid JSON: {e}") from e
+    check_version(str(path), TRAINING_SCHEMA, int(index.get("schema_version", -1)), TRAINING_SCHEMA_VERSION)
+    return [EpisodeEntry(**e) for e in index["episodes"]], index
+
+
+def render_dataset(
+    dataset: str | os.PathLike,
+    build_model: Callable[[dict[str, Any]], Any],
+    *,
+    backend: str = "cpu",
+    nworld: int = 64,
+    device: str | None = None,
+    progress: bool = True,
+    max_frames: int | None = None,
+) -> int:
+    """Render images and masks of every sim episode in `dataset` not rendered yet; returns frames rendered.
+
+    Image steps of episodes that share a scene model are rendered together, `nworld` per batch (one per
+    Warp world; the CPU backend renders them in turn). After each batch the images, masks and `rendered`
+    flags are flushed, so a stopped render resumes at the first unrendered image step. `build_model` maps
+    the task sample to the scene MjModel (or (model, state)). `max_frames` stops early (tests, benches).
+    """
+    import hashlib
+
+    import mujoco
+
+    from spd_data.render import Progress, instance_map, make_renderer
+    from spd_data.sim_episode import read_sim_episode
+
+    root = Path(dataset)
+    entries, _ = read_index(root)
+    todo = [e for e in entries if e.source_kind == "sim" and not e.rendered]
+    # group by scene model (hash of the compiled model) so that one renderer serves many episodes
+    groups: dict[str, tuple[Any, list[tuple[EpisodeEntry, Any]]]] = {}
+    total = 0
+    for e in todo:
+        src = read_sim_episode(e.source_path)
+        built = build_model(src.task_sample)
+        model = built[0] if isinstance(built, tuple) else built
+        buf = np.empty(mujoco.mj_sizeModel(model), np.uint8)
+        mujoco.mj_saveModel(model, None, buf)
+        key = hashlib.sha1(buf.tobytes()).hexdigest()
+        groups.setdefault(key, (model, []))[1].append((e, src))
+        with h5py.File(root / e.file, "r") as f:
+            total += int((~f["rendered"][:]).sum())
+    bar = Progress(total if max_frames is None else min(total, max_frames), "render", progress)
+    done = 0
+    for model, items in groups.values():
+        renderer = make_renderer(model, backend, nworld=nworld, device=device)
+        inst_json = json.dumps(instance_map(model).to_json())
+        try:
+            for e, src in items:
+                with h5py.File(root / e.file, "r+") as f:
+                    f.attrs["instances_json"] = inst_json
+                    rendered = f["rendered"][:]
+                    stride = int(f.attrs["image_stride"])
+                    ticks = f["source_index/tick"][:]
+                    todo_i = np.flatnonzero(~rendered)
+                    for b0 in range(0, todo_i.size, nworld):
+                        if max_frames is not None and done >= max_frames:
+                            return done
+                        batch = todo_i[b0 : b0 + nworld]
+                        rgb, masks = renderer.render_batch(src.state[ticks[batch * stride]])
+                        for j, i in enumerate(batch):
+                            f["images"][i] = rgb[j]
+                            f["masks"][i] = masks[j]
+                        rendered[batch] = True
+                        f["rendered"][:] = rendered
+                        f.flush()
+                        done += len(batch)
+                        bar.update(len(batch), e.episode_id)
+        finally:
+            renderer.close()
+    bar.close()
+    rebuild_index(root)
+    return done

@@ -1,0 +1,98 @@
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from spd_data.errors import DatasetError
+from spd_data.training_format import (
+    TrainingFormatConfig,
+    build_training_dataset,
+    read_index,
+    rebuild_index,
+    render_dataset,
+)
+
+
+def build_robot_scene(task_sample):
+    import spd_sim
+
+    return spd_sim.robot_model()
+
+
+def test_build_writes_sim_and_real_episodes_skips_bad_ones_and_indexes_them(
+    tmp_path, record_sim_episode, make_real_episode
+):
+    src = tmp_path / "src"
+    record_sim_episode(src / "sim0.h5", n_ticks=120)
+    make_real_episode(src, "real0", duration_s=2.0)
+    make_real_episode(src, "broken", skip=("command",))
+    (src / "junk.h5").write_bytes(b"junk")
+    out = tmp_path / "ds"
+    report = build_training_dataset(src, out, TrainingFormatConfig(image_stride=8))
+    assert sorted(report.written) == ["real0_s0", "sim0_s0"]
+    assert sorted(b.path.name for b in report.invalid) == ["broken", "junk.h5"]
+    entries, _index = read_index(out)
+    by_id = {e.episode_id: e for e in entries}
+    assert by_id["sim0_s0"].n_steps == 60 and not by_id["sim0_s0"].rendered
+    assert by_id["real0_s0"].rendered and by_id["real0_s0"].scene == "kitchen"
+    with h5py.File(out / by_id["real0_s0"].file) as f:
+        assert f["images"].shape == (-(-by_id["real0_s0"].n_steps // 8), 3, 168, 224, 3)
+        assert f["images"][0].max() > 0  # decoded JPEG pixels
+        assert f["proprio"].dtype == np.float32 and f["proprio"].shape[1] == 56
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["n_steps"] == sum(e.n_steps for e in entries)
+    # a second build keeps what is there (resume) and writes nothing new
+    again = build_training_dataset(src, out, TrainingFormatConfig(image_stride=8))
+    assert again.written == [] and sorted(again.kept) == ["real0_s0", "sim0_s0"]
+
+
+def test_contact_cuts_split_a_sim_episode_into_spans(tmp_path, record_sim_episode):
+    from spd_data.contact_cuts import ContactCutConfig
+
+    # contact toggles every 150 ticks (2.5 s): with a 1 s limit the 2.5 s contact-free runs are cut
+    record_sim_episode(tmp_path / "src" / "long.h5", n_ticks=600, revert_at=None, contact_every=150)
+    cfg = TrainingFormatConfig(
+        image_stride=8, cuts=ContactCutConfig(max_no_contact_s=1.0, keep_s=0.0, min_span_s=0.5)
+    )
+    report = build_training_dataset(tmp_path / "src", tmp_path / "ds", cfg)
+    assert report.written == ["long_s0", "long_s1"]
+    entries, _ = read_index(tmp_path / "ds")
+    assert [e.n_steps for e in entries] == [75, 75]  # the two 2.5 s contact spans at 30 Hz
+    assert report.cut_steps == 300 - 150
+
+
+def test_render_fills_images_and_masks_and_resumes_where_it_stopped(tmp_path, record_sim_episode):
+    record_sim_episode(tmp_path / "src" / "sim0.h5", n_ticks=96)
+    out = tmp_path / "ds"
+    build_training_dataset(tmp_path / "src", out, TrainingFormatConfig(image_stride=8))
+    assert render_dataset(out, build_robot_scene, nworld=2, max_frames=2, progress=False) == 2
+    with h5py.File(out / "episodes" / "sim0_s0.h5") as f:
+        assert f["rendered"][:].tolist() == [True, True] + [False] * 4  # 48 steps, every 8th
+    assert render_dataset(out, build_robot_scene, nworld=2, progress=False) == 4
+    entries, _ = read_index(out)
+    assert entries[0].rendered
+    with h5py.File(out / entries[0].file) as f:
+        masks = f["masks"][:]
+        inst = json.loads(f.attrs["instances_json"])
+        assert set(inst["kinds"]) == {"background", "robot"}
+        # both robot instances are seen by the top camera, and the background too
+        assert set(np.unique(masks[:, 0]).tolist()) == {0, 1, 2}
+        assert f["images"][:, 0].max() > 0
+
+
+def test_rebuild_index_lists_corrupt_episode_files_and_leaves_them_alone(tmp_path, record_sim_episode):
+    record_sim_episode(tmp_path / "src" / "a.h5", n_ticks=90)
+    out = tmp_path / "ds"
+    build_training_dataset(tmp_path / "src", out, TrainingFormatConfig(image_stride=8))
+    bad = out / "episodes" / "zz.h5"
+    bad.write_bytes(b"broken")
+    index = rebuild_index(out)
+    assert [e["episode_id"] for e in index["episodes"]] == ["a_s0"]
+    assert index["invalid"][0]["file"] == "episodes/zz.h5" and "zz.h5" in index["invalid"][0]["error"]
+    assert bad.read_bytes() == b"broken"
+
+
+def test_reading_a_folder_without_index_names_it(tmp_path):
+    with pytest.raises(DatasetError, match=r"no index\.json"):
+        read_index(tmp_path)
