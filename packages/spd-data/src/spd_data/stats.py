@@ -128,9 +128,10 @@ def format_table(rows: list[StatsRow]) -> str:
     total = ("total", "", str(sum(r.episodes for r in rows)), f"{sum(r.minutes for r in rows):.1f}")
     table = [header, *body, total]
     widths = [max(len(row[i]) for row in table) for i in range(4)]
-    fmt = lambda row: "  ".join(
-        c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))
-    )  # noqa: E731
+
+    def fmt(row: tuple[str, ...]) -> str:
+        return "  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths)))
+
     lines = [
         fmt(header),
         "  ".join("-" * w for w in widths),
