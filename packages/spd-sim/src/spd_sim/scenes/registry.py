@@ -4,10 +4,15 @@ from __future__ import annotations
 
 from spd_sim.errors import UnknownNameError
 from spd_sim.scene import SceneBuilder
-from spd_sim.scenes import jenga
+from spd_sim.scenes import bottles, cups, dishes, jenga, mugs, spelling_blocks
 
 SCENES: dict[str, SceneBuilder] = {
+    "bottles": bottles.build,
+    "cups": cups.build,
+    "dishes": dishes.build,
     "jenga": jenga.build,
+    "mugs": mugs.build,
+    "spelling_blocks": spelling_blocks.build,
 }
 
 
