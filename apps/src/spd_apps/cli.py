@@ -2,7 +2,9 @@
 
 Each subcommand lives in its own module (`spd_apps/cmd_<name>.py`) exposing `add_arguments(parser)` and
 `run(args) -> int`. Modules are imported only when their subcommand runs, so `spd --help` stays fast and
-a missing optional dependency only breaks the command that needs it.
+a missing optional dependency only breaks the command that needs it. A module may instead expose
+`build_parser(prog, description)` when its flags come from a library's own parser (`spd train`), or set
+`PASSTHROUGH = True` to hand its whole argument list to a library's `main(argv)` (`spd collect`).
 """
 
 from __future__ import annotations
@@ -13,9 +15,30 @@ import sys
 
 # Literal registry: subcommand -> (module, one-line help). Add a command by adding a line here.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "collect": ("spd_apps.cmd_collect", "VR collection in sim: the spd-vr server (headset + pedal)"),
+    "teleop": ("spd_apps.cmd_teleop", "real-robot teleoperation (spd-hw process graph); --sim: hardware-in-the-loop"),
+    "render": ("spd_apps.cmd_render", "render the cameras (224x168 RGB + masks) of a training dataset's sim episodes"),
+    "data": ("spd_apps.cmd_data", "datasets: build (validate, resample, contact cuts) | stats | export | edit"),
+    "train": ("spd_apps.cmd_train", "pre-train a policy (spd-policy) on a training dataset or the synthetic task"),
+    "finetune": ("spd_apps.cmd_finetune", "fine-tune a policy from a checkpoint (--from CKPT)"),
+    "deploy": ("spd_apps.cmd_deploy", "run a policy in a closed loop: in sim, on a remote server, or on the robot"),
+    "eval": ("spd_apps.cmd_eval", "N randomized sim trials per task scored by the task rubric: table + stage plot"),
+    "serve": ("spd_apps.cmd_serve", "serve a policy over a WebSocket (openpi-style msgpack numpy)"),
+    "script": ("spd_apps.cmd_script", "scripted operator: demonstrations in sim through the retargeting path"),
     "view": ("spd_apps.cmd_view", "browser (Viser) view of a scene, retargeting, or an episode"),
     "bench": ("spd_apps.cmd_bench", "benchmarks of a hot path: prints one JSON object"),
+    "doctor": ("spd_apps.cmd_doctor", "check a collection or robot station: what works and what to fix"),
+    "demo": ("spd_apps.cmd_demo", "the whole pipeline on a laptop CPU: collect, cut, render, train, eval, report"),
 }
+
+_LIBRARY_MODULES = ("spd_sim", "spd_retarget", "spd_hw", "spd_data", "spd_policy", "spd_vr", "spd_apps")
+
+
+def _is_user_error(e: BaseException) -> bool:
+    """Errors a user can act on: the libraries' own errors and the usual bad-input ones (no traceback)."""
+    if isinstance(e, LookupError | ValueError | FileNotFoundError | PermissionError | FileExistsError):
+        return True
+    return type(e).__module__.split(".")[0] in _LIBRARY_MODULES
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,14 +63,31 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name = argv[0]
     module = importlib.import_module(COMMANDS[name][0])
-    sub = argparse.ArgumentParser(prog=f"spd {name}", description=COMMANDS[name][1])
-    module.add_arguments(sub)
-    args = sub.parse_args(argv[1:])
+    if getattr(module, "PASSTHROUGH", False):
+        # The library parses its own flags (and --help); `args.argv` is everything after the command.
+        sub = None
+        args = argparse.Namespace(argv=argv[1:])
+    elif hasattr(module, "build_parser"):
+        sub = module.build_parser(f"spd {name}", COMMANDS[name][1])
+    else:
+        sub = argparse.ArgumentParser(
+            prog=f"spd {name}",
+            description=COMMANDS[name][1] + ("\n\n" + module.__doc__ if module.__doc__ else ""),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        module.add_arguments(sub)
+    if sub is not None:
+        args = sub.parse_args(argv[1:])
     try:
         return int(module.run(args) or 0)
-    except (LookupError, ValueError, FileNotFoundError, PermissionError) as e:
+    except KeyboardInterrupt:
+        print(f"spd {name}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:
+        if not _is_user_error(e):
+            raise
         # Library errors name the problem and the valid choices; show them without a traceback.
-        message = e.args[0] if isinstance(e, KeyError) and e.args else e
+        message = e.args[0] if isinstance(e, KeyError) and e.args and type(e) is KeyError else e
         print(f"spd {name}: error: {message}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,38 @@
+"""`spd render DATASET`: render the three cameras (224x168 RGB + instance masks) of a training dataset.
+
+    spd render runs/demo/dataset                 CPU OpenGL renderer (MUJOCO_GL=egl for headless)
+    spd render runs/demo/dataset --backend warp  MuJoCo Warp batch renderer (GPU)
+
+Resumes where a stopped render left off (spd-data's `render_dataset`).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", help="training dataset folder (made by `spd data build`)")
+    parser.add_argument("--backend", choices=("cpu", "warp"), default="cpu", help="renderer (default cpu)")
+    parser.add_argument("--nworld", type=int, default=64, help="states per Warp batch (default 64)")
+    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default)")
+    parser.add_argument("--max-frames", type=int, default=None, help="stop after this many image steps")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from spd_data.training_format import render_dataset
+
+    from spd_apps.scenes_glue import scene_model_for
+
+    n = render_dataset(
+        args.dataset,
+        scene_model_for,
+        backend=args.backend,
+        nworld=args.nworld,
+        device=args.device,
+        progress=not args.quiet,
+        max_frames=args.max_frames,
+    )
+    print(f"spd render: {n} image steps rendered in {args.dataset}")
+    return 0

@@ -1,0 +1,28 @@
+"""`spd teleop ...`: teleoperation through spd-hw's process graph.
+
+    spd teleop --sim --duration-s 10 --out episodes/   the whole graph against the hardware-in-the-loop sim
+                                                       (emulated DM motors on virtual CAN, sim hands,
+                                                       rendered cameras, recorder); flags: `spd teleop --sim --help`
+    spd teleop --graph station.json                    the real station (spd-hw's real-robot launcher)
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from spd_apps.passthrough import run_passthrough
+
+SIM = [("spd_hw.teleop", "main")]
+REAL = [("spd_hw.teleop", "main_real"), ("spd_hw.station", "main")]
+PASSTHROUGH = True
+
+
+def run(args: argparse.Namespace) -> int:
+    argv = list(args.argv)
+    if argv in ([], ["-h"], ["--help"]):
+        print(__doc__)
+        return 0
+    if "--sim" in argv:
+        argv.remove("--sim")
+        return run_passthrough("spd-hw", SIM, "the hardware-in-the-loop teleop graph", argv)
+    return run_passthrough("spd-hw", REAL, "the real-robot teleop graph", argv)
