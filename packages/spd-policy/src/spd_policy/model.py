@@ -594,6 +594,10 @@ class Policy(nn.Module):
         loss = (err * w).sum() / w.sum().clamp(min=1.0)
         return {"loss": loss, "n_targets": w.sum()}
 
+    def forward(self, batch: PolicyBatch) -> dict[str, torch.Tensor]:
+        """Training forward (what DDP wraps): the flow-matching loss of `batch`."""
+        return self.loss(batch)
+
     @torch.no_grad()
     def sample_actions(
         self, batch: PolicyBatch, noise: torch.Tensor | None = None, backend: str | None = None

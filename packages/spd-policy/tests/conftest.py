@@ -1,0 +1,33 @@
+"""Shared fixtures: tiny, randomly initialised models (nothing downloads)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch import nn
+
+from spd_policy.model import Policy, PolicyConfig
+from spd_policy.synthetic import SyntheticTask
+
+
+def make_policy(cfg: PolicyConfig, seed: int = 0) -> Policy:
+    """A tiny policy with a non-zero output layer (zero-initialised by default), in eval mode."""
+    torch.manual_seed(seed)
+    model = Policy(cfg)
+    nn.init.normal_(model.action_out.weight, std=0.2)
+    return model.eval()
+
+
+@pytest.fixture
+def tiny_cfg() -> PolicyConfig:
+    return PolicyConfig.tiny()
+
+
+@pytest.fixture
+def tiny_model(tiny_cfg) -> Policy:
+    return make_policy(tiny_cfg)
+
+
+@pytest.fixture
+def tiny_batch(tiny_cfg):
+    return SyntheticTask(tiny_cfg, batch_size=2, seed=1).batch(0)

@@ -1,0 +1,71 @@
+import pytest
+import torch
+
+from spd_policy.inference import InferenceEngine
+from spd_policy.model import PolicyConfig
+from spd_policy.synthetic import SyntheticTask
+
+from .conftest import make_policy
+
+# float32 on CPU; the engine sums attention over cache slots in another order than the full pass
+_TOLERANCE = 1e-4
+
+
+def _run_engine(engine, batch, noise):
+    cfg = engine.cfg
+    out = []
+    for t in range(cfg.seq_steps):
+        image_tick = t % cfg.image_every_steps == 0
+        s = t // cfg.image_every_steps
+        a = engine.step(
+            batch.proprio[:, t],
+            batch.prev_action[:, t],
+            float(batch.timestamps_s[0, t]),
+            images=batch.images[:, s] if image_tick else None,
+            noise=noise[:, s] if image_tick else None,
+        )
+        assert (a is not None) == image_tick
+        if a is not None:
+            out.append(a)
+    return torch.stack(out, dim=1)  # (B, S, execute_steps, A)
+
+
+@pytest.mark.parametrize(
+    ("window", "chunk"),
+    [(16, 8), (1, 8), (32, 32), (5, 32)],
+)
+def test_incremental_engine_matches_the_full_forward_pass(window, chunk):
+    cfg = PolicyConfig.tiny(attn_window_steps=window, chunk_size=chunk)
+    model = make_policy(cfg)
+    batch = SyntheticTask(cfg, 2, seed=4).batch(0)
+    batch.timestamps_s = batch.timestamps_s[:1].expand(2, -1).contiguous()  # one clock for the engine
+    noise = torch.randn(2, cfg.n_image_steps, cfg.chunk_size, cfg.action_dim, generator=torch.Generator().manual_seed(0))
+    full = model.sample_actions(batch, noise)[:, :, : cfg.execute_steps]
+    engine = InferenceEngine(model, batch_size=2)
+    inc = _run_engine(engine, batch, noise)
+    torch.testing.assert_close(inc, full, rtol=_TOLERANCE, atol=_TOLERANCE)
+    assert full.abs().mean() > 0.1  # not trivially zero
+
+
+def test_cache_holds_exactly_one_window_of_tokens():
+    engine = InferenceEngine(make_policy(PolicyConfig.tiny(attn_window_steps=16)))
+    assert engine.capacity == 2 * 16 + 2 * 12  # 16 steps x 2 tokens + 2 image steps x 12 tokens
+
+
+def test_reset_forgets_the_history(tiny_cfg):
+    model = make_policy(tiny_cfg)
+    batch = SyntheticTask(tiny_cfg, 1, seed=5).batch(0)
+    noise = torch.randn(1, tiny_cfg.n_image_steps, tiny_cfg.chunk_size, tiny_cfg.action_dim)
+    engine = InferenceEngine(model)
+    first = _run_engine(engine, batch, noise)
+    engine.reset()
+    again = _run_engine(engine, batch, noise)
+    torch.testing.assert_close(first, again, rtol=0, atol=0)
+
+
+def test_engine_runs_with_sampled_noise(tiny_model):
+    cfg = tiny_model.cfg
+    engine = InferenceEngine(tiny_model)
+    batch = SyntheticTask(cfg, 1).batch(0)
+    a = engine.step(batch.proprio[:, 0], batch.prev_action[:, 0], 0.0, images=batch.images[:, 0])
+    assert a.shape == (1, cfg.execute_steps, cfg.action_dim) and torch.isfinite(a).all()

@@ -1,0 +1,114 @@
+import csv
+
+import pytest
+import torch
+
+from spd_policy import finetune
+from spd_policy import train as train_mod
+from spd_policy.checkpoint import latest_checkpoint, load_model_weights
+from spd_policy.errors import SpdPolicyError
+from spd_policy.model import Policy, PolicyConfig
+from spd_policy.synthetic import SyntheticTask
+from spd_policy.train import TrainConfig, Trainer
+
+
+def _cfg(tmp_path, steps, **kw) -> TrainConfig:
+    model = kw.pop("model", None) or PolicyConfig.tiny(seq_steps=16)
+    return TrainConfig(
+        run_dir=str(tmp_path), steps=steps, batch_size=4, quiet=True, log_every=1, ckpt_every=10**9, model=model, **kw
+    )
+
+
+def test_loss_falls_and_sampled_actions_recover_both_modes(tmp_path):
+    model_cfg = PolicyConfig.tiny(seq_steps=16, n_layer=2, action_dim=4, proprio_dim=4)
+    cfg = _cfg(tmp_path, 150, model=model_cfg)
+    cfg.batch_size = 16
+    cfg.optim.lr = 3e-3
+    trainer = Trainer(cfg, SyntheticTask(model_cfg, 16, amplitude_from_image=False))
+    losses = [trainer.train_step() for _ in range(cfg.total_steps)]
+    assert sum(losses[-10:]) / 10 < 0.6 * sum(losses[:10]) / 10
+    # sample with the EMA weights; the hidden sign of each chunk makes the targets +-1 + offset
+    trainer.ema.copy_to(trainer.model)
+    model = trainer.model.eval()
+    batch = SyntheticTask(model_cfg, 64, seed=123, amplitude_from_image=False).batch(0)
+    torch.manual_seed(0)
+    actions = model.sample_actions(batch)  # (B, M, c, A)
+    steps = model.layout(torch.device("cpu")).target_step
+    offset = 0.3 * torch.tanh(batch.proprio)[:, steps]
+    mode = (actions - offset).mean((-1, -2))  # (B, M): about +1 or -1
+    assert 0.25 < (mode > 0).float().mean() < 0.75  # both modes are sampled
+    assert mode[mode > 0].mean() == pytest.approx(1.0, abs=0.25)
+    assert mode[mode < 0].mean() == pytest.approx(-1.0, abs=0.25)
+    assert (mode.abs() < 0.5).float().mean() < 0.1  # not averaged into the middle
+
+
+def test_checkpoint_round_trip_restores_model_and_ema_weights(tmp_path):
+    trainer = Trainer(_cfg(tmp_path, 3))
+    trainer.run()
+    folder = latest_checkpoint(tmp_path)
+    assert folder is not None and (folder / "model.safetensors").exists()
+    fresh = Policy(trainer.cfg.model)
+    load_model_weights(fresh, folder, which="model")
+    for (n, a), b in zip(trainer.model.state_dict().items(), fresh.state_dict().values(), strict=True):
+        assert torch.equal(a, b), n
+    load_model_weights(fresh, folder, which="ema")
+    for n, s in trainer.ema.shadow.items():
+        assert torch.equal(dict(fresh.named_parameters())[n], s), n
+
+
+def test_resume_is_bit_exact(tmp_path):
+    straight = Trainer(_cfg(tmp_path / "a", 6))
+    straight.run()
+    first = Trainer(_cfg(tmp_path / "b", 3))
+    first.run()
+    resumed = Trainer(_cfg(tmp_path / "b", 6))
+    assert resumed.step == 3 and resumed.resumed_from is not None
+    resumed.run()
+    for (n, a), b in zip(straight.model.state_dict().items(), resumed.model.state_dict().values(), strict=True):
+        assert torch.equal(a, b), n
+    for n, s in straight.ema.shadow.items():
+        assert torch.equal(s, resumed.ema.shadow[n]), n
+    rows_a = list(csv.DictReader((tmp_path / "a" / "loss.csv").open()))
+    rows_b = list(csv.DictReader((tmp_path / "b" / "loss.csv").open()))
+    assert [r["loss"] for r in rows_a] == [r["loss"] for r in rows_b]
+
+
+def test_main_writes_loss_csv_png_and_per_task_steps(tmp_path, capsys):
+    summary = train_mod.main(
+        ["--tiny", "--task", "stack", "--task-steps", "stack=4", "--steps", "99", "--run-dir", str(tmp_path),
+         "--log-every", "2", "--batch-size", "2"]
+    )
+    assert summary["steps"] == 4 and summary["task"] == "stack"
+    assert (tmp_path / "loss.png").stat().st_size > 0
+    rows = list(csv.DictReader((tmp_path / "loss.csv").open()))
+    assert [int(r["step"]) for r in rows] == [2, 4]
+    assert "step/s" in capsys.readouterr().err
+
+
+def test_finetune_requires_from_and_starts_at_the_checkpoint_ema(tmp_path):
+    with pytest.raises(SpdPolicyError, match="--from"):
+        finetune.main(["--tiny", "--run-dir", str(tmp_path / "ft")])
+    pre = Trainer(_cfg(tmp_path / "pre", 2, model=PolicyConfig.tiny()))
+    pre.run()
+    ft = Trainer(_cfg(tmp_path / "ft", 2, model=PolicyConfig.tiny(), init_from=str(tmp_path / "pre")))
+    assert ft.step == 0
+    for n, s in pre.ema.shadow.items():
+        assert torch.equal(dict(ft.model.named_parameters())[n], s), n
+    summary = finetune.main(
+        ["--tiny", "--from", str(tmp_path / "pre"), "--steps", "2", "--run-dir", str(tmp_path / "ft2"),
+         "--quiet", "--batch-size", "2"]
+    )
+    assert summary["steps"] == 2
+
+
+def test_cached_encoder_mode_trains(tmp_path):
+    cfg = _cfg(tmp_path, 3, encoder_mode="cached", feature_pool_size=2)
+    trainer = Trainer(cfg)
+    assert trainer.source.get(0).images is None and trainer.source.get(0).image_features is not None
+    out = trainer.run()
+    assert out["steps"] == 3
+
+
+def test_an_unknown_encoder_mode_lists_the_choices(tmp_path):
+    with pytest.raises(SpdPolicyError, match="online, cached"):
+        Trainer(_cfg(tmp_path, 1, encoder_mode="frozen"))
