@@ -40,9 +40,17 @@ def build_robot_scene(task_sample: dict) -> mujoco.MjModel:
     return spd_sim.robot_model()
 
 
+def record_fn(model, path: Path, n_ticks: int = 120, **kw):
+    return _recorder(model)(path, n_ticks, **kw)
+
+
 @pytest.fixture
 def record_sim_episode(robot):
     """Factory: record a scripted sim episode of n_ticks to path, with a checkpoint/revert in the middle."""
+    return _recorder(robot)
+
+
+def _recorder(robot):
     from spd_data import SimEpisodeWriter
 
     def record(
@@ -112,8 +120,7 @@ def jpeg_frames(n: int, seed: int = 0, hw=(168, 224)) -> list[np.ndarray]:
     return frames
 
 
-@pytest.fixture
-def make_real_episode():
+def make_real_episode_fn():
     """Factory: a real episode folder with all streams, jittered timestamps and staggered starts/ends."""
     import json
 
@@ -158,3 +165,64 @@ def make_real_episode():
         return ep
 
     return make
+
+
+@pytest.fixture
+def make_real_episode():
+    return make_real_episode_fn()
+
+
+@pytest.fixture(scope="session")
+def real_dataset(tmp_path_factory):
+    """A training dataset of two 10 s real episodes (images at every step), built once per session."""
+    from spd_data.training_format import build_training_dataset
+
+    src = tmp_path_factory.mktemp("real_src")
+    make = make_real_episode_fn()
+    make(src, "real_a", duration_s=10.0, seed=1)
+    make(src, "real_b", duration_s=6.0, seed=2)  # shorter than a 256-step window: padded
+    out = tmp_path_factory.mktemp("real_ds")
+    build_training_dataset(src, out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def sim_dataset(tmp_path_factory, robot):
+    """A rendered training dataset of one 4 s sim episode with a free box on a table (images every 8th step)."""
+    from spd_data.training_format import TrainingFormatConfig, build_training_dataset, render_dataset
+
+    src = tmp_path_factory.mktemp("sim_src")
+    model = scene_with_objects()
+    record_fn(model, src / "box.h5", n_ticks=240, revert_at=None, contact_every=30)
+    out = tmp_path_factory.mktemp("sim_ds")
+    build_training_dataset(src, out, TrainingFormatConfig(image_stride=8))
+    render_dataset(out, lambda sample: scene_with_objects(), nworld=4, progress=False)
+    return out
+
+
+def scene_with_objects() -> mujoco.MjModel:
+    """The robot, a table (world geom), a free box and a light: enough for masks of every kind."""
+    spec = spd_sim.robot_spec()
+    spec.worldbody.add_light(pos=[0.3, 0, 1.5], dir=[0, 0, -1])
+    spec.worldbody.add_geom(
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.4, 0.6, 0.02],
+        pos=[0.4, 0, -0.02],
+        rgba=[0.6, 0.4, 0.2, 1],
+    )
+    box = spec.worldbody.add_body(name="box", pos=[0.42, 0.0, 0.03])
+    box.add_freejoint()
+    box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03, 0.03, 0.03], rgba=[0.2, 0.3, 0.9, 1])
+    return spec.compile()
+
+
+@pytest.fixture(scope="session")
+def object_scene() -> mujoco.MjModel:
+    return scene_with_objects()
+
+
+@pytest.fixture(scope="session")
+def scripted():
+    """The scripted command function `(tick, home) -> (56,)`."""
+    return scripted_command

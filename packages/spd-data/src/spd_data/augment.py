@@ -101,8 +101,8 @@ def swap_background(
 
 def mirror_joint_tensor(x: torch.Tensor) -> torch.Tensor:
     """(..., 56) -> mirrored (..., 56): `x[..., MIRROR_PERM] * MIRROR_SIGN` (torch twin of mirror_joints)."""
-    perm = torch.as_tensor(MIRROR_PERM, device=x.device)
-    sign = torch.as_tensor(MIRROR_SIGN, device=x.device, dtype=x.dtype)
+    perm = torch.tensor(MIRROR_PERM, device=x.device)
+    sign = torch.tensor(MIRROR_SIGN, device=x.device, dtype=x.dtype)
     return x.index_select(-1, perm) * sign
 
 

@@ -13,6 +13,7 @@ figure is in README.md and its bound in tests/test_mirror.py.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -56,9 +57,14 @@ class MirrorReplayError:
 
 
 def mirror_replay_error(
-    model: mujoco.MjModel, q0_rad: np.ndarray, commands_rad: np.ndarray, substeps: int = 8
+    model: mujoco.MjModel,
+    q0_rad: np.ndarray,
+    commands_rad: np.ndarray,
+    substeps: int = 8,
+    mirror_fn: Callable[[np.ndarray], np.ndarray] = mirror_joints,
 ) -> MirrorReplayError:
-    """Step `commands_rad` (N, 56) from `q0_rad` (56,) and the mirrored ones from the mirrored start."""
+    """Step `commands_rad` (N, 56) from `q0_rad` (56,) and the mirrored ones (`mirror_fn`) from the mirrored
+    start, and compare the runs' body positions through the reflection y -> -y."""
     from spd_sim import joint_qpos_adr
 
     adr = joint_qpos_adr(model)
@@ -66,12 +72,12 @@ def mirror_replay_error(
     runs = []
     for mirror in (False, True):
         d = mujoco.MjData(model)
-        d.qpos[adr] = mirror_joints(q0_rad) if mirror else q0_rad
+        d.qpos[adr] = mirror_fn(q0_rad) if mirror else q0_rad
         d.ctrl[:56] = d.qpos[adr]
         mujoco.mj_forward(model, d)
         xs, qs = [d.xpos.copy()], [d.qpos[adr].copy()]
         for c in commands_rad:
-            d.ctrl[:56] = mirror_joints(c) if mirror else c
+            d.ctrl[:56] = mirror_fn(c) if mirror else c
             for _ in range(substeps):
                 mujoco.mj_step(model, d)
             xs.append(d.xpos.copy())
@@ -79,6 +85,4 @@ def mirror_replay_error(
         runs.append((np.array(xs), np.array(qs)))
     (x_a, q_a), (x_b, q_b) = runs
     err = np.linalg.norm(x_a[:, pairs[:, 0]] - x_b[:, pairs[:, 1]] * REFLECT_Y, axis=-1)
-    return MirrorReplayError(
-        float(err.max()), float(err[0].max()), float(np.abs(q_b - mirror_joints(q_a)).max())
-    )
+    return MirrorReplayError(float(err.max()), float(err[0].max()), float(np.abs(q_b - mirror_fn(q_a)).max()))

@@ -1,0 +1,73 @@
+import importlib.util
+
+import mujoco
+import numpy as np
+import pytest
+
+from spd_data.render import CpuRenderer, instance_map, render_model
+from spd_sim import CAMERA_NAMES
+
+
+def _state(model, qpos=None):
+    import spd_sim
+
+    d = mujoco.MjData(model)
+    d.qpos[spd_sim.joint_qpos_adr(model)] = spd_sim.home_qpos() if qpos is None else qpos
+    mujoco.mj_forward(model, d)
+    s = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION))
+    mujoco.mj_getState(model, d, s, mujoco.mjtState.mjSTATE_INTEGRATION)
+    return s
+
+
+def test_render_model_shows_collision_geoms_of_bodies_without_visuals_and_disables_noslip(robot):
+    assert set(robot.geom_group.tolist()) == {3}  # the offline stand-ins: collision geoms only
+    m = render_model(robot)
+    assert set(m.geom_group.tolist()) == {2} and m.opt.noslip_iterations == 0
+    assert robot.opt.noslip_iterations == 1  # the original is untouched
+
+
+def test_instance_map_gives_static_robot_and_object_instances(object_scene):
+    inst = instance_map(object_scene)
+    assert inst.names[0] == "background"
+    assert sorted(k for k in inst.kinds if k != "background") == ["object", "robot", "robot", "static"]
+    assert inst.names[inst.kinds.index("static")] == "table"
+    assert inst.names[inst.kinds.index("object")] == "box"
+
+
+def test_cpu_renderer_gives_224x168_rgb_and_masks_for_the_three_cameras(object_scene):
+    model = object_scene
+    r = CpuRenderer(model)
+    rgb, masks = r.render_batch(_state(model)[None])
+    r.close()
+    assert rgb.shape == (1, 3, 168, 224, 3) and rgb.dtype == np.uint8
+    assert masks.shape == (1, 3, 168, 224) and masks.dtype == np.int16
+    inst = instance_map(model)
+    top = set(np.unique(masks[0, CAMERA_NAMES.index("top")]).tolist())
+    assert {inst.names.index("table"), inst.names.index("box")} <= top
+    # pixels of the box are blue-ish, of the table orange-ish: the mask lines up with the image
+    box = masks[0, 0] == inst.names.index("box")
+    assert rgb[0, 0][box].mean(0)[2] > rgb[0, 0][box].mean(0)[0]
+    table = masks[0, 0] == inst.names.index("table")
+    assert rgb[0, 0][table].mean(0)[0] > rgb[0, 0][table].mean(0)[2]
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("mujoco_warp") is None, reason="needs the render extra (mujoco-warp)"
+)
+@pytest.mark.slow
+def test_warp_batch_renderer_agrees_with_the_cpu_renderer_on_masks(object_scene):
+    from spd_data.render import WarpBatchRenderer
+
+    model = object_scene
+    import spd_sim
+
+    states = np.stack(
+        [_state(model), _state(model, spd_sim.joints.clip_to_limits(spd_sim.home_qpos() + 0.2))]
+    )
+    cpu = CpuRenderer(model)
+    rgb_c, masks_c = cpu.render_batch(states)
+    w = WarpBatchRenderer(model, nworld=2, device="cpu")
+    rgb_w, masks_w = w.render_batch(states)
+    assert rgb_w.shape == rgb_c.shape
+    # ray casting and rasterisation differ only on silhouette pixels
+    assert (masks_w == masks_c).mean() > 0.99
