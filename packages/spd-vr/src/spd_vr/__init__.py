@@ -1,5 +1,43 @@
-"""spd_vr: see this package's README.md."""
+"""spd_vr: simulation teleoperation in a Quest 3 headset: sim server, WebXR client, pedal, recording.
+
+    collection = Collection(CollectionConfig(scene="jenga", operator="ana"))
+    server = SimServer(SimLoop(collection), ServerConfig(port=8765))
+    server.start(); print(server.url)     # open it in the headset (see README.md)
+
+The package API is what this module re-exports; `spd collect` runs `spd_vr.collect.main(argv)`.
+"""
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+from spd_vr.collection import Collection as Collection
+from spd_vr.collection import CollectionConfig as CollectionConfig
+from spd_vr.collection import Outcome as Outcome
+from spd_vr.errors import MessageRejected as MessageRejected
+from spd_vr.errors import SpdVrError as SpdVrError
+from spd_vr.frames import WorldPlacement as WorldPlacement
+from spd_vr.messages import HandsMessage as HandsMessage
+from spd_vr.messages import MeshMessage as MeshMessage
+from spd_vr.messages import PosesMessage as PosesMessage
+from spd_vr.pedal import PedalKeys as PedalKeys
+from spd_vr.server import ServerConfig as ServerConfig
+from spd_vr.server import SimServer as SimServer
+from spd_vr.sim_loop import SimLoop as SimLoop
+from spd_vr.sim_loop import SimLoopConfig as SimLoopConfig
+
+__all__ = [
+    "Collection",
+    "CollectionConfig",
+    "HandsMessage",
+    "MeshMessage",
+    "MessageRejected",
+    "Outcome",
+    "PedalKeys",
+    "PosesMessage",
+    "ServerConfig",
+    "SimLoop",
+    "SimLoopConfig",
+    "SimServer",
+    "SpdVrError",
+    "WorldPlacement",
+    "__version__",
+]

@@ -1,0 +1,16 @@
+"""Errors of spd-vr. Each names the problem and, where there is a choice, the valid choices."""
+
+from __future__ import annotations
+
+
+class SpdVrError(Exception):
+    """Root of every error raised by spd_vr."""
+
+
+class MessageRejected(SpdVrError, ValueError):
+    """A client message that was dropped; `reason` is one of `spd_vr.messages.REJECT_REASONS`."""
+
+    def __init__(self, reason: str, detail: str):
+        self.reason = reason
+        self.detail = detail
+        super().__init__(f"{reason}: {detail}")
