@@ -1,5 +1,64 @@
-"""spd_retarget: see this package's README.md."""
+"""spd_retarget: operator wrists and hands -> the 56 robot joint targets (mink IK). See README.md.
+
+The package API is what this module re-exports. The 60 Hz entry point is `Retargeter.tick`.
+"""
+
+from spd_retarget.calibration import CALIBRATION_FORMAT as CALIBRATION_FORMAT
+from spd_retarget.calibration import CALIBRATION_VERSION as CALIBRATION_VERSION
+from spd_retarget.calibration import HandCalibration as HandCalibration
+from spd_retarget.calibration import calibration_path as calibration_path
+from spd_retarget.calibration import calibration_samples_from_keypoints as calibration_samples_from_keypoints
+from spd_retarget.calibration import fit_calibration as fit_calibration
+from spd_retarget.calibration import load_calibration as load_calibration
+from spd_retarget.calibration import save_calibration as save_calibration
+from spd_retarget.clutch import R_WORLD_WEBXR as R_WORLD_WEBXR
+from spd_retarget.clutch import ClutchConfig as ClutchConfig
+from spd_retarget.clutch import WristClutch as WristClutch
+from spd_retarget.diff_ik import BoxLimits as BoxLimits
+from spd_retarget.diff_ik import DiffIK as DiffIK
+from spd_retarget.diff_ik import installed_qp_solvers as installed_qp_solvers
+from spd_retarget.errors import CalibrationError as CalibrationError
+from spd_retarget.errors import CalibrationFileError as CalibrationFileError
+from spd_retarget.errors import InvalidInputError as InvalidInputError
+from spd_retarget.errors import SolverError as SolverError
+from spd_retarget.errors import SpdRetargetError as SpdRetargetError
+from spd_retarget.errors import UnknownChoiceError as UnknownChoiceError
+from spd_retarget.fingertip_task import FingertipPositionsTask as FingertipPositionsTask
+from spd_retarget.hand_ik import HAND_IK_METHODS as HAND_IK_METHODS
+from spd_retarget.hand_ik import HandIK as HandIK
+from spd_retarget.hand_ik import HandIKConfig as HandIKConfig
+from spd_retarget.hand_model import HandKinematics as HandKinematics
+from spd_retarget.hand_model import MocapHandConfig as MocapHandConfig
+from spd_retarget.hand_model import kinematic_hand_model as kinematic_hand_model
+from spd_retarget.hand_model import mocap_hand_model as mocap_hand_model
+from spd_retarget.keypoints import CONVENTIONS as CONVENTIONS
+from spd_retarget.keypoints import MANUS_KEYPOINTS as MANUS_KEYPOINTS
+from spd_retarget.keypoints import TIPS as TIPS
+from spd_retarget.keypoints import XRHAND_JOINTS as XRHAND_JOINTS
+from spd_retarget.keypoints import KeypointConvention as KeypointConvention
+from spd_retarget.keypoints import fingertips_in_palm as fingertips_in_palm
+from spd_retarget.keypoints import keypoints_in_palm as keypoints_in_palm
+from spd_retarget.keypoints import keypoints_valid as keypoints_valid
+from spd_retarget.keypoints import palm_frame as palm_frame
+from spd_retarget.quaternion import wxyz_to_xyzw as wxyz_to_xyzw
+from spd_retarget.quaternion import xyzw_to_wxyz as xyzw_to_wxyz
+from spd_retarget.reference_poses import nominal_calibration as nominal_calibration
+from spd_retarget.reference_poses import robot_reference_fingertips as robot_reference_fingertips
+from spd_retarget.reference_poses import robot_reference_poses as robot_reference_poses
+from spd_retarget.retargeter import HandInput as HandInput
+from spd_retarget.retargeter import Retargeter as Retargeter
+from spd_retarget.retargeter import RetargeterConfig as RetargeterConfig
+from spd_retarget.retargeter import RetargetOutput as RetargetOutput
+from spd_retarget.retargeter import RetargetStatus as RetargetStatus
+from spd_retarget.smoothing import PoseSmoother as PoseSmoother
+from spd_retarget.smoothing import SmoothingConfig as SmoothingConfig
+from spd_retarget.synthetic_hand import CALIBRATION_POSES as CALIBRATION_POSES
+from spd_retarget.synthetic_hand import SyntheticOperator as SyntheticOperator
+from spd_retarget.synthetic_hand import SyntheticOperatorConfig as SyntheticOperatorConfig
+from spd_retarget.synthetic_hand import pose_keypoints_palm as pose_keypoints_palm
+from spd_retarget.view import serve_retarget_view as serve_retarget_view
+from spd_retarget.wrist_ik import WristIK as WristIK
+from spd_retarget.wrist_ik import WristIKConfig as WristIKConfig
+from spd_retarget.wrist_ik import arm_submodel as arm_submodel
 
 __version__ = "0.1.0"
-
-__all__ = ["__version__"]

@@ -54,12 +54,13 @@ class HandIKConfig:
     fingertip_cost: float = 1.0
     """Per metre of fingertip error."""
     posture_cost: float = 1e-3
-    """Pulls redundant dofs (pinky CMC, thumb) towards `posture_q_rad`; small so tips stay < 1 mm biased."""
+    """Pulls redundant dofs (thumb, PIP/DIP split, pinky CMC) towards `posture_q_rad`; see README for the sweep."""
     lm_damping: float = 1e-2
     """Damps steps towards unreachable targets (fist-through-palm, over-spread)."""
     max_velocity_rad_s: float = 12.0
     """Finger joint speed limit; ~0.2 rad per tick, the Sharpa Wave's fingers close in ~0.15 s."""
-    posture_q_rad: tuple[float, ...] = (0.3,) + (0.0,) * 21
+    posture_q_rad: tuple[float, ...] | None = None
+    """None: the middle of each joint's range, which keeps the redundant thumb off its limits."""
     # mocap
     mocap_steps: int = 8
     mocap: MocapHandConfig = MocapHandConfig()
@@ -88,7 +89,10 @@ class HandIK:
             )
             posture = np.zeros(self.model.nq)
             self.qpos_adr = hand_qpos_adr(self.model, side)
-            posture[self.qpos_adr] = np.clip(config.posture_q_rad, *self.limits_rad.T)
+            mid = self.limits_rad.mean(axis=1)
+            posture[self.qpos_adr] = (
+                mid if config.posture_q_rad is None else np.clip(config.posture_q_rad, *self.limits_rad.T)
+            )
             box = BoxLimits(
                 q_lower_rad=self.model.jnt_range[:, 0].copy(),
                 q_upper_rad=self.model.jnt_range[:, 1].copy(),

@@ -86,6 +86,11 @@ def convention(name: str) -> KeypointConvention:
     return CONVENTIONS[check_choice("keypoint convention", name, CONVENTIONS)]
 
 
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two (3,) vectors (np.cross costs ~15 us per call for its generality)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def check_keypoints(keypoints: np.ndarray, name: str = "keypoints") -> np.ndarray:
     """(25, 3) float64 copy; raises InvalidInputError on a wrong shape. NaNs pass (see `keypoints_valid`)."""
     k = np.asarray(keypoints, dtype=np.float64)
@@ -102,7 +107,9 @@ def keypoints_valid(keypoints: np.ndarray | None) -> bool:
     if k.shape != (NUM_KEYPOINTS, 3) or not np.all(np.isfinite(k)):
         return False
     a, b = k[KNUCKLES["index"]] - k[WRIST], k[KNUCKLES["pinky"]] - k[WRIST]
-    return float(np.linalg.norm(np.cross(a, b))) > 1e-10 * max(1e-30, float(np.abs(k).max()) ** 2)
+    n = _cross3(a, b)
+    scale = float(np.dot(a, a) * np.dot(b, b))
+    return float(np.dot(n, n)) > 1e-12 * scale and scale > 0.0
 
 
 def to_right_handed_m(keypoints: np.ndarray, conv: KeypointConvention) -> np.ndarray:
@@ -124,10 +131,10 @@ def palm_frame(keypoints_m: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarr
     z = k[KNUCKLES["middle"]] - origin
     z /= np.linalg.norm(z)
     s = 1.0 if side == "right" else -1.0
-    n = s * np.cross(k[KNUCKLES["index"]] - origin, k[KNUCKLES["pinky"]] - origin)
+    n = s * _cross3(k[KNUCKLES["index"]] - origin, k[KNUCKLES["pinky"]] - origin)
     x = n - np.dot(n, z) * z
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = _cross3(z, x)
     return origin.copy(), np.stack([x, y, z], axis=1)
 
 
@@ -140,4 +147,9 @@ def keypoints_in_palm(keypoints: np.ndarray, side: str, convention_name: str = "
 
 def fingertips_in_palm(keypoints: np.ndarray, side: str, convention_name: str = "webxr") -> np.ndarray:
     """The five fingertips (5, 3) [m] in the palm frame, thumb..pinky."""
-    return keypoints_in_palm(keypoints, side, convention_name)[list(TIPS)]
+    k = to_right_handed_m(keypoints, convention(convention_name))
+    origin, R = palm_frame(k, side)
+    return (k[_TIPS] - origin) @ R
+
+
+_TIPS = np.array(TIPS)

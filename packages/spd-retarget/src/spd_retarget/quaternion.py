@@ -68,8 +68,8 @@ def quat_conj(quat_wxyz: np.ndarray) -> np.ndarray:
 
 def quat_angle_rad(a_wxyz: np.ndarray, b_wxyz: np.ndarray) -> float:
     """Angle of the rotation between two orientations, in [0, pi] rad."""
-    d = abs(float(np.dot(a_wxyz, b_wxyz)))
-    return 2.0 * float(np.arccos(min(1.0, d)))
+    d = quat_mul(quat_conj(a_wxyz), b_wxyz)  # atan2 form: accurate near 0, unlike arccos(dot)
+    return 2.0 * float(np.arctan2(np.linalg.norm(d[1:]), abs(d[0])))
 
 
 def slerp_wxyz(a_wxyz: np.ndarray, b_wxyz: np.ndarray, t: float) -> np.ndarray:

@@ -1,0 +1,13 @@
+import socket
+
+from spd_retarget import serve_retarget_view
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_retarget_view_serves_and_runs_ticks_of_the_synthetic_stream():
+    assert serve_retarget_view(port=_free_port(), max_ticks=10) == 10
