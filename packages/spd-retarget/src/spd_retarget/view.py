@@ -92,7 +92,7 @@ def serve_retarget_view(
                 f"/operator/{s}/bones",
                 points=np.zeros((len(_BONES), 2, 3)),
                 colors=(40, 160, 255),
-                line_width=2.0,
+                thickness=0.002,
             ),
             "tips": server.scene.add_point_cloud(
                 f"/targets/{s}/fingertips", points=np.zeros((5, 3)), colors=(255, 40, 40), point_size=0.008
