@@ -226,3 +226,8 @@ def object_scene() -> mujoco.MjModel:
 def scripted():
     """The scripted command function `(tick, home) -> (56,)`."""
     return scripted_command
+
+
+@pytest.fixture(scope="module")
+def make_real_episode_module():
+    return make_real_episode_fn()

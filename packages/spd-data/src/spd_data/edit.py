@@ -117,3 +117,33 @@ def merge_datasets(out: str | os.PathLike, inputs: list[str | os.PathLike]) -> i
         os.replace(tmp, dst)
     rebuild_index(out)
     return len(plan)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`spd data edit DATASET delete ID... | split ID STEP | merge OUT DATASET...`."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="spd data edit", description="delete / split / merge episodes")
+    sub = p.add_subparsers(dest="op", required=True)
+    d = sub.add_parser("delete", help="delete episodes (their files) and rebuild the index")
+    d.add_argument("dataset")
+    d.add_argument("ids", nargs="+")
+    s = sub.add_parser("split", help="split one episode at a grid step")
+    s.add_argument("dataset")
+    s.add_argument("id")
+    s.add_argument("step", type=int)
+    m = sub.add_parser("merge", help="copy the episodes of datasets into OUT")
+    m.add_argument("out")
+    m.add_argument("inputs", nargs="+")
+    sub.add_parser("reindex", help="rebuild index.json and stats.json").add_argument("dataset")
+    a = p.parse_args(argv)
+    if a.op == "delete":
+        print(f"deleted {len(delete_episodes(a.dataset, a.ids))} episodes")
+    elif a.op == "split":
+        print("split into " + ", ".join(split_episode(a.dataset, a.id, a.step)))
+    elif a.op == "merge":
+        print(f"merged {merge_datasets(a.out, a.inputs)} episodes into {a.out}")
+    else:
+        rebuild_index(a.dataset)
+        print(f"rebuilt the index of {a.dataset}")
+    return 0
