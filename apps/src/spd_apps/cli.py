@@ -16,19 +16,43 @@ import sys
 # Literal registry: subcommand -> (module, one-line help). Add a command by adding a line here.
 COMMANDS: dict[str, tuple[str, str]] = {
     "collect": ("spd_apps.cmd_collect", "VR collection in sim: the spd-vr server (headset + pedal)"),
-    "teleop": ("spd_apps.cmd_teleop", "real-robot teleoperation (spd-hw process graph); --sim: hardware-in-the-loop"),
-    "render": ("spd_apps.cmd_render", "render the cameras (224x168 RGB + masks) of a training dataset's sim episodes"),
-    "data": ("spd_apps.cmd_data", "datasets: build (validate, resample, contact cuts) | stats | export | edit"),
-    "train": ("spd_apps.cmd_train", "pre-train a policy (spd-policy) on a training dataset or the synthetic task"),
+    "teleop": (
+        "spd_apps.cmd_teleop",
+        "real-robot teleoperation (spd-hw process graph); --sim: hardware-in-the-loop",
+    ),
+    "render": (
+        "spd_apps.cmd_render",
+        "render the cameras (224x168 RGB + masks) of a training dataset's sim episodes",
+    ),
+    "data": (
+        "spd_apps.cmd_data",
+        "datasets: build (validate, resample, contact cuts) | stats | export | edit",
+    ),
+    "train": (
+        "spd_apps.cmd_train",
+        "pre-train a policy (spd-policy) on a training dataset or the synthetic task",
+    ),
     "finetune": ("spd_apps.cmd_finetune", "fine-tune a policy from a checkpoint (--from CKPT)"),
-    "deploy": ("spd_apps.cmd_deploy", "run a policy in a closed loop: in sim, on a remote server, or on the robot"),
-    "eval": ("spd_apps.cmd_eval", "N randomized sim trials per task scored by the task rubric: table + stage plot"),
+    "deploy": (
+        "spd_apps.cmd_deploy",
+        "run a policy in a closed loop: in sim, on a remote server, or on the robot",
+    ),
+    "eval": (
+        "spd_apps.cmd_eval",
+        "N randomized sim trials per task scored by the task rubric: table + stage plot",
+    ),
     "serve": ("spd_apps.cmd_serve", "serve a policy over a WebSocket (openpi-style msgpack numpy)"),
-    "script": ("spd_apps.cmd_script", "scripted operator: demonstrations in sim through the retargeting path"),
+    "script": (
+        "spd_apps.cmd_script",
+        "scripted operator: demonstrations in sim through the retargeting path",
+    ),
     "view": ("spd_apps.cmd_view", "browser (Viser) view of a scene, retargeting, or an episode"),
     "bench": ("spd_apps.cmd_bench", "benchmarks of a hot path: prints one JSON object"),
     "doctor": ("spd_apps.cmd_doctor", "check a collection or robot station: what works and what to fix"),
-    "demo": ("spd_apps.cmd_demo", "the whole pipeline on a laptop CPU: collect, cut, render, train, eval, report"),
+    "demo": (
+        "spd_apps.cmd_demo",
+        "the whole pipeline on a laptop CPU: collect, cut, render, train, eval, report",
+    ),
 }
 
 _LIBRARY_MODULES = ("spd_sim", "spd_retarget", "spd_hw", "spd_data", "spd_policy", "spd_vr", "spd_apps")

@@ -1,9 +1,9 @@
 """`spd data build|stats|export|edit`: datasets (spd-data).
 
-    spd data build episodes/ runs/dataset          validate, resample to 30 Hz, cut contact-free spans
-    spd data stats runs/dataset                    episodes and minutes per scene and task
-    spd data export runs/dataset --format lerobot  (spd-data's exporter; flags: `spd data export --help`)
-    spd data edit runs/dataset ...                 delete / split / merge (spd-data's editor)
+spd data build episodes/ runs/dataset          validate, resample to 30 Hz, cut contact-free spans
+spd data stats runs/dataset                    episodes and minutes per scene and task
+spd data export runs/dataset --format lerobot  (spd-data's exporter; flags: `spd data export --help`)
+spd data edit runs/dataset ...                 delete / split / merge (spd-data's editor)
 """
 
 from __future__ import annotations

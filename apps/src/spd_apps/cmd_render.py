@@ -21,9 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spd_data.training_format import render_dataset
-
     from spd_apps.scenes_glue import scene_model_for
+    from spd_data.training_format import render_dataset
 
     n = render_dataset(
         args.dataset,

@@ -1,9 +1,9 @@
 """`spd teleop ...`: teleoperation through spd-hw's process graph.
 
-    spd teleop --sim --duration-s 10 --out episodes/   the whole graph against the hardware-in-the-loop sim
-                                                       (emulated DM motors on virtual CAN, sim hands,
-                                                       rendered cameras, recorder); flags: `spd teleop --sim --help`
-    spd teleop --graph station.json                    the real station (spd-hw's real-robot launcher)
+spd teleop --sim --duration-s 10 --out episodes/   the whole graph against the hardware-in-the-loop sim
+                                                   (emulated DM motors on virtual CAN, sim hands,
+                                                   rendered cameras, recorder); flags: `spd teleop --sim --help`
+spd teleop --graph station.json                    the real station (spd-hw's real-robot launcher)
 """
 
 from __future__ import annotations

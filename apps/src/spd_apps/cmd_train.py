@@ -26,7 +26,9 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
     p = policy_parser(prog)
     p.description = description + "\n" + (__doc__ or "")
     p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.add_argument("--dataset", default=None, help="training dataset folder (`spd data build` + `spd render`)")
+    p.add_argument(
+        "--dataset", default=None, help="training dataset folder (`spd data build` + `spd render`)"
+    )
     p.add_argument(
         "--small", action="store_true", help="small CPU model at the real 168x224 resolution (spd demo's)"
     )
@@ -35,9 +37,8 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
 
 
 def training_config(args: argparse.Namespace):
-    from spd_policy.train import config_from_args
-
     from spd_apps.policy_data import small_policy_config
+    from spd_policy.train import config_from_args
 
     cfg = config_from_args(args)
     if args.small:
@@ -53,9 +54,8 @@ def training_config(args: argparse.Namespace):
 
 
 def run_training(args: argparse.Namespace, entry: str = "train") -> dict:
-    from spd_policy.train import train
-
     from spd_apps.policy_data import DatasetBatches
+    from spd_policy.train import train
 
     if args.dataset is not None and args.synthetic:
         raise ValueError("give either --dataset or --synthetic, not both")
@@ -66,8 +66,12 @@ def run_training(args: argparse.Namespace, entry: str = "train") -> dict:
     if args.dataset is not None:
         stats = Path(args.dataset) / "stats.json"
         if not stats.is_file():
-            raise FileNotFoundError(f"{args.dataset} is not a training dataset (no stats.json); run `spd data build`")
-        data = DatasetBatches(args.dataset, cfg.model.seq_steps, cfg.batch_size, seed=cfg.seed, num_workers=args.workers)
+            raise FileNotFoundError(
+                f"{args.dataset} is not a training dataset (no stats.json); run `spd data build`"
+            )
+        data = DatasetBatches(
+            args.dataset, cfg.model.seq_steps, cfg.batch_size, seed=cfg.seed, num_workers=args.workers
+        )
         Path(cfg.run_dir).mkdir(parents=True, exist_ok=True)
         shutil.copyfile(stats, Path(cfg.run_dir) / NORM_STATS_JSON)
     elif entry == "train" and not args.synthetic:

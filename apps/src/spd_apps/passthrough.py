@@ -11,9 +11,7 @@ from collections.abc import Callable
 from spd_apps.library_entry import entry_point
 
 
-def run_passthrough(
-    package: str, candidates: list[tuple[str, str]], purpose: str, argv: list[str]
-) -> int:
+def run_passthrough(package: str, candidates: list[tuple[str, str]], purpose: str, argv: list[str]) -> int:
     main: Callable = entry_point(package, candidates, purpose)
     result = main(list(argv))
     return result if isinstance(result, int) else 0

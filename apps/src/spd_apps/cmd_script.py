@@ -1,0 +1,77 @@
+"""`spd script`: record demonstrations with the scripted operator, through the same path as a human in VR.
+
+    spd script --task jenga_tower_extract --episodes 10 --out runs/scripted
+    spd script --task all --episodes 20 --out runs/scripted --no-record    success rates only
+
+Wrist poses and 25 hand keypoints per hand go through spd-retarget's Retargeter; episodes are written by
+spd-data's SimEpisodeWriter exactly as spd-vr writes a human's; each is scored by the task's rubric.
+Prints one line per episode and a table of success rates per task; `--json` writes them as JSON too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--task",
+        action="append",
+        default=None,
+        help="task to perform (repeatable; 'all': every scripted task)",
+    )
+    parser.add_argument("--episodes", type=int, default=5, help="episodes per task (default 5)")
+    parser.add_argument("--seed", type=int, default=0, help="first seed; episode i uses seed + i (default 0)")
+    parser.add_argument("--out", default="runs/scripted", help="episode folder (default runs/scripted)")
+    parser.add_argument("--no-record", action="store_true", help="score only, write no episodes")
+    parser.add_argument("--json", default=None, metavar="PATH", help="also write per-episode results here")
+    parser.add_argument("--quiet", action="store_true", help="only the summary table")
+
+
+def format_summary(summary: dict) -> str:
+    lines = ["| task | episodes | success rate | mean score / max |", "|---|---|---|---|"]
+    for task, s in summary.items():
+        lines.append(
+            f"| {task} | {s['episodes']} | {s['success_rate']:.0%} | {s['mean_score']:.2f} / {s['max_score']} |"
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from spd_apps.scripted_operator import run_episode, scripted_tasks, summarize
+
+    tasks = args.task or ["all"]
+    if "all" in tasks:
+        tasks = scripted_tasks()
+    known = scripted_tasks()
+    for t in tasks:
+        if t not in known:
+            raise LookupError(f"no operator script for task {t!r}; scripted tasks: {', '.join(known)}")
+    results = []
+    out = None if args.no_record else Path(args.out)
+    total = len(tasks) * args.episodes
+    for task in tasks:
+        for i in range(args.episodes):
+            r = run_episode(task, args.seed + i, out)
+            results.append(r)
+            if not args.quiet:
+                print(
+                    f"[{len(results)}/{total}] {task} seed {r.seed}: score {r.score}/{r.max_score} "
+                    f"{'success' if r.success else 'fail'} ({r.n_ticks} ticks, {r.wall_s:.1f} s)"
+                    + (f" -> {r.path}" if r.path else ""),
+                    flush=True,
+                )
+    summary = summarize(results)
+    print(format_summary(summary))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(
+            json.dumps({"summary": summary, "episodes": [dataclasses.asdict(r) for r in results]}, indent=2)
+        )
+    sys.stdout.flush()
+    return 0
