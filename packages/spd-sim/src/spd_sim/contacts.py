@@ -8,6 +8,11 @@ palm and all finger links; the arm links are not part of it. An object is a `Sce
 body and every body below it). Only active contacts count: those MuJoCo turned into constraints
 (`MjContact.exclude == 0`) at a distance at most `max_distance_m` (0: touching or penetrating).
 
+Sleeping: with MuJoCo's island sleeping on (`PhysicsOptions.sleep`), resting objects stop colliding with
+each other and with static furniture, so `touching_bodies` / `touching_geoms` see nothing between two
+sleeping or static bodies. Hand contacts are unaffected: the robot's trees never sleep (they are actuated)
+and wake whatever they touch.
+
 Vectorised: per-geom lookup tables are built once per scene (`ContactIndex`) and each query indexes them
 with the (ncon, 2) geom pairs of `MjData.contact`; no Python loop over contacts.
 """

@@ -22,7 +22,7 @@ import numpy as np
 
 from spd_sim import joints
 from spd_sim.assets import bottles, cups, dishes, jenga, mugs
-from spd_sim.contacts import hand_object_contacts, touching_bodies, touching_geoms
+from spd_sim.contacts import hand_object_contacts
 from spd_sim.errors import UnknownNameError
 from spd_sim.scene import Scene
 
@@ -276,9 +276,11 @@ class MugHanging(Rubric):
     """Lift a mug, hand it over to the other hand, hang it on a hook of the mug tree; max 3.
 
     1. lifted (latched): its centre of mass `LIFT_HEIGHT_M` above the start while a hand touches it; the
-       hand that holds it alone then is the giver;
-    2. handed over (latched, after 1): off the table and held by the other hand alone;
-    3. hung (now, after 2): touching a hook, touching neither hand nor the table.
+       hand that then holds it alone is the giver;
+    2. handed over (latched, after 1): still lifted and held by the other hand alone;
+    3. hung (now, after 2): a hook passes through the handle's opening, no hand touches the mug, and it is
+       still lifted. Checked geometrically (hook centreline against the handle loop), not through contacts,
+       because MuJoCo does not collide a sleeping mug with the static tree.
     With several mugs the best mug's stages count.
     """
 
@@ -293,27 +295,55 @@ class MugHanging(Rubric):
         self.giver: list[str | None] = [None] * len(self.mugs)
         self.lifted = [False] * len(self.mugs)
         self.handed_over = [False] * len(self.mugs)
-        self.hooks = set(mugs.hook_geom_names())
+        m = scene.model
+        tree = _body_id(scene, mugs.TREE_NAME)
+        self.tree = tree
+        self.hooks_tree_m = [mugs.hook_segment_m(yaw, height) for yaw, height in mugs.HOOKS]
+        self.handle_loops_m = [self._handle_loop(m, name) for name in self.mugs]
+
+    @staticmethod
+    def _handle_loop(m: mujoco.MjModel, mug: str) -> tuple[np.ndarray, float]:
+        """The handle's centreline as (n, 2) points (x, z) in the mug frame, and the mug's outer radius."""
+        points = []
+        k = 0
+        while mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{mug}_handle_{k}") >= 0:
+            g = m.geom(f"{mug}_handle_{k}")
+            axis = np.zeros(9)
+            mujoco.mju_quat2Mat(axis, g.quat)
+            half = axis.reshape(3, 3)[:, 2] * g.size[1]
+            points += [g.pos - half, g.pos + half]
+            k += 1
+        pts = np.array(points)[:, [0, 2]]
+        return pts, float(m.geom(f"{mug}_bottom").size[0])
+
+    def hook_through_handle(self, scene: Scene, k: int) -> bool:
+        """Whether a hook's centreline crosses the mug's handle plane (mug y = 0) inside the handle loop."""
+        d = scene.data
+        R_wt, p_wt = d.xmat[self.tree].reshape(3, 3), d.xpos[self.tree]
+        loop, radius = self.handle_loops_m[k]
+        for root, tip in self.hooks_tree_m:
+            a = _in_frame(scene, self.ids[k], p_wt + R_wt @ root)
+            b = _in_frame(scene, self.ids[k], p_wt + R_wt @ tip)
+            if (a[1] > 0) == (b[1] > 0):
+                continue
+            c = a + (b - a) * (a[1] / (a[1] - b[1]))  # where the hook pierces y = 0
+            if radius < c[0] < loop[:, 0].max() and loop[:, 1].min() < c[2] < loop[:, 1].max():
+                return True
+        return False
 
     def update(self, scene: Scene) -> int:
         hands = hand_object_contacts(scene)
         best = 0
         for k, (name, i) in enumerate(zip(self.mugs, self.ids, strict=True)):
             holding = {side for side in joints.SIDES if name in hands[side]}
-            on_table = "world" in touching_bodies(scene, name)
             high = scene.data.xipos[i, 2] > self.start_z_m[k] + LIFT_HEIGHT_M
             if not self.lifted[k] and holding and high:
                 self.lifted[k] = True
             if self.lifted[k] and self.giver[k] is None and len(holding) == 1:
                 self.giver[k] = next(iter(holding))
-            if self.giver[k] is not None and not self.handed_over[k] and not on_table and len(holding) == 1:
+            if self.giver[k] is not None and not self.handed_over[k] and high and len(holding) == 1:
                 self.handed_over[k] = next(iter(holding)) != self.giver[k]
-            hung = (
-                self.handed_over[k]
-                and not holding
-                and not on_table
-                and bool(self.hooks & touching_geoms(scene, name))
-            )
+            hung = self.handed_over[k] and not holding and high and self.hook_through_handle(scene, k)
             best = max(best, int(self.lifted[k]) + int(self.handed_over[k]) + int(hung))
         self.score = best
         return best

@@ -10,6 +10,7 @@ Cup frame: origin at the centre of the underside, +z up through the opening. Geo
   cup's nubs sit on the outer cup's lip: that fixes the nesting pitch (`nest_pitch_m`) and keeps the walls
   of nested cups apart by `nest_gap_m` (> 0 for every sampled cup, checked by `CupParams.nest_gap_m`), so a
   nest rests on 4 sphere-capsule contacts instead of two cones rubbing.
+Walls of different cups do not collide with each other (`WALL_CONTYPE`).
 """
 
 from __future__ import annotations
@@ -37,6 +38,10 @@ CUP_COLORS = (
     (0.95, 0.65, 0.10),
     (0.55, 0.25, 0.70),
 )
+WALL_CONTYPE = 2
+"""Walls collide with everything of contype 1 (robot, table, other cups' bottoms, lips and nubs) but not with
+each other: two thin box walls produce up to 8 contacts per pair, and a squeezed nest or heap had 100+ of
+them. Lips, nubs and bottoms still keep cups from passing through each other's walls."""
 _NUB_INSET = 0.3
 """Nub centre inward of the lip's crest, in lip radii: the nest self-centres on the lip's inner shoulder."""
 
@@ -144,6 +149,8 @@ def add_cup(
                 size=[WALL_M / 2, width / 2, length / 2],
                 pos=[r_c * np.cos(phi), r_c * np.sin(phi), (z0 + h) / 2],
                 quat=list(yaw_pitch_quat(phi, tilt)),
+                contype=WALL_CONTYPE,
+                conaffinity=1,
                 **style,
             )
         )
