@@ -9,6 +9,9 @@ from torch import nn
 from spd_policy.model import Policy, PolicyConfig
 from spd_policy.synthetic import SyntheticTask
 
+# The models here are tiny: one thread avoids oversubscription on a shared 2-core machine (10x faster).
+torch.set_num_threads(1)
+
 
 def make_policy(cfg: PolicyConfig, seed: int = 0) -> Policy:
     """A tiny policy with a non-zero output layer (zero-initialised by default), in eval mode."""

@@ -39,7 +39,9 @@ def test_incremental_engine_matches_the_full_forward_pass(window, chunk):
     model = make_policy(cfg)
     batch = SyntheticTask(cfg, 2, seed=4).batch(0)
     batch.timestamps_s = batch.timestamps_s[:1].expand(2, -1).contiguous()  # one clock for the engine
-    noise = torch.randn(2, cfg.n_image_steps, cfg.chunk_size, cfg.action_dim, generator=torch.Generator().manual_seed(0))
+    noise = torch.randn(
+        2, cfg.n_image_steps, cfg.chunk_size, cfg.action_dim, generator=torch.Generator().manual_seed(0)
+    )
     full = model.sample_actions(batch, noise)[:, :, : cfg.execute_steps]
     engine = InferenceEngine(model, batch_size=2)
     inc = _run_engine(engine, batch, noise)

@@ -71,7 +71,9 @@ def test_mask_equals_its_definition_on_jittered_timestamps():
     model = make_policy(cfg)
     batch = SyntheticTask(cfg, 2, seed=3).batch(0)
     g = torch.Generator().manual_seed(0)
-    batch.timestamps_s = batch.timestamps_s + 0.2 / cfg.rate_hz * torch.rand(batch.timestamps_s.shape, generator=g)
+    batch.timestamps_s = batch.timestamps_s + 0.2 / cfg.rate_hz * torch.rand(
+        batch.timestamps_s.shape, generator=g
+    )
     batch.valid[1, -3:] = False
     meta = model.token_meta(model.embed_observations(batch))
     mask = dense_mask(meta, meta.pos_steps.shape[1])[:, 0]

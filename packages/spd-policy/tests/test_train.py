@@ -15,7 +15,14 @@ from spd_policy.train import TrainConfig, Trainer
 def _cfg(tmp_path, steps, **kw) -> TrainConfig:
     model = kw.pop("model", None) or PolicyConfig.tiny(seq_steps=16)
     return TrainConfig(
-        run_dir=str(tmp_path), steps=steps, batch_size=4, quiet=True, log_every=1, ckpt_every=10**9, model=model, **kw
+        run_dir=str(tmp_path),
+        steps=steps,
+        batch_size=4,
+        quiet=True,
+        log_every=1,
+        ckpt_every=10**9,
+        model=model,
+        **kw,
     )
 
 
@@ -64,7 +71,9 @@ def test_resume_is_bit_exact(tmp_path):
     resumed = Trainer(_cfg(tmp_path / "b", 6))
     assert resumed.step == 3 and resumed.resumed_from is not None
     resumed.run()
-    for (n, a), b in zip(straight.model.state_dict().items(), resumed.model.state_dict().values(), strict=True):
+    for (n, a), b in zip(
+        straight.model.state_dict().items(), resumed.model.state_dict().values(), strict=True
+    ):
         assert torch.equal(a, b), n
     for n, s in straight.ema.shadow.items():
         assert torch.equal(s, resumed.ema.shadow[n]), n
@@ -75,8 +84,21 @@ def test_resume_is_bit_exact(tmp_path):
 
 def test_main_writes_loss_csv_png_and_per_task_steps(tmp_path, capsys):
     summary = train_mod.main(
-        ["--tiny", "--task", "stack", "--task-steps", "stack=4", "--steps", "99", "--run-dir", str(tmp_path),
-         "--log-every", "2", "--batch-size", "2"]
+        [
+            "--tiny",
+            "--task",
+            "stack",
+            "--task-steps",
+            "stack=4",
+            "--steps",
+            "99",
+            "--run-dir",
+            str(tmp_path),
+            "--log-every",
+            "2",
+            "--batch-size",
+            "2",
+        ]
     )
     assert summary["steps"] == 4 and summary["task"] == "stack"
     assert (tmp_path / "loss.png").stat().st_size > 0
@@ -95,8 +117,18 @@ def test_finetune_requires_from_and_starts_at_the_checkpoint_ema(tmp_path):
     for n, s in pre.ema.shadow.items():
         assert torch.equal(dict(ft.model.named_parameters())[n], s), n
     summary = finetune.main(
-        ["--tiny", "--from", str(tmp_path / "pre"), "--steps", "2", "--run-dir", str(tmp_path / "ft2"),
-         "--quiet", "--batch-size", "2"]
+        [
+            "--tiny",
+            "--from",
+            str(tmp_path / "pre"),
+            "--steps",
+            "2",
+            "--run-dir",
+            str(tmp_path / "ft2"),
+            "--quiet",
+            "--batch-size",
+            "2",
+        ]
     )
     assert summary["steps"] == 2
 

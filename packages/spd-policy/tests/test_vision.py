@@ -34,7 +34,11 @@ def _as_timm(sd: dict) -> dict:
             out[k.replace("qkv.bias", "q_bias")] = q
             out[k.replace("qkv.bias", "v_bias")] = vb
             continue
-        k = k.replace("storage_tokens", "reg_token").replace("ls1.gamma", "gamma_1").replace("ls2.gamma", "gamma_2")
+        k = (
+            k.replace("storage_tokens", "reg_token")
+            .replace("ls1.gamma", "gamma_1")
+            .replace("ls2.gamma", "gamma_2")
+        )
         out[k] = v
     return out
 
@@ -111,7 +115,7 @@ def test_a_mismatched_checkpoint_names_the_missing_keys(tmp_path):
     del sd["norm.weight"]
     path = tmp_path / "bad.safetensors"
     save_file({k: v.contiguous() for k, v in sd.items()}, str(path))
-    with pytest.raises(WeightLoadingError, match="norm.weight"):
+    with pytest.raises(WeightLoadingError, match=r"norm\.weight"):
         load_dinov3_weights(DinoVisionTransformer(cfg), path)
 
 

@@ -1,5 +1,67 @@
-"""spd_policy: see this package's README.md."""
+"""spd_policy: the causal flow-matching transformer, its training and its rolling-KV-cache inference.
+
+See this package's README.md for the batch layout, the model and the benchmark notes.
+"""
+
+from spd_policy.batch import CAMERA_NAMES as CAMERA_NAMES
+from spd_policy.batch import CONTROL_RATE_HZ as CONTROL_RATE_HZ
+from spd_policy.batch import IMAGE_EVERY_STEPS as IMAGE_EVERY_STEPS
+from spd_policy.batch import IMAGE_HW as IMAGE_HW
+from spd_policy.batch import JOINT_DIM as JOINT_DIM
+from spd_policy.batch import PolicyBatch as PolicyBatch
+from spd_policy.checkpoint import load_model_weights as load_model_weights
+from spd_policy.checkpoint import resolve_checkpoint as resolve_checkpoint
+from spd_policy.ema import Ema as Ema
+from spd_policy.ema import ema_decay as ema_decay
+from spd_policy.errors import CheckpointError as CheckpointError
+from spd_policy.errors import PolicyBatchError as PolicyBatchError
+from spd_policy.errors import SpdPolicyError as SpdPolicyError
+from spd_policy.errors import UnknownChoiceError as UnknownChoiceError
+from spd_policy.errors import WeightLoadingError as WeightLoadingError
+from spd_policy.inference import InferenceEngine as InferenceEngine
+from spd_policy.model import Policy as Policy
+from spd_policy.model import PolicyConfig as PolicyConfig
+from spd_policy.model import count_parameters as count_parameters
+from spd_policy.optim import OptimConfig as OptimConfig
+from spd_policy.optim import build_optimizers as build_optimizers
+from spd_policy.optim import split_parameters as split_parameters
+from spd_policy.synthetic import SyntheticTask as SyntheticTask
+from spd_policy.train import TrainConfig as TrainConfig
+from spd_policy.train import Trainer as Trainer
+from spd_policy.vision import VisionConfig as VisionConfig
+from spd_policy.vision import build_encoder as build_encoder
+from spd_policy.vision import load_dinov3_weights as load_dinov3_weights
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+__all__ = [
+    "CAMERA_NAMES",
+    "CONTROL_RATE_HZ",
+    "IMAGE_EVERY_STEPS",
+    "IMAGE_HW",
+    "JOINT_DIM",
+    "CheckpointError",
+    "Ema",
+    "InferenceEngine",
+    "OptimConfig",
+    "Policy",
+    "PolicyBatch",
+    "PolicyBatchError",
+    "PolicyConfig",
+    "SpdPolicyError",
+    "SyntheticTask",
+    "TrainConfig",
+    "Trainer",
+    "UnknownChoiceError",
+    "VisionConfig",
+    "WeightLoadingError",
+    "__version__",
+    "build_encoder",
+    "build_optimizers",
+    "count_parameters",
+    "ema_decay",
+    "load_dinov3_weights",
+    "load_model_weights",
+    "resolve_checkpoint",
+    "split_parameters",
+]

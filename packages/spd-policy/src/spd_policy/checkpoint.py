@@ -1,12 +1,12 @@
 """Checkpoints: a folder per step, written completely before `latest` points at it.
 
-    run_dir/checkpoints/step_00001000/
-        model.safetensors    trainable + buffer weights (the frozen encoder too, unless it is loaded
-                             from VisionConfig.checkpoint_path)
-        ema.safetensors      EMA of the trainable weights (use these for inference)
-        train_state.pt       optimiser states, step, loss-log position
-        config.json          TrainConfig and PolicyConfig as JSON
-    run_dir/checkpoints/latest   text: the name of the newest complete folder
+run_dir/checkpoints/step_00001000/
+    model.safetensors    trainable + buffer weights (the frozen encoder too, unless it is loaded
+                         from VisionConfig.checkpoint_path)
+    ema.safetensors      EMA of the trainable weights (use these for inference)
+    train_state.pt       optimiser states, step, loss-log position
+    config.json          TrainConfig and PolicyConfig as JSON
+run_dir/checkpoints/latest   text: the name of the newest complete folder
 """
 
 from __future__ import annotations
@@ -91,7 +91,9 @@ def load_model_weights(model: nn.Module, folder: str | Path, which: str = "model
     missing = [k for k in own if k not in sd and not k.startswith("encoder.")]
     unexpected = [k for k in sd if k not in own]
     if missing or unexpected:
-        raise CheckpointError(f"{folder} does not match the model: missing {missing[:5]}, unexpected {unexpected[:5]}")
+        raise CheckpointError(
+            f"{folder} does not match the model: missing {missing[:5]}, unexpected {unexpected[:5]}"
+        )
     model.load_state_dict(sd, strict=False)
 
 

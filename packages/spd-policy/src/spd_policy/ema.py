@@ -19,9 +19,7 @@ class Ema:
 
     def __init__(self, model: nn.Module, half_life_steps: float = 20.0) -> None:
         self.decay = ema_decay(half_life_steps)
-        self.shadow = {
-            n: p.detach().float().clone() for n, p in model.named_parameters() if p.requires_grad
-        }
+        self.shadow = {n: p.detach().float().clone() for n, p in model.named_parameters() if p.requires_grad}
 
     @torch.no_grad()
     def update(self, model: nn.Module) -> None:

@@ -354,8 +354,8 @@ class FlowEmbedding(nn.Module):
         super().__init__()
         d = cfg.d_model
         g = torch.Generator().manual_seed(0)
-        freqs = torch.randn(cfg.fourier_dim // 2, generator=g) * cfg.fourier_sigma
-        self.register_buffer("fourier_freqs", freqs, persistent=True)
+        freqs = torch.randn(cfg.fourier_dim // 2, generator=g, device="cpu") * cfg.fourier_sigma
+        self.register_buffer("fourier_freqs", freqs.to(torch.get_default_device()), persistent=True)
         self.time_mlp = MLP(cfg.fourier_dim, d, d)
         self.pos_mlp = MLP(cfg.chunk_pos_dim, d, d)
         self.register_buffer(

@@ -26,7 +26,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +57,8 @@ class TrainConfig:
     optim: OptimConfig = dataclasses.field(default_factory=OptimConfig)
     ema_half_life_steps: float = 20.0
     bf16: bool = True  # autocast on CUDA (CPU runs stay float32)
-    compile: bool = False  # torch.compile the training forward
+    compile: bool = False  # torch.compile the whole training forward
+    compile_encoder: bool = False  # torch.compile only the frozen encoder's forward (static shapes)
     # "online": the frozen encoder runs in every step, so pixel-space mask augmentations apply;
     # "cached": the first `feature_pool_size` batches are encoded once and then cycled
     # (a fixed pool of augmented variants; 20.6 MB of bf16 features per 256-step sample).
@@ -163,7 +164,9 @@ def _autocast(device: torch.device, enabled: bool):
 
 def _load_data(spec: str, cfg: TrainConfig, dist_info: Distributed) -> Any:
     if ":" not in spec:
-        raise SpdPolicyError(f"--data expects MODULE:FUNCTION (e.g. spd_data.loader:policy_source), got {spec!r}")
+        raise SpdPolicyError(
+            f"--data expects MODULE:FUNCTION (e.g. spd_data.loader:policy_source), got {spec!r}"
+        )
     mod, fn = spec.split(":", 1)
     return getattr(importlib.import_module(mod), fn)(cfg, dist_info.rank, dist_info.world_size)
 
@@ -181,10 +184,11 @@ class Trainer:
         self.cfg = cfg
         self.device = pick_device(cfg.device)
         self.dist = setup_distributed(self.device)
-        if self.device.type == "cuda":
+        if self.device.type == "cuda" and self.device.index is not None:
             torch.cuda.set_device(self.device)
         torch.manual_seed(cfg.seed)
-        self.model = Policy(cfg.model).to(self.device)
+        with torch.device(self.device):  # initialise in place (222M parameters)
+            self.model = Policy(cfg.model)
         if cfg.init_from is not None:
             load_model_weights(self.model, cfg.init_from, which=cfg.init_weights)
         self.optimizers = build_optimizers(self.model, cfg.optim)
@@ -207,9 +211,14 @@ class Trainer:
 
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.train_model = DistributedDataParallel(self.model, device_ids=ids)
+        if cfg.compile_encoder:
+            enc = self.model.encoder
+            enc.forward = torch.compile(enc.forward, dynamic=False)  # module tree (and checkpoints) unchanged
         if cfg.compile:
             self.train_model = torch.compile(self.train_model)
-        self.log = TrainingLog(cfg.run_dir, cfg.total_steps, self.step, quiet=cfg.quiet or not self.dist.is_main)
+        self.log = TrainingLog(
+            cfg.run_dir, cfg.total_steps, self.step, quiet=cfg.quiet or not self.dist.is_main
+        )
 
     def _resume(self, folder: Path) -> None:
         state = load_train_state(folder)
@@ -239,8 +248,9 @@ class Trainer:
         loss = out["loss"]
         loss.backward()
         if cfg.optim.grad_clip_norm > 0:
-            torch.nn.utils.clip_grad_norm_([p for p in self.model.parameters() if p.grad is not None],
-                                           cfg.optim.grad_clip_norm)
+            torch.nn.utils.clip_grad_norm_(
+                [p for p in self.model.parameters() if p.grad is not None], cfg.optim.grad_clip_norm
+            )
         for opt in self.optimizers:
             opt.step()
             opt.zero_grad(set_to_none=True)
@@ -311,13 +321,20 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
     p.add_argument("--window", type=int, choices=(1, 32), default=None, help="attention window (steps)")
     p.add_argument("--chunk", type=int, choices=(8, 32), default=None, help="action chunk size")
     p.add_argument("--encoder-mode", choices=ENCODER_MODES, default="online")
-    p.add_argument("--vision-checkpoint", default=None, help="local DINOv3 ViT-B/16 weights (.safetensors/.pth)")
+    p.add_argument(
+        "--vision-checkpoint", default=None, help="local DINOv3 ViT-B/16 weights (.safetensors/.pth)"
+    )
     p.add_argument("--vision-provider", choices=("native", "timm"), default="native")
-    p.add_argument("--compile", action="store_true")
+    p.add_argument("--compile", action="store_true", help="torch.compile the training forward")
+    p.add_argument("--compile-encoder", action="store_true", help="torch.compile the frozen encoder only")
     p.add_argument("--no-bf16", action="store_true")
-    p.add_argument("--synthetic", action="store_true", help="train on the synthetic task (the default without --data)")
+    p.add_argument(
+        "--synthetic", action="store_true", help="train on the synthetic task (the default without --data)"
+    )
     p.add_argument("--data", default=None, metavar="MODULE:FUNCTION")
-    p.add_argument("--from", dest="init_from", default=None, metavar="CKPT", help="fine-tune from a checkpoint")
+    p.add_argument(
+        "--from", dest="init_from", default=None, metavar="CKPT", help="fine-tune from a checkpoint"
+    )
     p.add_argument("--init-weights", choices=("ema", "model"), default="ema")
     p.add_argument("--tiny", action="store_true", help="tiny model (tests, CPU smoke runs)")
     p.add_argument("--seed", type=int, default=0)
@@ -351,6 +368,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         steps_per_task=task_steps,
         encoder_mode=args.encoder_mode,
         compile=args.compile,
+        compile_encoder=args.compile_encoder,
         bf16=not args.no_bf16,
         init_from=args.init_from,
         init_weights=args.init_weights,
@@ -383,6 +401,8 @@ def main(argv: list[str] | None = None, data: Any = None) -> dict:
     if data is None and args.data is not None:
         data = _load_data(args.data, cfg, setup_distributed(pick_device(cfg.device)))
     summary = train(cfg, data)
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.destroy_process_group()
     if not args.quiet and int(os.environ.get("RANK", "0")) == 0:
         print(json.dumps(summary, indent=2))
     return summary

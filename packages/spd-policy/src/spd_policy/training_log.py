@@ -13,7 +13,9 @@ COLUMNS = ("step", "loss", "lr", "steps_per_s", "wall_s")
 class TrainingLog:
     """Appends rows to run_dir/loss.csv, redraws run_dir/loss.png, prints progress with step rate."""
 
-    def __init__(self, run_dir: str | Path, total_steps: int, start_step: int = 0, quiet: bool = False) -> None:
+    def __init__(
+        self, run_dir: str | Path, total_steps: int, start_step: int = 0, quiet: bool = False
+    ) -> None:
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.csv_path = self.run_dir / "loss.csv"
