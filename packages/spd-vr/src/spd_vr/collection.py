@@ -1,5 +1,6 @@
 """A collection session: task resets from spd-sim's registry, checkpoints, revert, skip, and one episode file
-per attempt written through spd-data's `SimEpisodeWriter` as it is collected.
+per attempt written through spd-data's `SimEpisodeWriter` as it is collected (on a writer thread:
+`spd_vr.recorder`).
 
 Runs on the sim thread only (`spd_vr.sim_loop.SimLoop` calls it between physics steps), so nothing here
 locks. Files: `<out_dir>/<episode_id>.h5`; a skipped episode is closed incomplete, with a `skip` event, and
@@ -16,11 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from spd_data import SimEpisodeWriter, SimEpisodeWriterConfig
+from spd_data import SimEpisodeWriterConfig
 from spd_sim import RobotConfig, tasks
 from spd_sim.contacts import hand_object_contacts
 from spd_sim.scene import Scene, SceneConfig
 from spd_vr.errors import SpdVrError
+from spd_vr.recorder import EpisodeRecorder
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,7 +70,7 @@ class Collection:
         self.config = config
         self._rng = random.Random(config.seed)
         self.scene_config = SceneConfig(robot=RobotConfig(translucent_arms=config.robot_alpha))
-        self.writer: SimEpisodeWriter | None = None
+        self.writer: EpisodeRecorder | None = None
         self.scene: Scene
         self.episode = 0
         self.saved = 0
@@ -97,7 +99,7 @@ class Collection:
             stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
             episode_id = f"{stamp}_{task}_{_safe(self.config.operator)}_{seed:08x}"
             path = Path(self.config.out_dir) / f"{episode_id}.h5"
-            self.writer = SimEpisodeWriter(
+            self.writer = EpisodeRecorder(
                 path,
                 self.scene.model,
                 dataclasses.asdict(self.sample),

@@ -89,6 +89,8 @@ class SimLoop:
         self.config = config
         self.retargeter = retargeter if retargeter is not None else Retargeter()
         self.on_tick = on_tick
+        self.observers: list[Callable[[SimLoop], None]] = []
+        """Called on the sim thread after every tick (e.g. the Viser debug view copies poses); keep them short."""
         self._hands: tuple[HandsMessage, float] | None = None
         self._hands_lock = threading.Lock()
         self._actions: queue.SimpleQueue[tuple[str, concurrent.futures.Future]] = queue.SimpleQueue()
@@ -99,7 +101,11 @@ class SimLoop:
         self.hand_frames_used = 0
         self.last_command = np.zeros(joints.NUM_JOINTS)
         self.tick_times_ms: collections.deque[float] = collections.deque(maxlen=config.timing_window)
+        """Wall time [ms] of each tick's work (sleep excluded)."""
+        self.tick_cpu_ms: collections.deque[float] = collections.deque(maxlen=config.timing_window)
+        """CPU time [ms] of the sim thread per tick: what the tick costs, without time lost to other processes."""
         self.ticks_late = 0
+        self.last_retarget_ms = 0.0
         self._times_lock = threading.Lock()
         self._scene_gen = 0
         self._last_status_tick = -(10**9)
@@ -122,10 +128,11 @@ class SimLoop:
         self._actions.put((action, future))
         return future
 
-    def tick_times_snapshot_ms(self) -> np.ndarray:
-        """Durations [ms] of the last `timing_window` ticks (work only, not the sleep)."""
+    def tick_times_snapshot_ms(self, cpu: bool = False) -> np.ndarray:
+        """Durations [ms] of the last `timing_window` ticks: wall time of the work (not the sleep), or the
+        sim thread's CPU time with `cpu`."""
         with self._times_lock:
-            return np.array(self.tick_times_ms, dtype=np.float64)
+            return np.array(self.tick_cpu_ms if cpu else self.tick_times_ms, dtype=np.float64)
 
     @property
     def assets(self) -> SceneAssets:
@@ -148,10 +155,11 @@ class SimLoop:
     def run(self) -> None:
         next_t = time.monotonic()
         while not self._stop.is_set():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             out = self.tick()
             with self._times_lock:
                 self.tick_times_ms.append(1e3 * (time.perf_counter() - t0))
+                self.tick_cpu_ms.append(1e3 * (time.thread_time() - c0))
             if self.on_tick is not None:
                 self.on_tick(out)
             next_t += CONTROL_DT_S
@@ -207,7 +215,9 @@ class SimLoop:
                     wrist = hands.wrist(side)
                     if wrist is not None:
                         inputs[side] = HandInput(wrist[0], wrist[1], hands.keypoints_m(side))
+            t_rt = time.perf_counter()
             command = self.retargeter.tick(inputs, clutch_engaged=True).q_rad
+            self.last_retarget_ms = 1e3 * (time.perf_counter() - t_rt)
             command = joints.clip_to_limits(command)
             self.last_command = command
             col.record(t_ns, command, contact)
@@ -232,6 +242,8 @@ class SimLoop:
             status = self.status(contact)
             self._status_dirty = False
             self._last_status_tick = self.tick_count
+        for observer in self.observers:
+            observer(self)
         return TickOutput(poses, tuple(cues), status, new_scene)
 
     def status(self, contact: tuple[bool, bool] | None = None) -> Status:
