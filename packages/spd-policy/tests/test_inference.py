@@ -71,3 +71,17 @@ def test_engine_runs_with_sampled_noise(tiny_model):
     batch = SyntheticTask(cfg, 1).batch(0)
     a = engine.step(batch.proprio[:, 0], batch.prev_action[:, 0], 0.0, images=batch.images[:, 0])
     assert a.shape == (1, cfg.execute_steps, cfg.action_dim) and torch.isfinite(a).all()
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_graph_engine_matches_the_full_forward_pass_on_gpu():
+    cfg = PolicyConfig.tiny()
+    model = make_policy(cfg).cuda()
+    batch = SyntheticTask(cfg, 1, seed=4, device="cuda").batch(0)
+    noise = torch.randn(1, cfg.n_image_steps, cfg.chunk_size, cfg.action_dim, device="cuda")
+    full = model.sample_actions(batch, noise, backend="sdpa")[:, :, : cfg.execute_steps]
+    engine = InferenceEngine(model, autocast_dtype=None)  # float32 (tf32 off by default) with CUDA graphs
+    assert engine._graphs
+    inc = _run_engine(engine, batch, noise)
+    torch.testing.assert_close(inc, full, rtol=1e-3, atol=1e-3)

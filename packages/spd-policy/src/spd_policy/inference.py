@@ -42,7 +42,7 @@ class InferenceEngine:
         batch_size: int = 1,
         *,
         use_cuda_graphs: bool | None = None,
-        autocast_dtype: torch.dtype | None = None,
+        autocast_dtype: torch.dtype | None | str = "auto",
     ) -> None:
         cfg = model.cfg
         self.model = model.eval()
@@ -50,9 +50,9 @@ class InferenceEngine:
         self.device = next(model.parameters()).device
         on_cuda = self.device.type == "cuda"
         self.use_cuda_graphs = on_cuda if use_cuda_graphs is None else use_cuda_graphs
-        self.autocast_dtype = (
-            autocast_dtype if autocast_dtype is not None else (torch.bfloat16 if on_cuda else None)
-        )
+        if autocast_dtype == "auto":  # bf16 on CUDA, float32 on CPU
+            autocast_dtype = torch.bfloat16 if on_cuda else None
+        self.autocast_dtype = autocast_dtype
         B, L, H = batch_size, cfg.n_layer, cfg.n_head
         hs = cfg.d_model // H
         W = cfg.attn_window_steps
