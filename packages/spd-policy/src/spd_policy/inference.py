@@ -42,7 +42,7 @@ class InferenceEngine:
         batch_size: int = 1,
         *,
         use_cuda_graphs: bool | None = None,
-        autocast_dtype: torch.dtype | None | str = "auto",
+        autocast_dtype: torch.dtype | str | None = "auto",
     ) -> None:
         cfg = model.cfg
         self.model = model.eval()
