@@ -247,28 +247,6 @@ def test_mug_handle_leaves_room_for_a_hook():
         assert 2 * p.handle_half_height_m > 2 * mugs.HOOK_RADIUS_M + 0.02
 
 
-def hang_mug_pose(
-    scene: Scene, hook: int, mug: mugs.MugParams, clearance_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """World pose of a mug whose handle's top bar rests on hook `hook`, `clearance_m` above it."""
-    m, d = scene.model, scene.data
-    tree = m.body(mugs.TREE_NAME).id
-    root, tip = mugs.hook_segment_m(*mugs.HOOKS[hook])
-    R_wt = d.xmat[tree].reshape(3, 3)
-    point_w = d.xpos[tree] + R_wt @ (root + 0.7 * (tip - root))
-    y = R_wt @ (tip - root)
-    y /= np.linalg.norm(y)
-    z = np.array([0.0, 0.0, 1.0]) - y[2] * y
-    z /= np.linalg.norm(z)
-    R_wm = np.stack([np.cross(y, z), y, z], axis=1)
-    pts = mugs.handle_points_m(mug)
-    x_mid = (pts[:, 0].min() + pts[:, 0].max()) / 2
-    top_inner = np.array([x_mid, 0.0, pts[:, 2].max() - mug.handle_bar_m - mugs.HOOK_RADIUS_M - clearance_m])
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, R_wm.flatten())
-    return point_w - R_wm @ top_inner, quat
-
-
 def set_free_pose(scene: Scene, body: str, pos: np.ndarray, quat: np.ndarray) -> None:
     adr = scene.model.jnt_qposadr[scene.model.body_jntadr[scene.model.body(body).id]]
     scene.data.qpos[adr : adr + 3] = pos
@@ -282,7 +260,8 @@ def set_free_pose(scene: Scene, body: str, pos: np.ndarray, quat: np.ndarray) ->
 def test_a_mug_hung_by_its_handle_stays_on_the_hook(seed):
     scene, sample = reset_task("mugs_hang_mug", seed=seed, config=AWAKE)
     mug = mugs.sample_mug(Sampler(values=sample.values), "mug_0")
-    pos, quat = hang_mug_pose(scene, hook=seed % len(mugs.HOOKS), mug=mug, clearance_m=0.002)
+    tree = scene.model.body(mugs.TREE_NAME).id
+    pos, quat = mugs.hanging_pose(scene.data.xpos[tree], scene.data.xmat[tree], seed % len(mugs.HOOKS), mug)
     set_free_pose(scene, "mug_0", pos, quat)
     for _ in range(90):  # 1.5 s: it drops 2 mm onto the hook, swings and settles
         scene.step()

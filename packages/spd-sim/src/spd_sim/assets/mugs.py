@@ -183,3 +183,25 @@ def add_mug_tree(spec: mujoco.MjSpec, pos_m: np.ndarray, yaw_rad: float) -> mujo
 
 def hook_geom_names() -> list[str]:
     return [f"{TREE_NAME}_hook_{i}" for i in range(len(HOOKS))]
+
+
+def hanging_pose(
+    tree_pos_m: np.ndarray, tree_xmat: np.ndarray, hook: int, params: MugParams, clearance_m: float = 0.002
+) -> tuple[np.ndarray, np.ndarray]:
+    """World pose (pos, quat wxyz) of a mug hung on hook `hook` of a tree at `tree_pos_m` / `tree_xmat`
+    (3x3 or 9 values): the hook runs through the handle along the mug's y axis, 70 % out along its length,
+    with the handle's top bar `clearance_m` above it. Used to script hung states (tests, demos)."""
+    R_wt = np.asarray(tree_xmat, dtype=np.float64).reshape(3, 3)
+    root, tip = hook_segment_m(*HOOKS[hook])
+    point_w = np.asarray(tree_pos_m) + R_wt @ (root + 0.7 * (tip - root))
+    y = R_wt @ (tip - root)
+    y /= np.linalg.norm(y)
+    z = np.array([0.0, 0.0, 1.0]) - y[2] * y
+    z /= np.linalg.norm(z)
+    R_wm = np.stack([np.cross(y, z), y, z], axis=1)
+    pts = handle_points_m(params)
+    x_mid = (pts[:, 0].min() + pts[:, 0].max()) / 2
+    under_bar = np.array([x_mid, 0.0, pts[:, 2].max() - params.handle_bar_m - HOOK_RADIUS_M - clearance_m])
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, R_wm.flatten())
+    return point_w - R_wm @ under_bar, quat

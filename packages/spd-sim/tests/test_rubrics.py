@@ -1,0 +1,235 @@
+"""Progress rubrics: states built by placing objects (free-joint qpos), scores checked stage by stage,
+including that later stages do not count before earlier ones."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from spd_sim import rubrics
+from spd_sim.assets import cups, dishes, jenga, mugs
+from spd_sim.errors import UnknownNameError
+from spd_sim.robot import FINGERTIP_SITES
+from spd_sim.rubrics import RUBRICS, make_rubric
+from spd_sim.sampling import Sampler
+from spd_sim.scene import Scene
+from spd_sim.tasks import get, list_tasks, reset_task
+
+
+def place(scene: Scene, body: str, pos: np.ndarray, quat: np.ndarray | None = None) -> None:
+    """Teleport a free body (world pose) and recompute positions and contacts."""
+    m = scene.model
+    joint = m.body_jntadr[m.body(body).id]
+    adr, dof = m.jnt_qposadr[joint], m.jnt_dofadr[joint]
+    scene.data.qpos[adr : adr + 3] = pos
+    if quat is not None:
+        scene.data.qpos[adr + 3 : adr + 7] = quat
+    scene.data.qvel[dof : dof + 6] = 0.0
+    mujoco.mj_forward(m, scene.data)
+
+
+def body_pose(scene: Scene, body: str) -> tuple[np.ndarray, np.ndarray]:
+    i = scene.model.body(body).id
+    return scene.data.xpos[i].copy(), scene.data.xquat[i].copy()
+
+
+def test_registry_names_every_evaluation_rubric():
+    assert sorted(RUBRICS) == ["bottles_in_bin", "cup_stacking", "jenga", "mug_hanging", "plate_racking"]
+    used = {get(t).rubric for t in list_tasks()} - {None}
+    assert used == set(RUBRICS)
+
+
+def test_unknown_rubric_names_the_valid_rubrics():
+    scene, _ = reset_task("bottles_toss_in_bin", seed=0)
+    with pytest.raises(UnknownNameError, match="valid rubrics: bottles_in_bin, cup_stacking"):
+        make_rubric("tidy_up", scene)
+
+
+def test_bottles_score_one_each_inside_the_bin_and_nothing_above_it():
+    scene, _ = reset_task("bottles_toss_in_bin", seed=2)
+    rubric = make_rubric("bottles_in_bin", scene)
+    assert rubric.update(scene) == 0 and rubric.max_score == 4
+    bin_pos, _ = body_pose(scene, "bin")
+    R = scene.data.xmat[scene.model.body("bin").id].reshape(3, 3)
+    offsets = [(-0.045, -0.05), (0.045, -0.05), (-0.045, 0.05), (0.045, 0.05)]
+    for i, (dx, dy) in enumerate(offsets):
+        place(scene, f"bottle_{i}", bin_pos + R @ [dx, dy, 0.0] + [0.0, 0.0, 0.009])
+        assert rubric.update(scene) == i + 1
+    assert rubric.progress == (4, 4)
+    place(scene, "bottle_3", bin_pos + [0.0, 0.0, rubric.rim_m + 0.05])  # above the rim: not in yet
+    assert rubric.update(scene) == 3
+    place(scene, "bottle_2", bin_pos + R @ [rubric.inner_half_xy_m[0] + 0.03, 0.0, 0.0] + [0, 0, 0.01])
+    assert rubric.update(scene) == 2  # beside the bin
+
+
+def plate_params(sample, i: int) -> dishes.PlateParams:
+    return dishes.sample_plate(Sampler(values=sample.values), f"plate_{i}")
+
+
+def test_plates_score_a_lift_then_a_rack_each():
+    scene, sample = reset_task("dishes_rack_dishes", seed=1)
+    rubric = make_rubric("plate_racking", scene)
+    assert rubric.update(scene) == 0 and rubric.max_score == 4
+    rack_pos, _ = body_pose(scene, dishes.RACK_NAME)
+    rack_yaw = sample.values["dishes/rack_yaw_rad"]
+    start, quat0 = body_pose(scene, "plate_0")
+    place(scene, "plate_0", start + [0.0, 0.0, 0.10])
+    assert rubric.update(scene) == 1  # lifted
+    place(scene, "plate_0", start)
+    assert rubric.update(scene) == 1  # the lift stays counted
+    pos, quat = dishes.racked_plate_pose(dishes.RackParams(6), rack_pos, rack_yaw, 0, plate_params(sample, 0))
+    place(scene, "plate_0", pos, quat)
+    assert rubric.update(scene) == 2  # racked
+    pos, quat = dishes.racked_plate_pose(dishes.RackParams(6), rack_pos, rack_yaw, 4, plate_params(sample, 1))
+    place(scene, "plate_1", pos, quat)
+    assert rubric.update(scene) == 4
+    place(scene, "plate_1", rack_pos + [0.0, 0.0, 0.09], quat0)  # lying flat on the pins: not racked
+    assert rubric.update(scene) == 3
+
+
+def test_a_plate_held_in_the_rack_is_not_yet_racked(monkeypatch):
+    scene, sample = reset_task("dishes_rack_dishes", seed=1)
+    rubric = make_rubric("plate_racking", scene)
+    rack_pos, _ = body_pose(scene, dishes.RACK_NAME)
+    pos, quat = dishes.racked_plate_pose(
+        dishes.RackParams(6), rack_pos, sample.values["dishes/rack_yaw_rad"], 2, plate_params(sample, 0)
+    )
+    place(scene, "plate_0", pos, quat)
+    monkeypatch.setattr(rubrics, "hand_object_contacts", lambda s: {"left": {"plate_0"}, "right": set()})
+    assert rubric.update(scene) == 1  # lifted, still held
+    monkeypatch.undo()
+    assert rubric.update(scene) == 2
+
+
+def pyramid_poses(scene: Scene, sample) -> list[tuple[np.ndarray, np.ndarray]]:
+    params = cups.sample_cup_set(Sampler(values=sample.values), "cups")
+    positions = cups.pyramid_positions_m(params, np.array([0.42, 0.0]), np.pi / 2)
+    return [(p, cups.INVERTED_QUAT) for p in positions]
+
+
+def test_cups_score_row_by_row_up_to_eight():
+    scene, sample = reset_task("cups_pyramid", seed=4)
+    rubric = make_rubric("cup_stacking", scene)
+    assert rubric.update(scene) == 0  # two mouth-down nests: their bottom cups are covered
+    expected = [1, 2, 3, 4, 5, 8]  # the top cup completes the pyramid and nobody holds it
+    for i, ((pos, quat), score) in enumerate(zip(pyramid_poses(scene, sample), expected, strict=True)):
+        place(scene, f"cup_{i}", pos, quat)
+        assert rubric.update(scene) == score, i
+    assert rubric.progress == (8, 8)
+
+
+def test_upper_cups_need_their_supports():
+    scene, sample = reset_task("cups_pyramid", seed=4)
+    rubric = make_rubric("cup_stacking", scene)
+    poses = pyramid_poses(scene, sample)
+    place(scene, "cup_5", *poses[5])  # the top cup, floating with nothing under it
+    place(scene, "cup_3", *poses[3])  # a middle cup without bottom cups
+    assert rubric.update(scene) == 0
+    place(scene, "cup_0", *poses[0])
+    assert rubric.update(scene) == 1  # one support is not enough for the middle cup
+    place(scene, "cup_1", *poses[1])
+    assert rubric.update(scene) == 3  # two bottom cups carry cup_3; the top still lacks its second support
+    up = poses[2][0].copy()
+    place(scene, "cup_2", up, cups.UPRIGHT_QUAT)  # mouth up in the bottom row: does not count
+    assert rubric.update(scene) == 3
+
+
+def test_a_held_pyramid_misses_the_release_point(monkeypatch):
+    scene, sample = reset_task("cups_pyramid", seed=4)
+    rubric = make_rubric("cup_stacking", scene)
+    for i, pose in enumerate(pyramid_poses(scene, sample)):
+        place(scene, f"cup_{i}", *pose)
+    monkeypatch.setattr(rubrics, "hand_object_contacts", lambda s: {"left": set(), "right": {"cup_5"}})
+    assert rubric.update(scene) == 7
+
+
+def brick_axis(scene: Scene, k: int) -> np.ndarray:
+    return scene.data.xmat[scene.model.body(f"brick_{k:02d}").id].reshape(3, 3)[:, 0].copy()
+
+
+def test_jenga_scores_push_pull_and_top_in_order():
+    scene, _ = reset_task("jenga_tower_extract", seed=0)
+    rubric = make_rubric("jenga", scene)
+    assert rubric.update(scene) == 0
+    k = 8 * jenga.BRICKS_PER_LAYER + 1  # middle brick of layer 8
+    start, quat = body_pose(scene, f"brick_{k:02d}")
+    axis = brick_axis(scene, k)
+    place(scene, f"brick_{k:02d}", start + 0.025 * axis)
+    assert rubric.update(scene) == 1  # pushed out
+    place(scene, f"brick_{k:02d}", start + 0.10 * axis)
+    assert rubric.update(scene) == 2  # pulled free
+    top = rubric.top_z_m + jenga.BRICK_SIZE_M[2] + 1e-3
+    place(scene, f"brick_{k:02d}", np.array([*rubric.center_xy_m, top]), quat)
+    assert rubric.update(scene) == 3  # on top, released, at rest
+    other, _ = body_pose(scene, "brick_10")
+    place(scene, "brick_10", other + [0.0, 0.08, 0.0])  # a brick knocked out of the tower: collapse
+    assert rubric.update(scene) == 2
+
+
+def test_jenga_top_placement_without_a_push_scores_nothing():
+    scene, _ = reset_task("jenga_tower_extract", seed=0)
+    rubric = make_rubric("jenga", scene)
+    k = 6 * jenga.BRICKS_PER_LAYER
+    _, quat = body_pose(scene, f"brick_{k:02d}")
+    place(scene, f"brick_{k:02d}", np.array([*rubric.center_xy_m, rubric.top_z_m + 0.02]), quat)
+    assert rubric.update(scene) == 0
+    start, _ = body_pose(scene, "brick_01")  # bottom layer: not a middle block
+    place(scene, "brick_01", start + 0.03 * brick_axis(scene, 1))
+    assert rubric.update(scene) == 0
+
+
+def test_jenga_push_during_a_collapse_does_not_count():
+    scene, _ = reset_task("jenga_tower_extract", seed=0)
+    rubric = make_rubric("jenga", scene)
+    a, _ = body_pose(scene, "brick_04")
+    place(scene, "brick_04", a + [0.1, 0.1, 0.0])  # a lower brick knocked away
+    k = 10 * jenga.BRICKS_PER_LAYER + 1
+    start, _ = body_pose(scene, f"brick_{k:02d}")
+    place(scene, f"brick_{k:02d}", start + 0.03 * brick_axis(scene, k))
+    assert rubric.update(scene) == 0
+
+
+def mug_on_fingertip(scene: Scene, side: str) -> None:
+    tip = scene.data.site(FINGERTIP_SITES[side][2]).xpos.copy()
+    place(scene, "mug_0", tip - [0.0, 0.0, 0.004], np.array([1.0, 0.0, 0.0, 0.0]))
+
+
+def hang(scene: Scene, sample) -> None:
+    params = mugs.sample_mug(Sampler(values=sample.values), "mug_0")
+    tree = scene.model.body(mugs.TREE_NAME).id
+    place(scene, "mug_0", *mugs.hanging_pose(scene.data.xpos[tree], scene.data.xmat[tree], 0, params))
+
+
+def test_mug_scores_lift_handover_and_hook_in_order():
+    scene, sample = reset_task("mugs_hang_mug", seed=0)
+    rubric = make_rubric("mug_hanging", scene)
+    assert rubric.update(scene) == 0
+    mug_on_fingertip(scene, "left")
+    assert rubric.update(scene) == 1  # lifted by the left hand
+    mug_on_fingertip(scene, "right")
+    assert rubric.update(scene) == 2  # handed over to the right hand
+    hang(scene, sample)
+    assert rubric.update(scene) == 3  # hung, nobody holds it
+    place(scene, "mug_0", np.array([0.3, 0.0, 1e-4]), np.array([1.0, 0.0, 0.0, 0.0]))
+    assert rubric.update(scene) == 2  # fell off the hook: the hung stage is a state, not an event
+
+
+def test_mug_hung_without_handover_scores_only_what_happened():
+    scene, sample = reset_task("mugs_hang_mug", seed=0)
+    rubric = make_rubric("mug_hanging", scene)
+    hang(scene, sample)
+    assert rubric.update(scene) == 0  # teleported onto the hook: never lifted by a hand
+    mug_on_fingertip(scene, "left")
+    assert rubric.update(scene) == 1
+    mug_on_fingertip(scene, "left")
+    hang(scene, sample)
+    assert rubric.update(scene) == 1  # hung by the same hand that lifted it: no handover
+
+
+def test_mug_hook_check_needs_the_hook_inside_the_handle():
+    scene, sample = reset_task("mugs_hang_mug", seed=0)
+    rubric = make_rubric("mug_hanging", scene)
+    hang(scene, sample)
+    assert rubric.hook_through_handle(scene, 0)
+    pos, quat = body_pose(scene, "mug_0")
+    place(scene, "mug_0", pos + [0.0, 0.0, 0.06], quat)  # lifted clear above the hook
+    assert not rubric.hook_through_handle(scene, 0)
