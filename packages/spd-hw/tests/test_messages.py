@@ -19,7 +19,7 @@ def test_a_message_with_the_wrong_shape_fails_the_schema():
 
 
 def test_optional_fields_may_be_absent():
-    frame = messages.OperatorFrame(np.zeros((2, 3)), np.zeros((2, 4)), np.zeros((2, 25, 3)))
+    frame = messages.OperatorFrame(np.zeros((2, 3)), np.zeros((2, 4)), np.zeros((2, 25, 3)), np.bool_(True))
     msg = wire.decode(wire.encode("operator", 0, 1, frame.to_fields()))
     assert messages.OperatorFrame.from_message(msg).q_target_rad is None
 

@@ -1,5 +1,11 @@
 """spd_hw: the real-robot teleop stack (see README.md). The package API is what this module re-exports."""
 
+import os as _os
+
+# Sim cameras render headless. MuJoCo picks its GL backend when it is first imported, so the default must
+# be in place before anything imports mujoco; an explicit MUJOCO_GL wins.
+_os.environ.setdefault("MUJOCO_GL", "egl")
+
 from spd_hw import messages as messages
 from spd_hw import wire as wire
 from spd_hw.errors import BackendUnavailable as BackendUnavailable

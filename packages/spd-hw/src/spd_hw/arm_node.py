@@ -6,9 +6,9 @@ and publishes `{side}_arm` (`ArmState`) every tick.
 
 Params (`ProcessSpec.params`): `side`, `sim` (bool: emulator on a virtual bus inside this process, on its
 own thread: python-can's virtual bus is in-process), `can_interface`/`can_channel` (hardware), `leader`
-(publisher node name), `pedal` (optional), `watchdog`/`follower` (config overrides), and in sim mode
-`sim_faults`: a list of `{"at_s", "kind", "duration_s", "joint"}` with kind `drop_feedback`,
-`motor_error` or `garbage_frames`, times from process start (fault-injection tests).
+(publisher node name, or a list of them), `pedal` (optional), `watchdog`/`follower` (config overrides), and
+in sim mode `sim_control`: a publisher of `sim_fault` (`SimFault`: drop_feedback, motor_error,
+garbage_frames) for fault-injection runs.
 """
 
 from __future__ import annotations
@@ -26,9 +26,10 @@ from spd_hw.arm_model import ArmDynamics, arm_model
 from spd_hw.can_bus import CanBusConfig, open_bus
 from spd_hw.dm_driver import DmArmDriver, DriverConfig
 from spd_hw.emulator import DmMotorEmulator, EmulatorConfig
+from spd_hw.errors import MalformedMessage
 from spd_hw.follower import ArmFollower, FollowerConfig
 from spd_hw.launcher import GraphConfig
-from spd_hw.messages import ArmState, JointCommand, PedalState, Safety
+from spd_hw.messages import ArmState, JointCommand, PedalState, Safety, SimFault
 from spd_hw.node import Node
 from spd_hw.watchdog import FAULT_CODES, Watchdog, WatchdogConfig
 from spd_sim import joints
@@ -54,9 +55,12 @@ class ArmController:
         self.q_goal: np.ndarray | None = None
 
     def start(self) -> None:
+        """Enable the motors and hold the measured pose with gravity compensation right away."""
         self.driver.enable()
         st = self.driver.state()
         self.follower.reset_reference(st.q_rad)
+        c = self.follower.track(None, st.q_rad, st.dq_rad_s)
+        self.driver.set_mit(c.p_rad, c.v_rad_s, c.kp, c.kd, c.tau_nm)
 
     def command(self, q_arm_rad: np.ndarray, t_ns: int) -> None:
         """A new leader command (6,) for this arm, with its header time."""
@@ -70,8 +74,7 @@ class ArmController:
         self.driver.clear_errors()
         self.watchdog.reset(time.monotonic_ns())
         self.last_command_ns, self.q_goal = 0, None
-        self.driver.enable()
-        self.follower.reset_reference(self.driver.state().q_rad)
+        self.start()
 
     def tick(self, now_ns: int | None = None) -> ArmState:
         now_ns = time.monotonic_ns() if now_ns is None else now_ns
@@ -184,7 +187,7 @@ def run_arm_node(name: str, params: dict, graph: GraphConfig) -> int:
     node = Node(name, graph.run_dir)
     node.install_signal_handlers()
     node.bind()
-    t_start = time.monotonic()
+    time.monotonic()
     sim_arm = None
     if sim:
         channel = f"spd-{side}-arm"
@@ -203,44 +206,48 @@ def run_arm_node(name: str, params: dict, graph: GraphConfig) -> int:
     watchdog = Watchdog(follower.limits_rad, WatchdogConfig(**params.get("watchdog", {})))
     ctl = ArmController(side, driver, follower, watchdog)
     ctl.start()
-    leader = node.subscribe(params.get("leader", "leader"), [JointCommand.TOPIC])
+    leaders = params.get("leader", "leader")
+    leader_subs = [
+        node.subscribe(p, [JointCommand.TOPIC]) for p in ([leaders] if isinstance(leaders, str) else leaders)
+    ]
     pedal = node.subscribe(params["pedal"], [PedalState.TOPIC]) if params.get("pedal") else None
     topic = ArmState.topic(side)
     arm_slice = joints.arm_slice(side)
-    faults = [dict(f) for f in params.get("sim_faults", [])] if sim else []
+    control = (
+        node.subscribe(params["sim_control"], [SimFault.topic(side)])
+        if sim and params.get("sim_control")
+        else None
+    )
     garbage_stop = threading.Event()
     last_reset = 0
 
-    def apply_faults() -> None:
-        t = time.monotonic() - t_start
-        for f in faults:
-            start, end = f["at_s"], f["at_s"] + f.get("duration_s", 1e9)
-            active = start <= t < end
-            if active and not f.get("_on"):
-                f["_on"] = True
-                _log.warning("sim fault on: %s", f)
-                if f["kind"] == "drop_feedback":
-                    sim_arm.emulator.drop_feedback = True
-                elif f["kind"] == "motor_error":
-                    sim_arm.emulator.inject_error(int(f.get("joint", 0)), dm_motor.MotorStatus.OVER_CURRENT)
-                elif f["kind"] == "garbage_frames":
-                    threading.Thread(target=garbage_frames, args=(channel, garbage_stop), daemon=True).start()
-            elif not active and f.get("_on") and not f.get("_off"):
-                f["_off"] = True
-                _log.warning("sim fault off: %s", f)
-                if f["kind"] == "drop_feedback":
-                    sim_arm.emulator.drop_feedback = False
-                elif f["kind"] == "garbage_frames":
-                    garbage_stop.set()
+    def apply_fault(f: SimFault) -> None:
+        kind = {v: k for k, v in SimFault.KINDS.items()}.get(int(f.kind))
+        on = bool(f.active)
+        _log.warning("sim fault %s %s (joint %d)", kind, "on" if on else "off", int(f.joint))
+        if kind == "drop_feedback":
+            sim_arm.emulator.drop_feedback = on
+        elif kind == "motor_error" and on:
+            sim_arm.emulator.inject_error(int(f.joint), dm_motor.MotorStatus.OVER_CURRENT)
+        elif kind == "garbage_frames":
+            garbage_stop.set()
+            if on:
+                garbage_stop.clear()
+                threading.Thread(target=garbage_frames, args=(channel, garbage_stop), daemon=True).start()
 
     def tick() -> None:
         nonlocal last_reset
-        if faults:
-            apply_faults()
-        for msg in leader.poll():
-            got = leader.get(JointCommand.TOPIC, JointCommand)
-            if got is not None:
-                ctl.command(got[0].q_rad[arm_slice], msg.t_ns)
+        if control is not None:
+            for msg in control.poll():
+                try:
+                    apply_fault(SimFault.from_message(msg))
+                except MalformedMessage as e:
+                    control.rejects.reject(e)
+        for sub in leader_subs:
+            if sub.poll():
+                got = sub.get(JointCommand.TOPIC, JointCommand)
+                if got is not None and got[1] > ctl.last_command_ns:
+                    ctl.command(got[0].q_rad[arm_slice], got[1])
         if pedal is not None and pedal.poll():
             got = pedal.get(PedalState.TOPIC, PedalState)
             pressed = int(got[0].buttons[2]) if got else 0

@@ -10,7 +10,9 @@ Per motor, like the firmware:
       (torque = -timeout_kd * dq) and status LOST_COMMUNICATION, until the next command.
     - Errors (`inject_error`): latched; torque off; the reply carries the error state.
 Physics: `spd_hw.arm_model.arm_model(side)` stepped in real time at the model's 480 Hz on the emulator's
-own thread; motor torques enter as `qfrc_applied`. Fault switches for tests: `drop_feedback` (stop
+own thread; motor torques enter as `qfrc_applied`. The simulated arm starts parked at `q0_rad` (home), as
+if resting on a support, and physics runs from the first ENABLE on (a disabled real arm rests on its
+stops; a simulated one in mid-air would fall before the driver is up). Fault switches for tests: `drop_feedback` (stop
 replying), `inject_error`.
 """
 
@@ -89,6 +91,7 @@ class DmMotorEmulator:
         mujoco.mj_forward(self.model, self.data)
         self.lock = threading.Lock()
         self.drop_feedback = False
+        self.ever_enabled = False
         self.frames_rx = 0
         self.frames_tx = 0
         self.steps = 0
@@ -140,6 +143,8 @@ class DmMotorEmulator:
 
     def _step(self, now_ns: int) -> None:
         with self.lock:
+            if not self.ever_enabled:
+                return  # parked: the arm rests at its start pose until a motor is first enabled
             d = self.data
             q = d.qpos[self.arm.arm_qpos_adr]
             dq = d.qvel[self.arm.arm_dof_adr]
@@ -178,6 +183,7 @@ class DmMotorEmulator:
             if special == "enable":
                 if not m.error:
                     m.enabled, m.timed_out, m.last_cmd_ns = True, False, now
+                    self.ever_enabled = True
             elif special == "disable":
                 m.enabled = False
             elif special == "clear_error":

@@ -31,7 +31,8 @@ class FollowerConfig:
 
     kp_nm_per_rad: tuple[float, ...] = (60.0, 60.0, 60.0, 40.0, 10.0, 10.0)
     kd_nm_s_per_rad: tuple[float, ...] = (3.0, 3.0, 3.0, 2.0, 0.3, 0.3)
-    max_speed_rad_s: tuple[float, ...] = (3.0, 3.0, 3.0, 4.0, 6.0, 6.0)
+    max_speed_rad_s: tuple[float, ...] = (2.0, 2.0, 2.0, 3.0, 3.0, 3.0)
+    """Reference speed limits; well below the watchdog's out-of-range speed (8 rad/s)."""
     max_tau_nm: tuple[float, ...] = (20.0, 20.0, 20.0, 20.0, 7.0, 7.0)
     """Below the motors' T_MAX (28 Nm DM4340, 10 Nm DM4310)."""
     limit_margin_rad: float = 0.02

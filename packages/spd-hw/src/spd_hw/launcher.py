@@ -45,7 +45,11 @@ class ProcessSpec:
     on_exit: ExitPolicy = "restart"
     max_restarts: int = 3
     stop_order: int = 1
-    """SIGTERM order when the graph stops: lower first (0 inputs/leader, 1 arms/hands/cameras, 2 recorder)."""
+    """SIGTERM order when the graph stops: lower first (0 inputs/leader, 1 arms/hands/cameras, 2 recorder).
+    Start-up runs the other way: the recorder first, the leader last."""
+    nice: int = 0
+    """Scheduling niceness added at start (0..19): lower the priority of cameras and other non-real-time
+    processes so the arm loops get the CPU first."""
 
 
 @dataclasses.dataclass
@@ -107,13 +111,34 @@ class Launcher:
         self.events.append((time.monotonic(), name, what))
         _log.info("launcher: %s %s", name, what)
 
-    def start(self) -> None:
+    def start(self, ready_timeout_s: float = 60.0) -> None:
+        """Start every process, one `stop_order` group at a time from the highest (recorder) to the lowest
+        (leader), waiting until each process of a group is ready (its node loop runs: it wrote its stats
+        file) before the next group starts. So the recorder and the followers are up before commands flow,
+        and heavy start-ups (model compilation) do not starve running loops."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "graph.json").write_text(self.graph.to_json())
         self.running = True
-        # Start the recorder side first (highest stop_order), so it is subscribed before data flows.
-        for child in sorted(self.children.values(), key=lambda c: -c.spec.stop_order):
-            self._spawn(child)
+        for order in sorted({c.spec.stop_order for c in self.children.values()}, reverse=True):
+            group = [c for c in self.children.values() if c.spec.stop_order == order]
+            for child in group:
+                self._stats_path(child).unlink(missing_ok=True)
+                self._spawn(child)
+            t_end = time.monotonic() + ready_timeout_s
+            while time.monotonic() < t_end and not all(self._ready(c) for c in group):
+                time.sleep(0.02)
+            for c in group:
+                if not self._ready(c):
+                    self._event(c.spec.name, f"not ready after {ready_timeout_s} s")
+            self.poll()
+            if not self.running:
+                return
+
+    def _stats_path(self, child: _Child) -> Path:
+        return self.run_dir / f"{child.spec.name}.stats.json"
+
+    def _ready(self, child: _Child) -> bool:
+        return child.proc is None or child.proc.poll() is not None or self._stats_path(child).exists()
 
     def _spawn(self, child: _Child) -> None:
         env = {**os.environ, **self.graph.env}

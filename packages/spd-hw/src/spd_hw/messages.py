@@ -86,34 +86,38 @@ class JointCommand(_Base):
 
 @dataclasses.dataclass
 class OperatorFrame(_Base):
-    """What the operator does, one 60 Hz sample. Positions in metres (robot world frame), quaternions w-x-y-z.
+    """What the operator does, one 60 Hz sample, in the tracking frame (WebXR reference space: y up, -z
+    forward, metres; quaternions x-y-z-w as WebXR gives them), left then right.
 
-    `wrist_pos_m (2, 3)`, `wrist_wxyz (2, 4)`, `keypoints_m (2, 25, 3)` (left, right); `q_target_rad (56,)`
-    is optional: a replayed stream may carry joint targets directly (used when spd-retarget is absent).
+    `wrist_pos_m (2, 3)`, `wrist_xyzw (2, 4)`, `keypoints_m (2, 25, 3)` (NaN where not tracked),
+    `clutch ()` (the pedal's clutch button). `q_target_rad (56,)` is optional: a replayed stream may carry
+    joint targets directly; the leader then publishes them as they are (see `spd_hw.leader`).
     """
 
     TOPIC: ClassVar[str] = "operator"
     SCHEMA: ClassVar = {
         "wrist_pos_m": ("<f8", (2, 3)),
-        "wrist_wxyz": ("<f8", (2, 4)),
+        "wrist_xyzw": ("<f8", (2, 4)),
         "keypoints_m": ("<f8", (2, NUM_KEYPOINTS, 3)),
+        "clutch": ("|b1", ()),
         "q_target_rad": ("<f8", (56,)),
     }
     OPTIONAL: ClassVar = ("q_target_rad",)
     wrist_pos_m: np.ndarray
-    wrist_wxyz: np.ndarray
+    wrist_xyzw: np.ndarray
     keypoints_m: np.ndarray
+    clutch: np.ndarray
     q_target_rad: np.ndarray | None = None
 
 
 @dataclasses.dataclass
 class WristPoses(_Base):
-    """Controller wrist poses from WebXR, converted to the robot world frame and w-x-y-z order."""
+    """Quest controller wrist poses from WebXR, tracking frame, x-y-z-w; `valid (2,)` per side."""
 
     TOPIC: ClassVar[str] = "wrist_pose"
-    SCHEMA: ClassVar = {"wrist_pos_m": ("<f8", (2, 3)), "wrist_wxyz": ("<f8", (2, 4)), "valid": ("|b1", (2,))}
+    SCHEMA: ClassVar = {"wrist_pos_m": ("<f8", (2, 3)), "wrist_xyzw": ("<f8", (2, 4)), "valid": ("|b1", (2,))}
     wrist_pos_m: np.ndarray
-    wrist_wxyz: np.ndarray
+    wrist_xyzw: np.ndarray
     valid: np.ndarray
 
 
@@ -195,3 +199,23 @@ class CameraFrame(_Base):
     @staticmethod
     def topic(camera: str) -> str:
         return f"cam_{camera}"
+
+
+@dataclasses.dataclass
+class SimFault(_Base):
+    """Fault injection into a sim arm (its emulator): `kind` a `SIM_FAULT_KINDS` code, `joint` (0..5),
+    `active` on/off. Only arm processes in sim mode with a `sim_control` publisher listen."""
+
+    SCHEMA: ClassVar = {"kind": ("|u1", ()), "joint": ("|u1", ()), "active": ("|b1", ())}
+    KINDS: ClassVar[dict[str, int]] = {"drop_feedback": 1, "motor_error": 2, "garbage_frames": 3}
+    kind: np.ndarray
+    joint: np.ndarray
+    active: np.ndarray
+
+    @staticmethod
+    def topic(side: str) -> str:
+        return f"sim_fault_{side}"
+
+    @classmethod
+    def make(cls, kind: str, active: bool = True, joint: int = 0) -> SimFault:
+        return cls(np.uint8(cls.KINDS[kind]), np.uint8(joint), np.bool_(active))

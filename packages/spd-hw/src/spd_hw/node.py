@@ -4,7 +4,7 @@ Endpoints: node `name` publishes on `ipc://<run_dir>/<name>.ipc` (PUB, bound); s
 publisher's endpoint by node name. IPC only: nothing binds a network address.
 
 Subscriptions are latest-value-wins by default: each `poll()` drains every queued message and keeps only the
-newest per topic (bounded queue, older ones dropped unread), so a slow follower never works through a FIFO
+newest per topic (bounded queue, older ones dropped), so a slow follower never works through a FIFO
 backlog of stale commands. (ZMQ_CONFLATE cannot be used: it breaks multipart messages.) The recorder uses
 `mode="all"` to receive every sample.
 
@@ -35,8 +35,8 @@ T = TypeVar("T")
 
 LATEST_RCVHWM = 1000
 """Bound of a latest-value subscription's queue. ZeroMQ drops the *newest* messages when a queue is full, so
-the bound is generous (seconds of commands) and every tick drains the queue completely, decoding only the
-newest message per topic. A message that is old by its header time is caught by the reader's staleness
+the bound is generous (seconds of commands) and every tick drains the queue completely, keeping only the
+newest valid message per topic. A message that is old by its header time is caught by the reader's staleness
 check (the arm watchdog judges the command's header `t_ns`)."""
 ALL_RCVHWM = 100_000
 
@@ -77,32 +77,26 @@ class Subscription:
     def poll(self, timeout_ms: int = 0) -> list[wire.Message]:
         """Drain the socket and return the new messages, oldest first.
 
-        `latest` mode decodes only the newest valid message per topic (older queued ones are dropped
-        unread) and keeps it in `self.latest`; `all` mode decodes and returns every message.
+        Every queued message is decoded (so every malformed one is counted); `latest` mode then returns
+        only the newest valid message per topic (older ones are dropped), `all` mode returns all of them.
+        The newest valid message per topic is kept in `self.latest`.
         """
         if timeout_ms and not self.sock.poll(timeout_ms):
             return []
-        raw: list[list[zmq.Frame]] = []
+        out: list[wire.Message] = []
         while True:
             try:
-                raw.append(self.sock.recv_multipart(zmq.NOBLOCK, copy=False))
+                frames = self.sock.recv_multipart(zmq.NOBLOCK, copy=False)
             except zmq.Again:
                 break
-        if self.mode == "latest":
-            newest: dict[bytes, wire.Message] = {}
-            for frames in reversed(raw):
-                key = frames[0].bytes if frames else b""
-                if key in newest:
-                    continue
-                msg = self._decode(frames)
-                if msg is not None:
-                    newest[key] = msg
-            out = sorted(newest.values(), key=lambda m: m.t_ns)
-        else:
-            out = [m for m in map(self._decode, raw) if m is not None]
+            self.received += 1
+            msg = self._decode(frames)
+            if msg is not None:
+                out.append(msg)
         for msg in out:
             self.latest[msg.topic] = msg
-        self.received += len(raw)
+        if self.mode == "latest":
+            return [m for m in out if self.latest[m.topic] is m]
         return out
 
     def _decode(self, frames: list) -> wire.Message | None:
@@ -203,6 +197,7 @@ class Node:
                 self._last_stats_ns = now
                 self.write_stats()
 
+        self.write_stats()  # also the launcher's "ready" signal
         try:
             self.loop.run(wrapped, lambda: self.stop_requested, max_ticks)
         finally:

@@ -26,6 +26,7 @@ KINDS: dict[str, str] = {
     "pedal": "spd_hw.pedal:run_pedal_node",
     "recorder": "spd_hw.recorder:run_recorder_node",
     "heartbeat": "spd_hw.heartbeat:run_heartbeat_node",
+    "glove": "spd_hw.glove:run_glove_node",
 }
 
 
@@ -49,6 +50,8 @@ def main(argv: list[str] | None = None) -> int:
         format=f"%(asctime)s {spec.name} %(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
+    if spec.nice > 0:
+        os.nice(min(spec.nice, 19))
     return int(entry(spec.kind)(spec.name, spec.params, graph) or 0)
 
 

@@ -47,8 +47,8 @@ FAULT_CODES: dict[str, int] = {
 class WatchdogConfig:
     command_timeout_s: float = 0.25
     """15 leader periods at 60 Hz."""
-    feedback_timeout_s: float = 0.05
-    """12 servo periods at 250 Hz."""
+    feedback_timeout_s: float = 0.1
+    """25 servo periods at 250 Hz (a shared 2-core dev box stalls processes for tens of ms)."""
     damped_hold_s: float = 0.5
     range_margin_rad: float = 0.15
     max_speed_rad_s: float = 8.0

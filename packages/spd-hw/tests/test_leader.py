@@ -1,0 +1,46 @@
+import numpy as np
+import pytest
+
+import spd_sim
+from spd_hw.operator_replay import read_operator_stream, synthetic_operator_stream, write_operator_stream
+from spd_sim import joints
+
+
+def test_synthetic_stream_stays_inside_the_joint_limits_and_moves():
+    s = synthetic_operator_stream(4.0)
+    assert len(s) == 240 and np.all(np.diff(s.t_ns) > 0)
+    lim = joints.JOINT_LIMITS_RAD
+    assert np.all(s.q_target_rad >= lim[:, 0]) and np.all(s.q_target_rad <= lim[:, 1])
+    assert np.ptp(s.q_target_rad[:, joints.LEFT_ARM], axis=0).min() > 0.1
+
+
+def test_operator_streams_round_trip_through_hdf5(tmp_path):
+    s = synthetic_operator_stream(1.0)
+    write_operator_stream(tmp_path / "operator.h5", s)
+    back = read_operator_stream(tmp_path / "operator.h5")
+    np.testing.assert_array_equal(back.q_target_rad, s.q_target_rad)
+    np.testing.assert_array_equal(back.clutch, s.clutch)
+
+
+def test_a_broken_operator_stream_is_rejected(tmp_path):
+    from spd_hw.errors import SpdHwError
+
+    (tmp_path / "x.h5").write_bytes(b"not hdf5")
+    with pytest.raises(SpdHwError, match="cannot read"):
+        read_operator_stream(tmp_path / "x.h5")
+
+
+def test_the_retargeter_seam_returns_56_targets_that_follow_the_wrist():
+    pytest.importorskip("spd_retarget.retargeter")
+    from spd_hw.leader import RetargeterSeam
+
+    seam = RetargeterSeam()
+    s = synthetic_operator_stream(2.0)
+    qs = [seam.tick(s.wrist_pos_m[i], s.wrist_xyzw[i], s.keypoints_m[i], True) for i in range(0, 120, 4)]
+    qs = np.array(qs)
+    assert qs.shape == (30, 56) and np.all(np.isfinite(qs))
+    lim = joints.JOINT_LIMITS_RAD
+    assert np.all(qs >= lim[:, 0] - 1e-9) and np.all(qs <= lim[:, 1] + 1e-9)
+    # The wrists move in circles with the clutch held: the arm joints move too.
+    assert np.ptp(qs[:, joints.LEFT_ARM], axis=0).max() > 0.01
+    np.testing.assert_allclose(qs[0, joints.LEFT_HAND], spd_sim.home_qpos()[joints.LEFT_HAND], atol=1e-6)

@@ -1,0 +1,235 @@
+"""The whole sim teleop graph, once, with faults injected along the way (module-scoped: one run).
+
+Timeline after start-up (all processes ready):
+    0.0-3.0  normal teleop                           -> streams, rates, tracking (episode 1)
+    3.0-4.5  malformed command messages from "fuzz"  -> counted, arm keeps tracking
+             garbage CAN frames on the left bus      -> counted, arm keeps tracking
+    4.0      SIGKILL cam_top                         -> restarted
+    5.0      right arm CAN feedback dropped          -> right arm damped then off (lost_feedback)
+    6.0      SIGKILL leader                          -> left arm damped then off (stale_command)
+    7.5      SIGKILL recorder                        -> episode 1 readable up to <= 1 s before; restarted
+    ~9.5     graph stopped                           -> episode 2 COMPLETE, every process exits cleanly
+"""
+
+import json
+import signal
+import tempfile
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from spd_hw import messages, wire
+from spd_hw.messages import Safety, SimFault
+from spd_hw.node import Node
+from spd_hw.teleop import SimTeleopConfig, read_stats, start_sim_teleop
+from spd_hw.watchdog import FAULT_CODES, WatchdogConfig
+from spd_sim import joints
+
+MARGIN_S = 0.5
+"""Extra time allowed over each documented bound: messaging and scheduling on a loaded 2-core box."""
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("episodes")
+    run_dir = tempfile.mkdtemp(prefix="spd-hw-t-")
+    fuzz = Node("fuzz", run_dir)
+    fuzz.bind()
+    cfg = SimTeleopConfig(
+        camera_fps=10.0, extra_command_publishers=("fuzz",), sim_control="fuzz", run_dir=run_dir
+    )
+    launcher = start_sim_teleop(cfg, out)
+    marks = {}
+    t0 = time.monotonic()
+
+    def at(t_s):
+        while time.monotonic() - t0 < t_s:
+            launcher.poll()
+            time.sleep(0.01)
+
+    try:
+        at(3.0)
+        marks["faults_on"] = time.monotonic_ns()
+        fuzz.publish_msg(SimFault.make("garbage_frames", True), topic=SimFault.topic("left"))
+        raw = fuzz._publisher()
+        while time.monotonic() - t0 < 4.5:
+            raw.send_multipart([b"command", b"{not json", b""])
+            raw.send_multipart(wire.encode("command", 0, time.monotonic_ns(), {"q_rad": np.zeros(3)}))
+            raw.send_multipart(
+                wire.encode("command", 0, time.monotonic_ns(), {"q_rad": np.zeros(56, np.float32)})
+            )
+            hdr = {
+                "v": 1,
+                "topic": "command",
+                "seq": 0,
+                "t_ns": 0,
+                "fields": [{"name": "q_rad", "dtype": "<f8", "shape": [56], "offset": 0}],
+            }
+            raw.send_multipart([b"command", json.dumps(hdr).encode(), b"\0" * 10])
+            if "cam_kill" not in marks and time.monotonic() - t0 >= 4.0:
+                launcher.send_signal("cam_top", signal.SIGKILL)
+                marks["cam_kill"] = time.monotonic_ns()
+            launcher.poll()
+            time.sleep(0.02)
+        fuzz.publish_msg(SimFault.make("garbage_frames", False), topic=SimFault.topic("left"))
+        marks["faults_off"] = time.monotonic_ns()
+        at(5.0)
+        marks["drop"] = time.monotonic_ns()
+        fuzz.publish_msg(SimFault.make("drop_feedback", True), topic=SimFault.topic("right"))
+        at(6.0)
+        marks["leader_kill"] = time.monotonic_ns()
+        launcher.send_signal("leader", signal.SIGKILL)
+        at(7.5)
+        marks["recorder_kill"] = time.monotonic_ns()
+        old_pid = launcher.pid("recorder")
+        launcher.send_signal("recorder", signal.SIGKILL)
+        # Wait until the restarted recorder (and the restarted leader) have put samples in every stream.
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end:
+            rec = read_stats(run_dir).get("recorder", {})
+            samples = rec.get("samples", {})
+            if rec.get("pid") != old_pid and len(samples) == 8 and min(samples.values()) > 0:
+                break
+            launcher.poll()
+            time.sleep(0.05)
+    finally:
+        launcher.stop("test over")
+        fuzz.close()
+    stats = read_stats(run_dir)
+    episodes = sorted(p for p in out.iterdir() if p.is_dir())
+    return {"launcher": launcher, "marks": marks, "stats": stats, "episodes": episodes, "run_dir": run_dir}
+
+
+def _stream(ep, name):
+    with h5py.File(ep / f"{name}.h5", "r") as f:
+        return {k: f[k][:] for k in f}
+
+
+def test_two_episodes_were_recorded_and_the_first_survived_the_recorder_kill(run):
+    assert len(run["episodes"]) == 2
+    first, second = run["episodes"]
+    assert not (first / "COMPLETE").exists() and (second / "COMPLETE").exists()
+    kill = run["marks"]["recorder_kill"]
+    for name in ("left_arm", "right_hand", "cam_left_wrist"):  # continuous streams (the leader was down)
+        t = _stream(first, name)["t_ns"]
+        assert kill - t[-1] <= 1e9, name  # at most one second lost
+
+
+def test_spd_data_reads_both_episodes(run):
+    spd_data = pytest.importorskip("spd_data")
+    first, second = run["episodes"]
+    ep1 = spd_data.read_real_episode(first, allow_incomplete=True)
+    ep2 = spd_data.read_real_episode(second)
+    assert ep2.complete and not ep1.complete
+    assert set(ep2.streams) == {
+        "cam_top",
+        "cam_left_wrist",
+        "cam_right_wrist",
+        "left_arm",
+        "right_arm",
+        "left_hand",
+        "right_hand",
+        "command",
+    }
+
+
+def test_streams_are_recorded_near_their_rates(run):
+    first = run["episodes"][0]
+    # Generous bounds: the box is shared; the exact achieved rates are in the README's benchmark table.
+    expected = {
+        "command": 60,
+        "left_arm": 120,
+        "right_arm": 120,
+        "left_hand": 120,
+        "right_hand": 120,
+        "cam_top": 10,
+        "cam_left_wrist": 10,
+        "cam_right_wrist": 10,
+    }
+    t_on = run["marks"]["faults_on"]
+    for name, hz in expected.items():
+        t = _stream(first, name)["t_ns"]
+        t = t[t < t_on]
+        assert np.all(np.diff(t) > 0)
+        rate = (len(t) - 1) / ((t[-1] - t[0]) / 1e9)
+        low = 0.2 if name.startswith("cam_") else 0.4  # cameras are niced: first to starve on a busy box
+        assert low * hz <= rate <= 1.1 * hz, (name, rate)
+
+
+def test_jpeg_frames_decode_to_224_by_168_images(run):
+    from spd_hw.camera import decode_jpeg
+
+    s = _stream(run["episodes"][0], "cam_top")
+    img = decode_jpeg(s["jpeg"][len(s["jpeg"]) // 2])
+    assert img.shape == (168, 224, 3) and img.std() > 5
+
+
+def test_the_arm_tracked_the_command(run):
+    first = run["episodes"][0]
+    arm, cmd = _stream(first, "left_arm"), _stream(first, "command")
+    t_on = run["marks"]["faults_on"]
+    active = (arm["safety"] == Safety.ACTIVE) & (arm["t_ns"] < t_on)
+    assert active.sum() > 100
+    # Compare with the command the arm had received (its header time is recorded with each state).
+    idx = np.searchsorted(cmd["t_ns"], arm["command_t_ns"][active])
+    idx = np.clip(idx, 0, len(cmd["t_ns"]) - 1)
+    err = arm["q_rad"][active] - cmd["command"][idx][:, joints.LEFT_ARM]
+    rms = np.sqrt(np.mean(err[len(err) // 3 :] ** 2))  # after the start-up ramp
+    assert rms < 0.08, rms
+    assert np.ptp(cmd["command"][:, 1]) > 0.2  # the command actually moved
+
+
+def test_malformed_messages_and_garbage_frames_were_counted_and_the_arm_kept_tracking(run):
+    stats = run["stats"]["left_arm"]
+    assert stats["rejects"].get("bad_json", 0) > 0 and stats["rejects"].get("schema", 0) > 0
+    assert stats["rejects"].get("byte_length", 0) > 0
+    assert stats["can_garbage"] + stats["can_foreign"] > 100
+    arm = _stream(run["episodes"][0], "left_arm")
+    m = run["marks"]
+    window = (arm["t_ns"] > m["faults_on"]) & (arm["t_ns"] < m["faults_off"])
+    assert window.sum() > 20 and np.all(arm["safety"][window] == Safety.ACTIVE)
+
+
+def test_lost_can_feedback_makes_the_arm_safe_within_the_bound(run):
+    wd = WatchdogConfig()
+    arm = _stream(run["episodes"][0], "right_arm")
+    damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
+    off = np.flatnonzero(arm["safety"] == Safety.OFF)
+    assert len(damped) and len(off)
+    assert arm["fault"][damped[0]] == FAULT_CODES["lost_feedback"]
+    t_damped, t_off = arm["t_ns"][damped[0]], arm["t_ns"][off[0]]
+    assert t_damped > run["marks"]["drop"]
+    assert (t_damped - run["marks"]["drop"]) / 1e9 <= wd.feedback_timeout_s + 1 / 120 + MARGIN_S
+    assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
+
+
+def test_stopping_the_leader_makes_the_arm_safe_within_the_bound(run):
+    wd = WatchdogConfig()
+    arm = _stream(run["episodes"][0], "left_arm")
+    damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
+    off = np.flatnonzero(arm["safety"] == Safety.OFF)
+    assert len(damped) and len(off)
+    assert arm["fault"][damped[0]] == FAULT_CODES["stale_command"]
+    last_cmd = arm["command_t_ns"][damped[0]]
+    assert last_cmd <= run["marks"]["leader_kill"] + 1e8
+    t_damped, t_off = arm["t_ns"][damped[0]], arm["t_ns"][off[0]]
+    assert (t_damped - last_cmd) / 1e9 <= wd.command_timeout_s + 1 / 120 + MARGIN_S
+    assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
+    # Safe states are latched: once off, the arm stays off in the rest of the recording.
+    assert np.all(arm["safety"][off[0] :] == Safety.OFF)
+
+
+def test_killed_processes_were_restarted_and_nothing_else_crashed(run):
+    events = run["launcher"].events
+    exits = [(n, w) for _, n, w in events if w.startswith("exited")]
+    assert sorted(n for n, _ in exits) == ["cam_top", "leader", "recorder"]
+    assert all(w == "exited rc=-9" for _, w in exits)
+    started = [n for _, n, w in events if w.startswith("started")]
+    for name in ("cam_top", "leader", "recorder"):
+        assert started.count(name) == 2
+    stopped = {n: w for _, n, w in events if w.startswith("stopped")}
+    assert all(w == "stopped rc=0" for w in stopped.values()), stopped
+    assert run["launcher"].stop_reason == "test over"
+    assert messages.Safety.NAMES[Safety.OFF] == run["stats"]["left_arm"]["safety"]
