@@ -5,6 +5,12 @@ The package API is what this module re-exports; submodules starting with `_` are
 
 from spd_sim import joints as joints
 from spd_sim import rates as rates
+from spd_sim.contacts import ContactIndex as ContactIndex
+from spd_sim.contacts import contact_index as contact_index
+from spd_sim.contacts import hand_object_contacts as hand_object_contacts
+from spd_sim.contacts import hands_touching as hands_touching
+from spd_sim.contacts import touching_bodies as touching_bodies
+from spd_sim.contacts import touching_geoms as touching_geoms
 from spd_sim.errors import InvalidTaskSample as InvalidTaskSample
 from spd_sim.errors import MenagerieModelError as MenagerieModelError
 from spd_sim.errors import SpdSimError as SpdSimError
@@ -27,5 +33,8 @@ from spd_sim.robot import joint_dof_adr as joint_dof_adr
 from spd_sim.robot import joint_qpos_adr as joint_qpos_adr
 from spd_sim.robot import robot_model as robot_model
 from spd_sim.robot import robot_spec as robot_spec
+from spd_sim.rubrics import RUBRICS as RUBRICS
+from spd_sim.rubrics import Rubric as Rubric
+from spd_sim.rubrics import make_rubric as make_rubric
 
 __version__ = "0.1.0"
