@@ -18,6 +18,7 @@ import dataclasses
 import itertools
 import json
 import logging
+import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
 
@@ -37,6 +38,7 @@ DTYPES: frozenset[str] = frozenset(
     ["|b1", "|u1", "|i1", "<u2", "<i2", "<u4", "<i4", "<u8", "<i8", "<f4", "<f8"]
 )
 """Dtypes allowed on the wire (numpy `dtype.str`)."""
+_NP_DTYPES = {s: np.dtype(s) for s in DTYPES}
 
 REJECT_REASONS: tuple[str, ...] = (
     "frame_count",
@@ -115,7 +117,7 @@ def decode(frames: Sequence[object]) -> Message:
     if payload.nbytes > MAX_PAYLOAD_BYTES:
         raise MalformedMessage("oversized", f"payload of {payload.nbytes} B > {MAX_PAYLOAD_BYTES} B")
     try:
-        header = json.loads(bytes(header_b))
+        header = json.loads(bytes(header_b).decode())
         topic = bytes(topic_b).decode()
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise MalformedMessage("bad_json", str(e)) from None
@@ -173,8 +175,8 @@ def _field(spec: object, payload: memoryview) -> tuple[str, np.ndarray, int, int
         raise MalformedMessage("bad_shape", f"field {name!r} shape {shape!r} is not a list of sizes >= 0")
     if not _is_int(offset) or offset < 0:
         raise MalformedMessage("byte_length", f"field {name!r} offset {offset!r} is not an integer >= 0")
-    dtype = np.dtype(dt)
-    count = int(np.prod(shape, dtype=np.int64)) if shape else 1
+    dtype = _NP_DTYPES[dt]
+    count = math.prod(shape)
     end = offset + count * dtype.itemsize
     if end > payload.nbytes:
         raise MalformedMessage(
