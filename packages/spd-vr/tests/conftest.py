@@ -11,6 +11,8 @@ import pytest
 
 os.environ.setdefault("MENAGERIE_ROOT", "/work/shared/menagerie")
 
+import contextlib
+
 from spd_retarget.retargeter import Retargeter
 from spd_vr import Collection, CollectionConfig, ServerConfig, SimLoop, SimServer
 from spd_vr.messages import MsgType, PosesMessage
@@ -71,10 +73,8 @@ class Headset:
         while not predicate():
             left = end - time.monotonic()
             assert left > 0, "timed out waiting for the server"
-            try:
+            with contextlib.suppress(TimeoutError):
                 self._take(self.ws.recv(timeout=left))
-            except TimeoutError:
-                pass
 
     def _take(self, msg) -> None:
         if isinstance(msg, str):
@@ -111,7 +111,5 @@ def headset():
 
     yield connect
     for h in opened:
-        try:
+        with contextlib.suppress(Exception):
             h.close()
-        except Exception:
-            pass

@@ -37,7 +37,7 @@ def test_hands_message_round_trips_and_has_the_documented_size():
     for side in m.HAND_SIDES:
         np.testing.assert_array_equal(back.joints[side], msg.joints[side])
     np.testing.assert_array_equal(back.head, msg.head)
-    p, q = back.wrist("right")
+    p, _q = back.wrist("right")
     np.testing.assert_array_equal(p, msg.joints["right"][0, :3])
     assert back.keypoints_m("left").shape == (25, 3)
 

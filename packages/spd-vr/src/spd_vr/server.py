@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import contextlib
 import dataclasses
 import hmac
 import json
@@ -276,10 +277,8 @@ class SimServer:
     def _on_tick(self, out: TickOutput) -> None:
         """Called on the sim thread after every tick."""
         if self._loop is not None and not self._loop.is_closed():
-            try:
+            with contextlib.suppress(RuntimeError):  # the loop is shutting down
                 self._loop.call_soon_threadsafe(self._broadcast, out)
-            except RuntimeError:
-                pass  # loop shutting down
 
     def _broadcast(self, out: TickOutput) -> None:
         if out.status is not None:

@@ -9,7 +9,8 @@ Each tick (every 1/60 s on an absolute schedule; a late tick is not caught up):
     6. encode POSES and hand it, with any cues, to `on_tick` (the server broadcasts on its own thread)
 
 Paused: no stepping and no recording; poses keep streaming and the retargeter's clutch is disengaged, so
-resuming never jumps. Only this thread touches the scene; other threads talk to it through `submit_hands`
+resuming never jumps. No fresh hand frame (client silent or gone): the last targets are applied unchanged,
+the clutch is disengaged, and the sim keeps running. Only this thread touches the scene; other threads talk to it through `submit_hands`
 and `submit_action`, which are thread-safe.
 """
 
@@ -100,6 +101,8 @@ class SimLoop:
         self.hand_seq_applied = 0
         self.hand_frames_used = 0
         self.last_command = np.zeros(joints.NUM_JOINTS)
+        """(56,) the targets applied at the last tick [rad]."""
+        self._clutch_dropped = True
         self.tick_times_ms: collections.deque[float] = collections.deque(maxlen=config.timing_window)
         """Wall time [ms] of each tick's work (sleep excluded)."""
         self.tick_cpu_ms: collections.deque[float] = collections.deque(maxlen=config.timing_window)
@@ -196,7 +199,7 @@ class SimLoop:
                 new_scene = True
                 cues.append(Cue("new_task", col.scene.prompt))
             elif outcome.cue == "revert":
-                self.retargeter.reset(col.scene.data.ctrl[: joints.NUM_JOINTS].copy())
+                self._restart_retargeter()
 
         scene = col.scene
         hands = None
@@ -205,21 +208,24 @@ class SimLoop:
                 hands = self._hands[0]
         contact = hand_contacts(scene)
         if col.paused:
-            self.retargeter.tick({}, clutch_engaged=False)  # drop the clutch anchors: no jump on resume
+            self._drop_clutch()  # no jump on resume
         else:
-            inputs = {}
-            if hands is not None:
+            if hands is None:  # silent or no client: the targets freeze exactly, the robot holds
+                self._drop_clutch()
+                command = self.last_command
+            else:
+                self._clutch_dropped = False
                 self.hand_seq_applied = hands.seq
                 self.hand_frames_used += 1
+                inputs = {}
                 for side in joints.SIDES:
                     wrist = hands.wrist(side)
                     if wrist is not None:
                         inputs[side] = HandInput(wrist[0], wrist[1], hands.keypoints_m(side))
-            t_rt = time.perf_counter()
-            command = self.retargeter.tick(inputs, clutch_engaged=True).q_rad
-            self.last_retarget_ms = 1e3 * (time.perf_counter() - t_rt)
-            command = joints.clip_to_limits(command)
-            self.last_command = command
+                t_rt = time.perf_counter()
+                command = joints.clip_to_limits(self.retargeter.tick(inputs, clutch_engaged=True).q_rad)
+                self.last_retarget_ms = 1e3 * (time.perf_counter() - t_rt)
+                self.last_command = command
             col.record(t_ns, command, contact)
             scene.step(command)
         self.tick_count += 1
@@ -246,6 +252,18 @@ class SimLoop:
             observer(self)
         return TickOutput(poses, tuple(cues), status, new_scene)
 
+    def _drop_clutch(self) -> None:
+        """Disengage the retargeter's clutches once, so the next tracked frame re-anchors (no jump)."""
+        if not self._clutch_dropped:
+            self.retargeter.tick({}, clutch_engaged=False)
+            self._clutch_dropped = True
+
+    def _restart_retargeter(self) -> None:
+        """Retarget from the scene's current targets (after a reset or a revert); the robot holds."""
+        self.last_command = self.collection.scene.data.ctrl[: joints.NUM_JOINTS].copy()
+        self.retargeter.reset(self.last_command)
+        self._clutch_dropped = True
+
     def status(self, contact: tuple[bool, bool] | None = None) -> Status:
         col = self.collection
         contact = hand_contacts(col.scene) if contact is None else contact
@@ -264,7 +282,7 @@ class SimLoop:
         col = self.collection
         scene = col.scene
         self._scene_gen += 1
-        self.retargeter.reset(scene.data.ctrl[: joints.NUM_JOINTS].copy())
+        self._restart_retargeter()
         meshes = body_meshes(scene.model)
         p = self.config.placement
         info = SceneInfo(

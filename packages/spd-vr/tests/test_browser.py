@@ -1,0 +1,116 @@
+"""The WebXR client in a real headless Chromium with IWER (Meta Quest 3, hand tracking): the page loads,
+enters the emulated immersive session, renders, and its emulated hand poses move the robot in the server.
+
+IWER is the npm package installed in client/node_modules (`npm ci` in client/, as .ci/run does); the test
+injects its built bundle before the page's own code runs, so the page itself knows nothing of IWER.
+"""
+
+import io
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image  # via viser -> imageio
+
+IWER_BUNDLE = (
+    Path(__file__).resolve().parents[1] / "client" / "node_modules" / "iwer" / "build" / "iwer.min.js"
+)
+
+INSTALL_IWER = """
+;(() => {
+  const device = new IWER.XRDevice(IWER.metaQuest3);
+  device.installRuntime({ forceInstall: true });  // Chromium has a native navigator.xr
+  device.primaryInputMode = 'hand';
+  window.__iwer = device;
+})();
+"""
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture
+def iwer_script() -> str:
+    if not IWER_BUNDLE.exists():
+        if os.environ.get("CI"):
+            pytest.fail(
+                "client/node_modules is missing: .ci/run should have run `npm ci` in packages/spd-vr/client"
+            )
+        pytest.skip("run `npm ci` in packages/spd-vr/client for the IWER bundle")
+    return IWER_BUNDLE.read_text() + INSTALL_IWER
+
+
+def _state(page) -> dict:
+    return page.evaluate("(() => { const s = {...window.spdVr.state}; delete s.scene; return s; })()")
+
+
+def test_page_enters_the_emulated_immersive_session_and_its_hands_drive_the_robot(
+    browser, make_server, iwer_script
+):
+    server = make_server(record=False)
+    page = browser.new_page(viewport={"width": 800, "height": 450})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.add_init_script(iwer_script)
+    page.goto(server.url)
+    page.wait_for_function(
+        "window.spdVr && window.spdVr.state.scene && "
+        "window.spdVr.state.meshesReceived === window.spdVr.state.bodies && window.spdVr.state.posesReceived > 5",
+        timeout=60_000,
+    )
+    page.wait_for_selector("#enter-vr:not([disabled])", timeout=30_000)
+    page.click("#enter-vr")  # a real click: requestSession needs user activation
+    page.wait_for_function(
+        "window.spdVr.state.xrSession && window.spdVr.state.xrFrames > 10 && window.spdVr.state.handsSent > 10",
+        timeout=60_000,
+    )
+    s = _state(page)
+    assert s["lastHandFlags"] == 7  # head + both hands, 25 joints each
+    assert s["rendered"] > 10 and s["canDrive"] and not errors
+
+    deadline = time.monotonic() + 30
+    while server.hands_received < 10:  # frames from the emulated hands reach the retargeter
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    time.sleep(0.5)
+    q0 = server.sim.last_command.copy()
+    for i in range(40):  # raise and push the emulated right hand: 12 cm up, 12 cm forward
+        page.evaluate(f"window.__iwer.hands.right.position.set(0.25, 1.5 + {i * 0.003}, -0.4 - {i * 0.003})")
+        time.sleep(0.03)
+    deadline = time.monotonic() + 30
+    while np.abs(server.sim.last_command[28:34] - q0[28:34]).max() < 0.05:
+        assert time.monotonic() < deadline, "the emulated hand never moved the right arm's targets"
+        time.sleep(0.05)
+    np.testing.assert_allclose(server.sim.last_command[0:6], q0[0:6], atol=0.02)  # left arm held still
+    assert not server.rejected and not errors
+    page.close()
+
+
+def test_desktop_fallback_renders_the_scene_read_only(browser, make_server):
+    server = make_server(record=False)
+    page = browser.new_page(viewport={"width": 640, "height": 400})
+    page.goto(f"http://127.0.0.1:{server.port}/")  # no token: a desktop viewer
+    page.wait_for_function(
+        "window.spdVr && window.spdVr.state.scene && window.spdVr.state.posesReceived > 5 && "
+        "window.spdVr.state.rendered > 5",
+        timeout=60_000,
+    )
+    s = _state(page)
+    assert not s["canDrive"] and not s["xrSession"] and s["handsSent"] == 0
+    assert "view only" in page.evaluate("document.getElementById('info').textContent")
+    assert (
+        page.evaluate("document.getElementById('prompt').textContent") == server.sim.collection.scene.prompt
+    )
+    png = page.screenshot()
+    pixels = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int32)
+    background = np.array([0x20, 0x24, 0x28])
+    drawn = np.abs(pixels - background).sum(axis=2) > 30
+    assert drawn.mean() > 0.2  # the table, robot and floor cover much of the view
+    page.keyboard.press("2")  # pedal key: refused for a view-only page
+    deadline = time.monotonic() + 20
+    while server.rejected["unauthorized"] < 1:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert not server.sim.collection.paused
+    page.close()
