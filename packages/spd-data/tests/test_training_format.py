@@ -96,3 +96,18 @@ def test_rebuild_index_lists_corrupt_episode_files_and_leaves_them_alone(tmp_pat
 def test_reading_a_folder_without_index_names_it(tmp_path):
     with pytest.raises(DatasetError, match=r"no index\.json"):
         read_index(tmp_path)
+
+
+def test_jpeg_image_codec_stores_smaller_and_reads_back_close(tmp_path, make_real_episode):
+    from spd_data.loader import LoaderConfig, WindowDataset
+
+    make_real_episode(tmp_path / "src", "r", duration_s=2.0)
+    gz, jp = tmp_path / "gz", tmp_path / "jp"
+    build_training_dataset(tmp_path / "src", gz, TrainingFormatConfig())
+    build_training_dataset(tmp_path / "src", jp, TrainingFormatConfig(image_codec="jpeg", jpeg_quality=90))
+    with h5py.File(gz / "episodes" / "r_s0.h5") as a, h5py.File(jp / "episodes" / "r_s0.h5") as b:
+        assert b["images"].attrs["codec"] == "jpeg"
+        assert b["images"].id.get_storage_size() < a["images"].id.get_storage_size() / 2
+    x = WindowDataset(gz, LoaderConfig(window_steps=32))[(0, 0)]["images"].astype(int)
+    y = WindowDataset(jp, LoaderConfig(window_steps=32))[(0, 0)]["images"].astype(int)
+    assert x.shape == y.shape and np.abs(x - y).mean() < 3

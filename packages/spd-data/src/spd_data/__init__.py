@@ -6,12 +6,20 @@ training format, stats, editing) needs only spd-sim, h5py and numpy; `loader` an
 imported on first use, so `import spd_data` never imports torch.
 """
 
+import os as _os
+import sys as _sys
+
+if "mujoco" not in _sys.modules and not _os.environ.get("DISPLAY"):
+    # headless: MuJoCo picks its OpenGL platform when first imported; EGL renders without a display
+    _os.environ.setdefault("MUJOCO_GL", "egl")
+
 from spd_data.errors import DatasetError as DatasetError
 from spd_data.errors import EpisodeFormatError as EpisodeFormatError
 from spd_data.errors import IncompleteEpisodeError as IncompleteEpisodeError
 from spd_data.errors import InvalidConfigError as InvalidConfigError
 from spd_data.errors import MissingDependencyError as MissingDependencyError
 from spd_data.errors import MissingStreamError as MissingStreamError
+from spd_data.errors import RenderError as RenderError
 from spd_data.errors import ReplayMismatchError as ReplayMismatchError
 from spd_data.errors import SchemaVersionError as SchemaVersionError
 from spd_data.errors import SpdDataError as SpdDataError

@@ -52,14 +52,16 @@ def _copy_slice(src: h5py.File, dst: h5py.File, step_slice: slice, image_slice: 
             data = obj[image_slice]
         else:
             data = obj[step_slice]
-        kw = {}
+        kw = {"dtype": obj.dtype}
         if obj.chunks is not None and data.shape[0] > 0:
-            kw = {
+            kw |= {
                 "chunks": (min(obj.chunks[0], data.shape[0]), *obj.chunks[1:]),
                 "compression": obj.compression,
                 "compression_opts": obj.compression_opts,
             }
-        dst.create_dataset(name, data=data, **kw)
+        out = dst.create_dataset(name, data=data, **kw)
+        for k, v in obj.attrs.items():
+            out.attrs[k] = v
 
     src.visititems(visit)
     for k, v in src.attrs.items():

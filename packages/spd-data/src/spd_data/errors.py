@@ -57,3 +57,7 @@ class MissingDependencyError(SpdDataError, ImportError):
 
     def __init__(self, module: str, extra: str, purpose: str):
         super().__init__(f"{purpose} needs `{module}`: install spd-data[{extra}]")
+
+
+class RenderError(SpdDataError):
+    """A renderer could not start (no OpenGL context, no Warp device)."""

@@ -31,7 +31,7 @@ import h5py
 import numpy as np
 
 from spd_data.errors import DatasetError, MissingDependencyError
-from spd_data.training_format import EPISODES_DIR, IMAGE_HW, read_index, rebuild_index
+from spd_data.training_format import EPISODES_DIR, IMAGE_HW, read_images, read_index, rebuild_index
 from spd_sim import CAMERA_NAMES
 from spd_sim.joints import JOINT_NAMES, NUM_JOINTS
 
@@ -127,7 +127,7 @@ def export_lerobot(
         with h5py.File(root / e.file, "r") as f:
             state = f["proprio"][:].astype(np.float32)
             action = f["actions"][:].astype(np.float32)
-            images = f["images"][:]
+            images = np.stack([read_images(f, i) for i in range(f["images"].shape[0])])
         n = len(state)
         all_state.append(state)
         all_action.append(action)

@@ -40,7 +40,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from spd_data.errors import DatasetError, InvalidConfigError
 from spd_data.stats import NormStats
-from spd_data.training_format import STATS_JSON, read_index
+from spd_data.training_format import STATS_JSON, read_images, read_index
 from spd_sim.joints import NUM_JOINTS
 from spd_sim.rates import IMAGE_EVERY_STEPS, WINDOW_STEPS
 
@@ -155,11 +155,11 @@ class WindowDataset(Dataset):
             have = steps < e.n_steps
             rows = steps[have] // e.image_stride
             K = f["images"].shape[1]
-            h, w = f["images"].shape[2:4]
+            h, w = (int(x) for x in f["images"].attrs.get("hw", (168, 224)))
             if c.load_images:
                 img = np.zeros((S, K, 3, h, w), np.uint8)
                 for s, r in enumerate(rows):
-                    img[s] = f["images"][r].transpose(0, 3, 1, 2)
+                    img[s] = read_images(f, r).transpose(0, 3, 1, 2)
                 out["images"] = img
             if c.load_masks:
                 m = np.zeros((S, K, h, w), np.int16)

@@ -9,8 +9,9 @@ masks (B, K, H, W) int16)`, K = cameras in `spd_sim.CAMERA_NAMES` order:
 
 Both render a copy of the scene model (`render_model`) in which every body shows its visual geoms (groups
 0-2), and a body that has none shows its collision geoms (group 3) instead: the offline Menagerie stand-ins
-have no visual meshes. The copy also sets `noslip_iterations = 0`, which `mujoco_warp.put_model` requires;
-rendering needs kinematics and `camlight` only, never physics.
+have no visual meshes. The copy also sets `noslip_iterations = 0`, which `mujoco_warp.put_model` requires
+(rendering needs kinematics and `camlight` only, never physics), and turns shadows off (Warp's default;
+shadow maps cost ~3x on a software OpenGL renderer).
 
 Masks hold instance ids (`InstanceMap`): 0 = background, then one id per world geom (table, floor, ...)
 and one per top-level body (each arm+hand, each free object), mapped from the renderer's per-pixel geom
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import os
 import sys
 import time
 from typing import Any, Literal
@@ -31,7 +33,7 @@ from typing import Any, Literal
 import mujoco
 import numpy as np
 
-from spd_data.errors import InvalidConfigError, MissingDependencyError
+from spd_data.errors import InvalidConfigError, MissingDependencyError, RenderError
 from spd_sim import CAMERA_NAMES
 
 VISUAL_GROUPS = (0, 1, 2)
@@ -103,6 +105,7 @@ def render_model(model: mujoco.MjModel) -> mujoco.MjModel:
     show_collision = (group == COLLISION_GROUP) & ~has_visual[model.geom_bodyid]
     m.geom_group[:] = np.where(visual, group, np.where(show_collision, 2, _HIDDEN_GROUP))
     m.opt.noslip_iterations = 0
+    m.light_castshadow[:] = 0  # Warp renders without shadows by default; both backends then agree
     return m
 
 
@@ -134,7 +137,14 @@ class CpuRenderer:
         self.instances = instance_map(model)
         self._cam_ids = _camera_ids(model, config.cameras)
         self._data = mujoco.MjData(self.model)
-        self._renderer = mujoco.Renderer(self.model, config.height_px, config.width_px)
+        try:
+            self._renderer = mujoco.Renderer(self.model, config.height_px, config.width_px)
+        except mujoco.FatalError as e:
+            raise RenderError(
+                f"mujoco.Renderer could not create an OpenGL context ({e}); headless machines need "
+                f"MUJOCO_GL=egl (or osmesa) set before mujoco is first imported (now "
+                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r})"
+            ) from e
         self._option = mujoco.MjvOption()
         self._option.geomgroup[:] = [1, 1, 1, 0, 0, 0]
 

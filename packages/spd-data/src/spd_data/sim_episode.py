@@ -122,7 +122,8 @@ class SimEpisodeWriter:
     Args:
         path: file to create (parent folders are made); an existing file is never overwritten.
         model: the scene model (robot + objects) the episode runs in.
-        task_sample: the task registry's JSON-serialisable sample (stored as JSON text, opaque here).
+        task_sample: the task registry's sample, a JSON-serialisable dict or an object with `to_json()`
+            (`spd_sim.TaskSample`); stored as JSON text, opaque here.
         robot_qpos_adr: (56,) qpos addresses of the canonical joints (`spd_sim.joint_qpos_adr(model)`);
             computed from `model` when None.
         episode_id: defaults to the file stem.
@@ -144,7 +145,10 @@ class SimEpisodeWriter:
         if self.path.exists():
             raise EpisodeFormatError(self.path, "refusing to overwrite an existing episode file")
         try:
-            task_json = json.dumps(task_sample, sort_keys=True)
+            if hasattr(task_sample, "to_json"):  # spd_sim.TaskSample
+                task_json = task_sample.to_json()
+            else:
+                task_json = json.dumps(task_sample, sort_keys=True)
         except TypeError as e:
             raise InvalidConfigError(f"task_sample must be JSON-serialisable: {e}") from e
         if robot_qpos_adr is None:

@@ -42,7 +42,13 @@ import h5py
 import numpy as np
 
 from spd_data.contact_cuts import ContactCutConfig, kept_spans
-from spd_data.errors import DatasetError, EpisodeFormatError, MissingDependencyError, SpdDataError
+from spd_data.errors import (
+    DatasetError,
+    EpisodeFormatError,
+    InvalidConfigError,
+    MissingDependencyError,
+    SpdDataError,
+)
 from spd_data.resample import GridEpisode, grid_real_episode, grid_sim_episode
 from spd_data.schema import TRAINING_SCHEMA, TRAINING_SCHEMA_VERSION, check_version
 from spd_data.validate import InvalidEpisode, episode_kind, find_episodes
@@ -61,7 +67,11 @@ class TrainingFormatConfig:
     """Store images every this many grid steps. 1 = every step (windows may start anywhere); 8 = only the
     steps a window aligned to 8 uses (1/8 of the storage and rendering; windows then start at multiples of 8)."""
     lowdim_chunk_steps: int = 256
+    image_codec: str = "gzip"
+    """"gzip": lossless, core only (h5py's gzip, level `image_gzip_level`); "jpeg": `jpeg_quality` JPEG per
+    camera image (needs OpenCV), ~5x smaller and faster to decode (README.md has the measured numbers)."""
     image_gzip_level: int = 1
+    jpeg_quality: int = 90
     cuts: ContactCutConfig = ContactCutConfig()
     cameras: tuple[str, ...] = CAMERA_NAMES
 
@@ -113,6 +123,73 @@ def _decode_frames(jpegs: list[np.ndarray], idx: np.ndarray, path: Path) -> np.n
     return out
 
 
+def create_image_store(f: h5py.File, n_img: int, n_cam: int, config: TrainingFormatConfig) -> None:
+    """The `images` dataset: (I, K, H, W, 3) uint8 gzip chunks of one image step, or (I, K) vlen JPEG bytes."""
+    h, w = IMAGE_HW
+    if config.image_codec == "gzip":
+        ds = f.create_dataset(
+            "images",
+            shape=(n_img, n_cam, h, w, 3),
+            dtype=np.uint8,
+            chunks=(1, n_cam, h, w, 3),
+            compression="gzip",
+            compression_opts=config.image_gzip_level,
+        )
+    elif config.image_codec == "jpeg":
+        _cv2("JPEG image storage")
+        ds = f.create_dataset(
+            "images",
+            shape=(n_img, n_cam),
+            dtype=h5py.vlen_dtype(np.uint8),
+            chunks=(max(1, min(64, n_img)), n_cam),
+        )
+        ds.attrs["jpeg_quality"] = config.jpeg_quality
+    else:
+        raise InvalidConfigError(f"unknown image codec {config.image_codec!r}; valid codecs: gzip, jpeg")
+    ds.attrs["codec"] = config.image_codec
+    ds.attrs["hw"] = np.array(IMAGE_HW)
+
+
+def _cv2(purpose: str):
+    try:
+        import cv2
+    except ImportError as e:
+        raise MissingDependencyError("cv2", "torch", purpose) from e
+    cv2.setNumThreads(1)  # loader workers are the parallelism; OpenCV's own threads only contend
+    return cv2
+
+
+def image_codec(f: h5py.File) -> str:
+    return str(f["images"].attrs.get("codec", "gzip"))
+
+
+def write_images(f: h5py.File, i: int, rgb: np.ndarray) -> None:
+    """Store image step i: rgb (K, H, W, 3) uint8."""
+    ds = f["images"]
+    if image_codec(f) == "gzip":
+        ds[i] = rgb
+        return
+    cv2 = _cv2("JPEG image storage")
+    q = [cv2.IMWRITE_JPEG_QUALITY, int(ds.attrs["jpeg_quality"])]
+    for k in range(rgb.shape[0]):
+        _, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[k][..., ::-1]), q)
+        ds[i, k] = buf.reshape(-1)
+
+
+def read_images(f: h5py.File, i: int) -> np.ndarray:
+    """Image step i as (K, H, W, 3) uint8 RGB."""
+    ds = f["images"]
+    if image_codec(f) == "gzip":
+        return ds[i]
+    cv2 = _cv2("JPEG image decoding")
+    row = ds[i]
+    h, w = (int(x) for x in ds.attrs["hw"])
+    out = np.empty((len(row), h, w, 3), np.uint8)
+    for k, buf in enumerate(row):
+        out[k] = cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1]
+    return out
+
+
 def write_training_episode(
     out_dir: Path,
     grid: GridEpisode,
@@ -153,19 +230,18 @@ def write_training_episode(
         for name, idx in g.source_index.items():
             f.create_dataset(f"source_index/{name}", data=idx.astype(np.int64))
         gz = {"compression": "gzip", "compression_opts": config.image_gzip_level}
-        images = f.create_dataset(
-            "images", shape=(n_img, K, h, w, 3), dtype=np.uint8, chunks=(1, K, h, w, 3), **gz
-        )
+        create_image_store(f, n_img, K, config)
         rendered = np.zeros(n_img, bool)
         if g.source_kind == "real":
             steps = np.arange(n_img) * config.image_stride
+            frames = np.empty((n_img, K, h, w, 3), np.uint8)
             for k, cam in enumerate(config.cameras):
                 stream = source.streams[f"cam_{cam}"]
-                images[:, k] = _decode_frames(
-                    stream.data["jpeg"],
-                    g.source_index[cam][steps],
-                    stream.path if hasattr(stream, "path") else Path(g.source_path),
+                frames[:, k] = _decode_frames(
+                    stream.data["jpeg"], g.source_index[cam][steps], Path(g.source_path)
                 )
+            for i in range(n_img):
+                write_images(f, i, frames[i])
             rendered[:] = True
         else:
             f.create_dataset("masks", shape=(n_img, K, h, w), dtype=np.int16, chunks=(1, K, h, w), **gz)
@@ -363,7 +439,7 @@ def render_dataset(
                         batch = todo_i[b0 : b0 + nworld]
                         rgb, masks = renderer.render_batch(src.state[ticks[batch * stride]])
                         for j, i in enumerate(batch):
-                            f["images"][i] = rgb[j]
+                            write_images(f, i, rgb[j])
                             f["masks"][i] = masks[j]
                         rendered[batch] = True
                         f["rendered"][:] = rendered
