@@ -4,7 +4,7 @@ Two solvers, same interface (`HandIK.solve`), chosen by `HandIKConfig.method`:
 
     * `"mink"` (default): differential IK on the kinematic hand (`FingertipPositionsTask` on the five
       fingertip sites, a light posture task, joint and velocity limits as a box; `spd_retarget.diff_ik`),
-      `iterations` QP iterations per tick, warm-started from the last solution.
+      `iterations` QP iterations per tick (2), warm-started from the last solution.
     * `"mocap"`: the issue's mocap IK: five mocap bodies tied to the fingertip sites by `connect`
       equalities in a fixed-base, contact-free simulation of the hand (`hand_model.mocap_hand_model`);
       each tick moves the mocaps and calls `mj_step` `mocap_steps` times. MuJoCo joint limits are soft, so
@@ -48,7 +48,9 @@ class HandIKConfig:
     method: HandIKMethod = "mink"
     dt_s: float = CONTROL_DT_S
     # mink
-    iterations: int = 4
+    iterations: int = 2
+    """QP iterations per tick. 2 tracks a smooth reachable stream to p99 < 0.3 mm (4: < 0.15 mm at 2x the
+    cost); see the README table. The wrists keep the issue's 4."""
     qp_path: str = "lean"
     solver: str = "daqp"
     fingertip_cost: float = 1.0

@@ -36,7 +36,7 @@ def robot_reference_poses(side: str) -> dict[str, tuple[np.ndarray, np.ndarray]]
     """pose -> (hand joints (22,) [rad], fingertips (5, 3) [m] in the robot palm frame). Cached per side."""
     check_choice("side", side, joints.SIDES)
     scale = robot_hand_scale(side)
-    ik = HandIK(side, HandIKConfig(method="mink", posture_cost=1e-4))
+    ik = HandIK(side, HandIKConfig(method="mink", iterations=4, posture_cost=1e-4))
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for pose in CALIBRATION_POSES:
         ik.reset(np.zeros(joints.NUM_HAND_JOINTS))
