@@ -157,7 +157,7 @@ def test_jenga_scores_push_pull_and_top_in_order():
     assert rubric.update(scene) == 1  # pushed out
     place(scene, f"brick_{k:02d}", start + 0.10 * axis)
     assert rubric.update(scene) == 2  # pulled free
-    top = rubric.top_z_m + jenga.BRICK_SIZE_M[2] + 1e-3
+    top = rubric.top_z_m(scene) + jenga.BRICK_SIZE_M[2] + 1e-3
     place(scene, f"brick_{k:02d}", np.array([*rubric.center_xy_m, top]), quat)
     assert rubric.update(scene) == 3  # on top, released, at rest
     other, _ = body_pose(scene, "brick_10")
@@ -165,12 +165,28 @@ def test_jenga_scores_push_pull_and_top_in_order():
     assert rubric.update(scene) == 2
 
 
+def test_jenga_block_on_top_of_a_settled_tower_counts():
+    scene, _ = reset_task("jenga_tower_extract", seed=1)
+    rubric = make_rubric("jenga", scene)
+    for _ in range(30):  # the tower settles into its contacts
+        scene.step()
+        rubric.update(scene)
+    k = 5 * jenga.BRICKS_PER_LAYER + 1
+    start, quat = body_pose(scene, f"brick_{k:02d}")
+    axis = brick_axis(scene, k)
+    for push_m in (0.02, 0.1):
+        place(scene, f"brick_{k:02d}", start + push_m * axis)
+        rubric.update(scene)
+    place(scene, f"brick_{k:02d}", np.array([*rubric.center_xy_m, rubric.top_z_m(scene) + 0.016]), quat)
+    assert rubric.update(scene) == 3
+
+
 def test_jenga_top_placement_without_a_push_scores_nothing():
     scene, _ = reset_task("jenga_tower_extract", seed=0)
     rubric = make_rubric("jenga", scene)
     k = 6 * jenga.BRICKS_PER_LAYER
     _, quat = body_pose(scene, f"brick_{k:02d}")
-    place(scene, f"brick_{k:02d}", np.array([*rubric.center_xy_m, rubric.top_z_m + 0.02]), quat)
+    place(scene, f"brick_{k:02d}", np.array([*rubric.center_xy_m, rubric.top_z_m(scene) + 0.02]), quat)
     assert rubric.update(scene) == 0
     start, _ = body_pose(scene, "brick_01")  # bottom layer: not a middle block
     place(scene, "brick_01", start + 0.03 * brick_axis(scene, 1))

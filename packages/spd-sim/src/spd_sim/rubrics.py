@@ -206,8 +206,9 @@ class JengaExtract(Rubric):
     1. pushed (latched): it moved `PUSH_M` along its long axis out of its slot;
     2. pulled free (latched, after 1): its centre is more than a brick length from its slot;
     3. on top (now, after 2): it rests above the top layer, within the tower's footprint, released.
-    The tower must stand for any stage to count: every other brick within `COLLAPSE_M` of where it started
-    (the top layer may shift while the block is placed on it).
+    The tower must stand for any stage to count: every other brick (but the top layer, which may shift while
+    the block is placed on it) within `COLLAPSE_M` of where it started, horizontally and vertically (a
+    settled tower sinks ~0.8 mm per layer into its soft contacts, ~14 mm at the top).
     """
 
     name = "jenga"
@@ -229,13 +230,18 @@ class JengaExtract(Rubric):
         self.layer = np.arange(len(self.ids)) // jenga.BRICKS_PER_LAYER
         self.middle = (self.layer >= 1) & (self.layer <= jenga.N_LAYERS - 3)
         self.center_xy_m = self.start_pos_m[:, :2].mean(axis=0)
-        self.top_z_m = float(self.start_pos_m[self.layer == jenga.N_LAYERS - 1, 2].max())
+        self.top_layer = np.flatnonzero(self.layer == jenga.N_LAYERS - 1)
         self.block: int | None = None
         self.pushed = False
         self.pulled = False
 
+    def top_z_m(self, scene: Scene) -> float:
+        """Height of the top layer's highest brick centre now."""
+        return float(scene.data.xpos[self.ids[self.top_layer], 2].max())
+
     def collapsed(self, scene: Scene, moved: int | None) -> bool:
-        disp = np.linalg.norm(scene.data.xpos[self.ids] - self.start_pos_m, axis=1)
+        delta = scene.data.xpos[self.ids] - self.start_pos_m
+        disp = np.maximum(np.linalg.norm(delta[:, :2], axis=1), np.abs(delta[:, 2]))
         others = np.ones(len(self.ids), dtype=bool)
         others[self.layer == jenga.N_LAYERS - 1] = False
         if moved is not None:
@@ -263,7 +269,7 @@ class JengaExtract(Rubric):
             pos = d.xpos[self.ids[k]]
             held = set().union(*hand_object_contacts(scene).values())
             on_top = (
-                pos[2] > self.top_z_m + 0.5 * jenga.BRICK_SIZE_M[2]
+                pos[2] > self.top_z_m(scene) + 0.5 * jenga.BRICK_SIZE_M[2]
                 and np.linalg.norm(pos[:2] - self.center_xy_m) < 0.04
                 and self.bricks[k] not in held
                 and np.linalg.norm(d.cvel[self.ids[k]]) < 0.1
