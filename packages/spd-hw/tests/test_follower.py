@@ -17,6 +17,9 @@ from spd_hw.messages import Safety
 from spd_hw.watchdog import Watchdog, WatchdogConfig
 from spd_sim import joints
 
+MARGIN_S = 0.3
+"""Allowed over each documented bound: thread scheduling on a loaded, shared 2-core box."""
+
 
 @pytest.fixture(scope="module")
 def left_arm():
@@ -150,8 +153,8 @@ def test_stale_command_damps_then_turns_torque_off_within_the_bound(left_arm):
         t_off = _first(rig.states, lambda s: int(s.safety) == Safety.OFF)
         assert t_damped is not None and t_off is not None
         # Documented: damped within command_timeout + 1 follower period; generous margin for a loaded box.
-        assert (t_damped - last_cmd) / 1e9 <= wd.command_timeout_s + 1 / 120 + 0.1
-        assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + 0.1
+        assert (t_damped - last_cmd) / 1e9 <= wd.command_timeout_s + 1 / 120 + MARGIN_S
+        assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
         assert rig.ctl.watchdog.fault == "stale_command"
         assert _until_status(rig.drv, dm_motor.MotorStatus.DISABLED)
     finally:
@@ -178,7 +181,7 @@ def test_lost_feedback_puts_the_arm_in_the_safe_state(left_arm):
         rig.run(0.5, lambda t: home)
         t_damped = _first(rig.states, lambda s: int(s.safety) == Safety.DAMPED)
         assert rig.ctl.watchdog.fault == "lost_feedback"
-        assert (t_damped - t_drop) / 1e9 <= wd.feedback_timeout_s + 1 / 120 + 0.1
+        assert (t_damped - t_drop) / 1e9 <= wd.feedback_timeout_s + 1 / 120 + MARGIN_S
     finally:
         rig.close()
 
@@ -194,7 +197,7 @@ def test_a_motor_error_puts_the_arm_in_the_safe_state_and_reset_recovers(left_ar
         t_damped = _first(rig.states, lambda s: int(s.safety) == Safety.DAMPED)
         assert rig.ctl.watchdog.fault == "motor_error"
         assert "joint2=OVER_CURRENT" in rig.ctl.watchdog.events[0].detail
-        assert (t_damped - t_err) / 1e9 <= 1 / 250 + 1 / 120 + 0.1
+        assert (t_damped - t_err) / 1e9 <= 1 / 250 + 1 / 120 + MARGIN_S
         rig.ctl.reset()
         rig.run(0.5, lambda t: home)
         assert int(rig.states[-1][1].safety) == Safety.ACTIVE

@@ -19,7 +19,7 @@ def test_non_loopback_hosts_need_a_token():
 def test_poses_sent_over_a_websocket_arrive_and_malformed_ones_are_counted():
     from websockets.asyncio.client import connect
 
-    server = WebXrServer(WebXrConfig(port=0)).start()
+    server = WebXrServer(WebXrConfig(port=0, pose_timeout_s=2.0)).start()
     try:
 
         async def client():
@@ -31,7 +31,7 @@ def test_poses_sent_over_a_websocket_arrive_and_malformed_ones_are_counted():
                         {"type": "poses", "left": {"p": [0.1, 1.2, -0.3], "q": [0, 0, 0, 2]}, "right": None}
                     )
                 )
-                await asyncio.sleep(0.2)
+                await asyncio.sleep(0.1)
 
         asyncio.run(client())
         poses = server.poses()
@@ -39,7 +39,7 @@ def test_poses_sent_over_a_websocket_arrive_and_malformed_ones_are_counted():
         np.testing.assert_allclose(poses.wrist_xyzw[0], [0, 0, 0, 1])  # normalised
         assert list(poses.valid) == [True, False]
         assert server.rejects == {"bad_json": 1, "bad_pose": 1}
-        time.sleep(0.25)
+        time.sleep(2.1)
         assert not server.poses().valid[0]  # stale after pose_timeout_s
     finally:
         server.stop()

@@ -6,7 +6,8 @@ and publishes `{side}_arm` (`ArmState`) every tick.
 
 Params (`ProcessSpec.params`): `side`, `sim` (bool: emulator on a virtual bus inside this process, on its
 own thread: python-can's virtual bus is in-process), `can_interface`/`can_channel` (hardware), `leader`
-(publisher node name, or a list of them), `pedal` (optional), `watchdog`/`follower` (config overrides), and
+(publisher node name, or a list of them), `pedal` (optional: reset button), `hand` (optional: the hand
+process, whose finger pose the gravity model uses), `watchdog`/`follower` (config overrides), and
 in sim mode `sim_control`: a publisher of `sim_fault` (`SimFault`: drop_feedback, motor_error,
 garbage_frames) for fault-injection runs.
 """
@@ -29,7 +30,7 @@ from spd_hw.emulator import DmMotorEmulator, EmulatorConfig
 from spd_hw.errors import MalformedMessage
 from spd_hw.follower import ArmFollower, FollowerConfig
 from spd_hw.launcher import GraphConfig
-from spd_hw.messages import ArmState, JointCommand, PedalState, Safety, SimFault
+from spd_hw.messages import ArmState, HandState, JointCommand, PedalState, Safety, SimFault
 from spd_hw.node import Node
 from spd_hw.watchdog import FAULT_CODES, Watchdog, WatchdogConfig
 from spd_sim import joints
@@ -211,6 +212,8 @@ def run_arm_node(name: str, params: dict, graph: GraphConfig) -> int:
         node.subscribe(p, [JointCommand.TOPIC]) for p in ([leaders] if isinstance(leaders, str) else leaders)
     ]
     pedal = node.subscribe(params["pedal"], [PedalState.TOPIC]) if params.get("pedal") else None
+    # The hand's finger pose shifts the payload's centre of mass: keep the gravity model's hand posed.
+    hand = node.subscribe(params["hand"], [HandState.topic(side)]) if params.get("hand") else None
     topic = ArmState.topic(side)
     arm_slice = joints.arm_slice(side)
     control = (
@@ -248,6 +251,12 @@ def run_arm_node(name: str, params: dict, graph: GraphConfig) -> int:
                 got = sub.get(JointCommand.TOPIC, JointCommand)
                 if got is not None and got[1] > ctl.last_command_ns:
                     ctl.command(got[0].q_rad[arm_slice], got[1])
+        if hand is not None and hand.poll():
+            got = hand.get(HandState.topic(side), HandState)
+            if got is not None:
+                follower.dynamics.set_hand_q(got[0].q_rad)
+                if sim_arm is not None:  # the emulated arm carries the same finger pose
+                    sim_arm.emulator.set_hand_ctrl(got[0].q_rad)
         if pedal is not None and pedal.poll():
             got = pedal.get(PedalState.TOPIC, PedalState)
             pressed = int(got[0].buttons[2]) if got else 0

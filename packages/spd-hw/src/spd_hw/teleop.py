@@ -83,6 +83,7 @@ def build_sim_graph(config: SimTeleopConfig, out_dir: str | os.PathLike, run_dir
                     "leader": leaders,
                     "watchdog": config.watchdog,
                     "sim_control": config.sim_control,
+                    "hand": f"{side}_hand",
                 },
                 on_exit="stop_graph",
                 stop_order=1,
