@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # Literal registry: subcommand -> (module, one-line help). Add a command by adding a line here.
@@ -77,8 +78,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _environment_defaults() -> None:
+    """Defaults that must be set before torch / mujoco are imported; an explicit setting always wins.
+
+    OMP_NUM_THREADS=1: on a shared or 2-core CPU, torch's intra-op threads oversubscribe the cores and a
+    small model's training step got ~30x slower with 2 threads than with 1 (measured on the 2-core dev box
+    under load); export OMP_NUM_THREADS=N on an idle many-core machine. MUJOCO_GL=egl: offscreen rendering
+    without a display (`spd doctor` says which backend works here).
+    """
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if "torch" in sys.modules:  # imported already (in-process callers): apply it there too
+        sys.modules["torch"].set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        os.environ.setdefault("MUJOCO_GL", "egl")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    _environment_defaults()
     parser = build_parser()
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
         if argv and argv[0] not in ("-h", "--help"):

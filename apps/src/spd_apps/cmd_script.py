@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="first seed; episode i uses seed + i (default 0)")
     parser.add_argument("--out", default="runs/scripted", help="episode folder (default runs/scripted)")
     parser.add_argument("--no-record", action="store_true", help="score only, write no episodes")
+    parser.add_argument(
+        "--keep-failures", action="store_true", help="keep episodes that did not succeed (default: removed)"
+    )
     parser.add_argument("--json", default=None, metavar="PATH", help="also write per-episode results here")
     parser.add_argument("--quiet", action="store_true", help="only the summary table")
 
@@ -57,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     total = len(tasks) * args.episodes
     for task in tasks:
         for i in range(args.episodes):
-            r = run_episode(task, args.seed + i, out)
+            r = run_episode(task, args.seed + i, out, keep_failed=args.keep_failures)
             results.append(r)
             if not args.quiet:
                 print(

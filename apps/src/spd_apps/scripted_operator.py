@@ -236,8 +236,13 @@ def run_episode(
     script: Script | None = None,
     max_duration_s: float | None = None,
     on_tick: Callable[[Operator, np.ndarray], None] | None = None,
+    keep_failed: bool = True,
 ) -> EpisodeResult:
-    """Reset `task` from `seed`, run its script through the retargeter, record, score with the rubric."""
+    """Reset `task` from `seed`, run its script through the retargeter, record, score with the rubric.
+
+    With `keep_failed=False` the episode file of an unsuccessful attempt is removed (a human operator would
+    discard it too); the result still reports it.
+    """
     from spd_apps.task_scores import make_scorer
     from spd_sim import tasks
     from spd_sim.contacts import hand_object_contacts
@@ -299,6 +304,9 @@ def run_episode(
     finally:
         if writer is not None:
             writer.close(complete=False)
+    if path is not None and not keep_failed and not scorer.success:
+        path.unlink()
+        path = None
     return EpisodeResult(
         task=task,
         seed=seed,

@@ -1,0 +1,90 @@
+"""`spd deploy`: run a trained policy in a closed loop.
+
+    spd deploy runs/demo/policy --task jenga_tower_extract --seed 3          in sim (local engine)
+    spd deploy --server ws://127.0.0.1:8000 --task jenga_tower_extract       in sim, policy from `spd serve`
+    spd deploy runs/demo/policy --record runs/rollout.h5                     record it (`spd view episode`)
+    spd deploy runs/demo/policy --real                                       the robot (spd-hw's graph)
+
+Sim: the task's randomized scene, the three cameras rendered at 224x168, 30 Hz control through spd-policy's
+rolling-KV-cache engine, a joint-speed clamp on every command; prints the rubric score.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from spd_apps.library_entry import entry_point
+
+
+def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("checkpoint", nargs="?", default=None, help="run folder or checkpoint step folder")
+    parser.add_argument(
+        "--server", default=None, help="ws://HOST:PORT of `spd serve` instead of a checkpoint"
+    )
+    parser.add_argument("--token", default=None, help="token of a server bound off localhost")
+    parser.add_argument("--device", default="cpu", help="torch device of the local engine (default cpu)")
+    parser.add_argument(
+        "--norm-stats", default=None, help="stats.json if the run folder has no norm_stats.json"
+    )
+
+
+def make_policy(args: argparse.Namespace):
+    if (args.checkpoint is None) == (args.server is None):
+        raise ValueError("give a checkpoint or --server ws://HOST:PORT (one of them)")
+    if args.server is not None:
+        from spd_apps.policy_server import RemotePolicy
+
+        return RemotePolicy(args.server, token=args.token)
+    from spd_apps.policy_runtime import PolicyRuntime
+
+    return PolicyRuntime.load(args.checkpoint, device=args.device, norm_stats=args.norm_stats)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_policy_arguments(parser)
+    parser.add_argument("--task", default="jenga_tower_extract", help="task (default jenga_tower_extract)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the randomized reset (default 0)")
+    parser.add_argument("--duration-s", type=float, default=8.0, help="trial length [s] (default 8)")
+    parser.add_argument("--arm-speed", type=float, default=2.0, help="arm joint-speed clamp [rad/s]")
+    parser.add_argument("--hand-speed", type=float, default=6.0, help="hand joint-speed clamp [rad/s]")
+    parser.add_argument(
+        "--record", default=None, metavar="PATH", help="record the rollout as a sim episode (.h5)"
+    )
+    parser.add_argument("--real", action="store_true", help="run on the robot through spd-hw's process graph")
+    parser.add_argument("--quiet", action="store_true", help="no progress")
+
+
+def run(args: argparse.Namespace) -> int:
+    from spd_apps.closed_loop import JointSpeedClamp, rollout
+
+    if args.real:
+        main = entry_point(
+            "spd-hw", [("spd_hw.policy_node", "main"), ("spd_hw.deploy", "main")], "the policy process graph"
+        )
+        argv = ([args.checkpoint] if args.checkpoint else []) + ["--task", args.task]
+        argv += ["--arm-speed", str(args.arm_speed), "--hand-speed", str(args.hand_speed)]
+        return int(main(argv) or 0)
+    policy = make_policy(args)
+
+    def progress(k: int, n: int) -> None:
+        if not args.quiet and (k % 30 == 0 or k == n):
+            print(f"\rspd deploy: step {k}/{n}", end="", file=sys.stderr, flush=True)
+
+    r = rollout(
+        policy,
+        args.task,
+        args.seed,
+        duration_s=args.duration_s,
+        clamp=JointSpeedClamp(args.arm_speed, args.hand_speed),
+        record_path=args.record,
+        on_step=progress,
+    )
+    if not args.quiet:
+        print(file=sys.stderr)
+    print(
+        f"spd deploy: {r.task} seed {r.seed}: score {r.score}/{r.max_score} (best {r.stages_reached}), "
+        f"{'success' if r.success else 'no success'}; speed clamp active on {r.clamped_fraction:.0%} of steps; "
+        f"{r.wall_s:.1f} s" + (f"; recorded {r.path}" if r.path else "")
+    )
+    return 0

@@ -1,0 +1,53 @@
+"""`spd serve CHECKPOINT`: serve a trained policy over a WebSocket (openpi-style msgpack numpy).
+
+    spd serve runs/demo/policy                       ws://127.0.0.1:8000, GET /healthz
+    spd serve runs/demo/policy --host 0.0.0.0        LAN: prints a token clients must send
+    spd deploy --server ws://127.0.0.1:8000 --task jenga_tower_extract     a client in sim
+
+The protocol (metadata frame on connect, observation in, action chunk out) is in `spd_apps.policy_server`.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("checkpoint", help="run folder or checkpoint step folder (spd train's --run-dir)")
+    parser.add_argument("--host", default="127.0.0.1", help="bind address (default localhost only)")
+    parser.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 picks a free one)")
+    parser.add_argument("--token", default=None, help="token clients must send (required off localhost)")
+    parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    parser.add_argument(
+        "--norm-stats", default=None, help="stats.json if the run folder has no norm_stats.json"
+    )
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+
+
+def run(args: argparse.Namespace) -> int:
+    from spd_apps.policy_runtime import PolicyRuntime
+    from spd_apps.policy_server import PolicyServer, needs_token, new_token
+
+    first = PolicyRuntime.load(args.checkpoint, device=args.device, norm_stats=args.norm_stats)
+    model, norm = first.model, first.norm
+    token = args.token
+    if token is None and needs_token(args.host):
+        token = new_token()
+        print(f"spd serve: bound off localhost: clients must send 'Authorization: Bearer {token}'")
+
+    def make_session():
+        return PolicyRuntime(model, norm, checkpoint=first.checkpoint, device=args.device)
+
+    server = PolicyServer(make_session, args.host, args.port, token)
+    import threading
+
+    def announce():
+        server.ready.wait()
+        print(
+            f"spd serve: {first.checkpoint} at ws://{args.host}:{server.port} (GET /healthz; Ctrl-C stops)",
+            flush=True,
+        )
+
+    threading.Thread(target=announce, daemon=True).start()
+    server.serve_forever(args.duration)
+    return 0
