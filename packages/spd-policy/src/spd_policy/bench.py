@@ -283,6 +283,26 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
         if args.out:
             Path(args.out).write_text(json.dumps(result, indent=2))
 
+    result["infer"] = {}
+    targets = ([gpu] if gpu else []) + ([] if args.no_cpu else [torch.device("cpu")])
+    for dev in targets:
+        say(f"[bench] inference on {dev} ...")
+        try:
+            with _threads(args.cpu_threads if dev.type == "cpu" else None):
+                torch.manual_seed(0)
+                with torch.device(dev):
+                    model = Policy(cfg_fn()).eval()
+                n = args.infer_chunks if dev.type == "cuda" else args.cpu_infer_chunks
+                r = bench_inference(model, n_chunks=n, warmup_chunks=2 if dev.type == "cuda" else 1)
+            result["infer"][dev.type] = r
+            say(
+                f"[bench]   tick p50 {r['infer_tick_ms']['p50']:.2f} ms, chunk p50 {r['infer_chunk_ms']['p50']:.2f} ms"
+            )
+            del model
+        except Exception as e:
+            result["errors"][f"infer_{dev.type}"] = f"{type(e).__name__}: {e}"
+            say(traceback.format_exc())
+        save()
     if gpu and not args.no_train:
         result["train"] = {}
         for variant in [v for v in args.variants.split(",") if v]:
@@ -313,26 +333,6 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
             main = min((result["train"][v] for v in online), key=lambda r: r["train_step_ms"]["p50"])
             result["train_variant"] = f"{main['encoder_mode']} (compile_encoder={main['compile_encoder']})"
             result.update({k: main[k] for k in ("train_step_ms", "tokens_per_s", "mfu")})
-    result["infer"] = {}
-    targets = ([gpu] if gpu else []) + ([] if args.no_cpu else [torch.device("cpu")])
-    for dev in targets:
-        say(f"[bench] inference on {dev} ...")
-        try:
-            with _threads(args.cpu_threads if dev.type == "cpu" else None):
-                torch.manual_seed(0)
-                with torch.device(dev):
-                    model = Policy(cfg_fn()).eval()
-                n = args.infer_chunks if dev.type == "cuda" else args.cpu_infer_chunks
-                r = bench_inference(model, n_chunks=n, warmup_chunks=2 if dev.type == "cuda" else 1)
-            result["infer"][dev.type] = r
-            say(
-                f"[bench]   tick p50 {r['infer_tick_ms']['p50']:.2f} ms, chunk p50 {r['infer_chunk_ms']['p50']:.2f} ms"
-            )
-            del model
-        except Exception as e:
-            result["errors"][f"infer_{dev.type}"] = f"{type(e).__name__}: {e}"
-            say(traceback.format_exc())
-        save()
     first = result["infer"].get("cuda") or result["infer"].get("cpu")
     if first:
         result["infer_tick_ms"] = first["infer_tick_ms"]
