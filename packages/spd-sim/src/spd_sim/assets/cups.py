@@ -11,6 +11,11 @@ Cup frame: origin at the centre of the underside, +z up through the opening. Geo
   of nested cups apart by `nest_gap_m` (> 0 for every sampled cup, checked by `CupParams.nest_gap_m`), so a
   nest rests on 4 sphere-capsule contacts instead of two cones rubbing.
 Walls of different cups do not collide with each other (`WALL_CONTYPE`).
+
+Cost (one core of the shared 2-core dev machine, CPU time, robot moving): ~50 contacts and ~3.5x real time
+with both hands reaching into the nests (`spd bench sim` trajectory); ~135 contacts and ~1.5x real time in
+the worst case of both hands crushing both nests into a heap. Letting lips skip walls too would give ~2x
+there, but then a misplaced upper cup's lip sinks through the wall below instead of sliding off it.
 """
 
 from __future__ import annotations
