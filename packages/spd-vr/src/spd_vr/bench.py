@@ -14,6 +14,9 @@ standing in for the headset: it streams synthetic hand frames at 60 Hz and reads
     latency_ms_p50 / p99     loopback: a HANDS frame sent -> the first POSES frame whose hand_seq shows it was
                              applied (includes waiting for the next tick: up to 16.7 ms by design)
     pose_rate_hz             pose frames received per second;  ticks_late: ticks that overran their slot
+                             while the client streamed
+The sim thread runs under SCHED_FIFO priority 10 as in `spd collect` (`--rt-priority 0`: normal scheduling;
+see `SimLoopConfig.realtime_priority`).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from spd_vr.collection import Collection, CollectionConfig
 from spd_vr.hand_stream import synthetic_message
 from spd_vr.messages import MsgType, PosesMessage
 from spd_vr.server import ServerConfig, SimServer
-from spd_vr.sim_loop import SimLoop
+from spd_vr.sim_loop import SimLoop, SimLoopConfig
 
 
 def _client(url: str, duration_s: float, result: dict) -> None:
@@ -74,12 +77,21 @@ def _client(url: str, duration_s: float, result: dict) -> None:
         result.update(latencies_ms=latencies, frames=frames, frame_bytes=sizes, seconds=time.monotonic() - t0)
 
 
-def bench_scene(scene: str, seconds: float, retargeter: Retargeter, out_dir: Path) -> dict:
+def bench_scene(
+    scene: str, seconds: float, retargeter: Retargeter, out_dir: Path, rt_priority: int | None = None
+) -> dict:
     task = tasks.list_tasks(scene)[0]
     collection = Collection(CollectionConfig(scene=scene, task=task, out_dir=out_dir, seed=0))
-    sim = SimLoop(collection, retargeter)
+    sim = SimLoop(collection, retargeter, SimLoopConfig(realtime_priority=rt_priority))
     retarget_ms: list[float] = []
-    sim.observers.append(lambda s: retarget_ms.append(s.last_retarget_ms))
+    late_at_start: list[int] = []
+
+    def observe(s: SimLoop) -> None:
+        retarget_ms.append(s.last_retarget_ms)
+        if s.hand_frames_used == 1 and not late_at_start:  # the client's first frame: measuring starts
+            late_at_start.append(s.ticks_late)
+
+    sim.observers.append(observe)
     server = SimServer(sim, ServerConfig(port=0))
     server.start()
     try:
@@ -111,7 +123,8 @@ def bench_scene(scene: str, seconds: float, retargeter: Retargeter, out_dir: Pat
             "tick_cpu_ms_p50": round(float(np.percentile(cpu, 50)), 3),
             "tick_cpu_ms_p99": round(float(np.percentile(cpu, 99)), 3),
             "retarget_ms_p50": round(float(np.median(rt)), 3),
-            "ticks_late": int(sim.ticks_late),
+            "ticks_late": int(sim.ticks_late - (late_at_start[0] if late_at_start else 0)),
+            "realtime_priority": bool(sim.realtime),
             "pose_frame_bytes": int(np.median(result["frame_bytes"])) if result.get("frame_bytes") else 0,
             "mesh_bytes": int(mesh_bytes),
             "bodies": len(sim.assets.body_ids),
@@ -129,6 +142,12 @@ def run(argv: list[str] | None = None) -> dict:
     parser.add_argument("--scenes", nargs="*", default=None, help="scenes (default: all with tasks)")
     parser.add_argument("--seconds", type=float, default=5.0, help="measured seconds per scene (default 5)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=10,
+        help="SCHED_FIFO priority of the sim thread, as `spd collect` uses (default 10; 0: off)",
+    )
     parser.add_argument("--client", default=None, help=argparse.SUPPRESS)  # the stand-in headset process
     args = parser.parse_args(argv or [])
     if args.client:
@@ -150,7 +169,9 @@ def run(argv: list[str] | None = None) -> dict:
         for scene in scenes:
             if not args.quiet:
                 print(f"bench vr: {scene} ...", flush=True)
-            out["scenes"][scene] = bench_scene(scene, args.seconds, retargeter, Path(tmp) / scene)
+            out["scenes"][scene] = bench_scene(
+                scene, args.seconds, retargeter, Path(tmp) / scene, args.rt_priority or None
+            )
     p99 = [s["tick_ms_p99"] for s in out["scenes"].values()]
     out["worst_tick_ms_p99"] = max(p99) if p99 else None
     out["tick_budget_ms"] = round(1e3 / 60, 2)
@@ -163,5 +184,11 @@ def _cpu_count() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 0
 
 
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point (`spd-vr-bench`): print the JSON object."""
+    print(json.dumps(run(sys.argv[1:] if argv is None else argv)))
+    return 0
+
+
 if __name__ == "__main__":
-    print(json.dumps(run(sys.argv[1:])))
+    raise SystemExit(main())

@@ -19,7 +19,7 @@ from pathlib import Path
 from spd_vr.collection import Collection, CollectionConfig
 from spd_vr.pedal import PedalKeys
 from spd_vr.server import ServerConfig, SimServer
-from spd_vr.sim_loop import SimLoop
+from spd_vr.sim_loop import SimLoop, SimLoopConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,6 +43,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--hands-file", type=Path, default=None, help="recorded hand stream (.npz) for --viser"
     )
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=10,
+        help="SCHED_FIFO priority of the sim thread (Linux, 1-99; 0: off; default 10, off where not permitted)",
+    )
     parser.add_argument("--duration-s", type=float, default=None, help="stop after this long (tests, demos)")
 
 
@@ -58,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
         )
     )
-    sim = SimLoop(collection)
+    sim = SimLoop(collection, config=SimLoopConfig(realtime_priority=args.rt_priority or None))
     server = SimServer(
         sim,
         ServerConfig(

@@ -52,6 +52,10 @@ class SimLoopConfig:
     placement: WorldPlacement = WorldPlacement()
     timing_window: int = 3600
     """Tick durations kept for `tick_times_ms` (one minute at 60 Hz)."""
+    realtime_priority: int | None = None
+    """Run the sim thread under SCHED_FIFO at this priority (1-99; Linux, needs CAP_SYS_NICE). The thread
+    sleeps most of each tick, so this costs others little and keeps ticks on time on a busy machine; None
+    (default) leaves the scheduler alone."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,6 +112,8 @@ class SimLoop:
         self.tick_cpu_ms: collections.deque[float] = collections.deque(maxlen=config.timing_window)
         """CPU time [ms] of the sim thread per tick: what the tick costs, without time lost to other processes."""
         self.ticks_late = 0
+        self.realtime = False
+        """True once the sim thread runs under SCHED_FIFO (`SimLoopConfig.realtime_priority`)."""
         self.last_retarget_ms = 0.0
         self._times_lock = threading.Lock()
         self._scene_gen = 0
@@ -156,6 +162,8 @@ class SimLoop:
     # ------------------------------------------------------------------------------------- loop
 
     def run(self) -> None:
+        if self.config.realtime_priority is not None:
+            self.realtime = _set_realtime(self.config.realtime_priority)
         next_t = time.monotonic()
         while not self._stop.is_set():
             t0, c0 = time.perf_counter(), time.thread_time()
@@ -303,3 +311,18 @@ class SimLoop:
         self._assets = SceneAssets(
             self._scene_gen, info, encoded, np.array([m.body_id for m in meshes], dtype=np.int64)
         )
+
+
+def _set_realtime(priority: int) -> bool:
+    """SCHED_FIFO for the calling thread (Linux: pid 0 = this thread); False where not permitted."""
+    import os
+    import warnings
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        return True
+    except (AttributeError, PermissionError, OSError) as e:
+        warnings.warn(
+            f"spd-vr: could not give the sim thread real-time priority ({e}); running without", stacklevel=2
+        )
+        return False
