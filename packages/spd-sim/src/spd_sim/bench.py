@@ -44,7 +44,13 @@ def contact_trajectory(scene: Scene, seconds: float) -> np.ndarray:
     """(n_ticks, 56) commands: both hands descend onto the objects' centroid region and sweep through it."""
     pos = scene.object_positions()
     free = [i for i, o in enumerate(scene.objects) if o.free]
-    centre = pos[free].mean(axis=0) if free else np.array([0.42, 0.0, 0.05])
+    if free:
+        # The free object nearest the objects' centroid (the centroid itself can be empty space, e.g.
+        # between two plates).
+        centroid = pos[free].mean(axis=0)
+        centre = pos[free][np.argmin(np.linalg.norm(pos[free] - centroid, axis=1))]
+    else:
+        centre = np.array([0.42, 0.0, 0.05])
     top = float(pos[free, 2].max()) if free else 0.05
     n_ticks = int(seconds * SIM_HZ / SUBSTEPS_PER_CONTROL)
     z_touch = max(0.06, min(top, 0.20))
