@@ -213,6 +213,7 @@ def bench_training(
         "encoder_mode": encoder_mode,
         "compile": compile_model,
         "compile_encoder": compile_encoder,
+        "attention": cfg.attention_backend,
         "batch_size": batch_size,
         "train_step_ms": _stats(times_ms),
         "first_step_ms": first_ms,
@@ -248,7 +249,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--variants",
         default="online,online+compile_encoder,cached",
-        help="training variants, comma-separated: online, cached, with +compile_encoder or +compile_model",
+        help="training variants, comma-separated: online or cached, each with optional +compile_encoder, "
+        "+compile_model, +sdpa (dense-mask SDPA instead of FlexAttention)",
     )
     p.add_argument("--infer-chunks", type=int, default=50, help="timed chunks on GPU (8 ticks each)")
     p.add_argument("--cpu-infer-chunks", type=int, default=5, help="timed chunks on CPU")
@@ -311,8 +313,9 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
             compile_model = "compile_model" in variant
             say(f"[bench] training {variant} on {result['device']} ...")
             try:
+                train_cfg = cfg_fn(attention_backend="sdpa" if "sdpa" in variant else "auto")
                 r = bench_training(
-                    cfg_fn(),
+                    train_cfg,
                     gpu,
                     args.batch_size,
                     args.train_iters,
@@ -331,7 +334,9 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
         online = [v for v in result["train"] if v.startswith("online")]
         if online:  # the fastest online variant is the headline
             main = min((result["train"][v] for v in online), key=lambda r: r["train_step_ms"]["p50"])
-            result["train_variant"] = f"{main['encoder_mode']} (compile_encoder={main['compile_encoder']})"
+            result["train_variant"] = (
+                f"{main['encoder_mode']} (compile_encoder={main['compile_encoder']}, attention={main['attention']})"
+            )
             result.update({k: main[k] for k in ("train_step_ms", "tokens_per_s", "mfu")})
     first = result["infer"].get("cuda") or result["infer"].get("cpu")
     if first:
