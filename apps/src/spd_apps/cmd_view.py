@@ -3,6 +3,9 @@
 spd view --scene jenga                 a scene at home pose, simulated live
 spd view --task jenga_tower_extract --seed 3
 spd view retarget                      retargeting from a synthetic hand stream (spd-retarget)
+spd view episode runs/demo/episodes/jenga_tower_extract_seed0000.h5
+                                       a recorded episode or rollout: timeline scrubber, the three camera
+                                       images, contact markers, commands vs measured joints
 """
 
 from __future__ import annotations
@@ -10,13 +13,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-WHATS = ("scene", "retarget")
+WHATS = ("scene", "retarget", "episode")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "what", nargs="?", default="scene", choices=WHATS, help="what to view (default: scene)"
     )
+    parser.add_argument("path", nargs="?", default=None, help="episode file (.h5) for `spd view episode`")
     parser.add_argument("--scene", default=None, help="scene name (default: the task's scene, else jenga)")
     parser.add_argument("--task", default=None, help="task name: randomized reset of that task")
     parser.add_argument("--seed", type=int, default=0, help="seed of the randomized reset")
@@ -26,6 +30,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.what == "episode":
+        from spd_apps.episode_view import serve_episode
+
+        if args.path is None:
+            raise ValueError("spd view episode needs the episode file: spd view episode PATH")
+        print(f"spd view: {args.path} at http://{args.host}:{args.port} (Ctrl-C to stop)", flush=True)
+        serve_episode(args.path, host=args.host, port=args.port, duration_s=args.duration)
+        return 0
     if args.what == "retarget":
         from spd_retarget import serve_retarget_view
 
