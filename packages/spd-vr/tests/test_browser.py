@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 from PIL import Image  # via viser -> imageio
 
+from spd_sim import WRIST_SITES
+
 IWER_BUNDLE = (
     Path(__file__).resolve().parents[1] / "client" / "node_modules" / "iwer" / "build" / "iwer.min.js"
 )
@@ -75,6 +77,8 @@ def test_page_enters_the_emulated_immersive_session_and_its_hands_drive_the_robo
         time.sleep(0.05)
     time.sleep(0.5)
     q0 = server.sim.last_command.copy()
+    scene = server.sim.collection.scene
+    p0 = scene.data.site_xpos[scene.model.site(WRIST_SITES["right"]).id].copy()
     for i in range(40):  # raise and push the emulated right hand: 12 cm up, 12 cm forward
         page.evaluate(f"window.__iwer.hands.right.position.set(0.25, 1.5 + {i * 0.003}, -0.4 - {i * 0.003})")
         time.sleep(0.03)
@@ -83,6 +87,16 @@ def test_page_enters_the_emulated_immersive_session_and_its_hands_drive_the_robo
         assert time.monotonic() < deadline, "the emulated hand never moved the right arm's targets"
         time.sleep(0.05)
     np.testing.assert_allclose(server.sim.last_command[0:6], q0[0:6], atol=0.02)  # left arm held still
+    # XR up (+y) and forward (-z) is world up (+z) and forward (+x): the robot's right wrist follows.
+    scene = server.sim.collection.scene
+    site = scene.model.site(WRIST_SITES["right"]).id
+    deadline = time.monotonic() + 30
+    while True:
+        moved = scene.data.site_xpos[site] - p0
+        if moved[0] > 0.04 and moved[2] > 0.04:
+            break
+        assert time.monotonic() < deadline, f"right wrist moved {moved} m"
+        time.sleep(0.05)
     assert not server.rejected and not errors
     page.close()
 

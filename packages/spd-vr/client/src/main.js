@@ -207,7 +207,8 @@ function drawTaskPanel() {
   }
   if (st) {
     const touch = st.contact[0] || st.contact[1] ? '   touching' : '';
-    lines.push({ text: `${st.paused ? 'PAUSED' : 'recording'}   episode ${st.episode}   checkpoints ${st.checkpoints}   saved ${st.saved}${touch}`, size: 30 });
+    const mode = st.paused ? 'PAUSED' : (state.flags & POSE_FLAGS.RECORDING ? 'recording' : 'not recording');
+    lines.push({ text: `${mode}   episode ${st.episode}   checkpoints ${st.checkpoints}   saved ${st.saved}${touch}`, size: 30 });
   }
   if (s && !s.can_drive) lines.push({ text: 'View only: this URL has no session token', size: 30, color: '#ffb040' });
   taskPanel.draw(lines);

@@ -139,7 +139,13 @@ def bench_scene(
 
 def run(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="spd bench vr", description=__doc__.splitlines()[0])
-    parser.add_argument("--scenes", nargs="*", default=None, help="scenes (default: all with tasks)")
+    parser.add_argument(
+        "--scenes",
+        nargs="*",
+        default=None,
+        help="scenes, space- or comma-separated (default: all with tasks)",
+    )
+    parser.add_argument("--json", action="store_true", help="only the JSON object (implies --quiet)")
     parser.add_argument("--seconds", type=float, default=5.0, help="measured seconds per scene (default 5)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.add_argument(
@@ -154,7 +160,9 @@ def run(argv: list[str] | None = None) -> dict:
         result: dict = {}
         _client(args.client, args.seconds, result)
         return result
-    scenes = args.scenes or [s for s in scene_names() if tasks.list_tasks(s)]
+    args.quiet = args.quiet or args.json
+    scenes = [n for item in args.scenes or [] for n in item.split(",") if n]
+    scenes = scenes or [s for s in scene_names() if tasks.list_tasks(s)]
     retargeter = Retargeter()
     out = {
         "machine": {

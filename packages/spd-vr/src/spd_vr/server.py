@@ -109,7 +109,12 @@ class SimServer:
     def url(self) -> str:
         """The page URL with the session token (give it to the headset)."""
         scheme = "https" if self.config.tls_cert else "http"
-        host = "localhost" if not self.lan or self.config.host in ("0.0.0.0", "::") else self.config.host
+        if not self.lan:
+            host = "localhost"
+        elif self.config.host in ("0.0.0.0", "::", ""):
+            host = _lan_address()
+        else:
+            host = self.config.host
         return f"{scheme}://{host}:{self.port}/?token={self.token}"
 
     def start(self, start_sim: bool = True) -> None:
@@ -290,6 +295,18 @@ class SimServer:
             client.poses = out.poses
             client.texts.extend(texts)
             client.wake.set()
+
+
+def _lan_address() -> str:
+    """This machine's address on its default route (no packet is sent), for the printed LAN URL."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        try:
+            sock.connect(("192.0.2.1", 9))  # TEST-NET-1: only selects the outgoing interface
+            return sock.getsockname()[0]
+        except OSError:
+            return socket.gethostname()
 
 
 def _json_response(status: int, obj: dict) -> Response:
