@@ -10,7 +10,7 @@ from spd_vr.collect import main
 from spd_vr.debug_view import ViserDebugView
 
 
-def test_main_runs_a_session_and_leaves_a_complete_episode(tmp_path, free_port, capsys):
+def test_main_runs_a_session_and_leaves_its_episode_readable(tmp_path, free_port, capsys):
     rc = main(
         [
             "--scene",
@@ -34,8 +34,8 @@ def test_main_runs_a_session_and_leaves_a_complete_episode(tmp_path, free_port, 
     assert f"http://localhost:{free_port}/?token=" in out
     (path,) = tmp_path.glob("*.h5")
     assert "jenga_tower_ana-b" in path.name
-    ep = read_sim_episode(path)  # closed complete on a normal stop
-    assert ep.complete and ep.n_ticks > 30 and ep.task_sample["task"] == "jenga_tower"
+    ep = read_sim_episode(path, allow_incomplete=True)  # only the pedal's `done` completes an episode
+    assert not ep.complete and ep.n_ticks > 30 and ep.task_sample["task"] == "jenga_tower"
 
 
 def test_viser_gizmos_drive_the_wrists(make_server, free_port):

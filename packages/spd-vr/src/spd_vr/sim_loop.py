@@ -152,12 +152,13 @@ class SimLoop:
         self._thread.start()
 
     def stop(self, close_episode: bool = True) -> None:
-        """Stop the thread; the open episode is closed complete (if it has rows) unless told otherwise."""
+        """Stop the thread and close the open episode: incomplete, since only the pedal's `done` finishes
+        one (an episode cut short by quitting reads like one cut short by a crash, rows up to the stop)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
         if close_episode:
-            self.collection.close(complete=self.collection.ticks > 0)
+            self.collection.close(complete=False)
 
     # ------------------------------------------------------------------------------------- loop
 
