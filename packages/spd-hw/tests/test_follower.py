@@ -181,7 +181,7 @@ def test_lost_feedback_puts_the_arm_in_the_safe_state(left_arm):
         rig.run(0.5, lambda t: home)
         t_damped = _first(rig.states, lambda s: int(s.safety) == Safety.DAMPED)
         assert rig.ctl.watchdog.fault == "lost_feedback"
-        assert (t_damped - t_drop) / 1e9 <= wd.feedback_timeout_s + 1 / 120 + MARGIN_S
+        assert (t_damped - t_drop) / 1e9 <= wd.feedback_timeout_cycles / 250 + 1 / 120 + MARGIN_S
     finally:
         rig.close()
 
@@ -205,24 +205,53 @@ def test_a_motor_error_puts_the_arm_in_the_safe_state_and_reset_recovers(left_ar
         rig.close()
 
 
+def _snapshot(q, dq=None, status=None, temps=None, unanswered=None, now=10**12):
+    from spd_hw.dm_driver import DriverState
+
+    n = 6
+    return DriverState(
+        q_rad=q,
+        dq_rad_s=np.zeros(n) if dq is None else dq,
+        tau_nm=np.zeros(n),
+        status=np.ones(n, np.uint8) if status is None else status,
+        temp_mosfet_c=np.full(n, 40.0),
+        temp_rotor_c=np.full(n, 40.0) if temps is None else temps,
+        last_reply_ns=np.full(n, now),
+        unanswered=np.zeros(n, np.int64) if unanswered is None else unanswered,
+        last_cycle_ns=now,
+        replies=1,
+        commands_sent=1,
+        garbage_frames=0,
+        foreign_frames=0,
+        tx_errors=0,
+        mode="mit",
+    )
+
+
 def test_an_out_of_range_reading_trips_the_watchdog():
     lim = joints.JOINT_LIMITS_RAD[joints.LEFT_ARM]
     wd = Watchdog(lim)
     now = 10**12
-    ok = dict(
-        dq_rad_s=np.zeros(6), status=np.ones(6), last_reply_ns=np.full(6, now), temps_c=np.full(6, 40.0)
-    )
-    assert wd.check(now, now, home_arm_q_rad("left"), **ok) == "none"
-    q = home_arm_q_rad("left").copy()
+    home = home_arm_q_rad("left")
+    assert wd.check(now, now, _snapshot(home)) == "none"
+    q = home.copy()
     q[1] = lim[1, 1] + 0.5
-    assert wd.check(now, now, q, **ok) == "out_of_range"
-    assert (
-        wd.check(now, now, home_arm_q_rad("left"), **{**ok, "dq_rad_s": np.full(6, 20.0)}) == "out_of_range"
-    )
-    assert (
-        wd.check(now, now, home_arm_q_rad("left"), **{**ok, "temps_c": np.full(6, 120.0)}) == "out_of_range"
-    )
+    assert wd.check(now, now, _snapshot(q)) == "out_of_range"
+    assert wd.check(now, now, _snapshot(home, dq=np.full(6, 20.0))) == "out_of_range"
+    assert wd.check(now, now, _snapshot(home, temps=np.full(6, 120.0))) == "out_of_range"
     wd.update(now, "out_of_range")
     assert wd.safety == Safety.DAMPED
     wd.update(now + int(0.6e9), "none")
     assert wd.safety == Safety.OFF
+
+
+def test_lost_feedback_counts_unanswered_commands_not_wall_time():
+    wd = Watchdog(joints.JOINT_LIMITS_RAD[joints.LEFT_ARM])
+    now = 10**12
+    home = home_arm_q_rad("left")
+    # A host stall (nothing sent, so nothing unanswered) is not lost feedback ...
+    assert wd.check(now, now, _snapshot(home, now=now - int(0.3e9))) == "none"
+    # ... 26 unanswered commands are, and so is a servo thread that stopped cycling.
+    stalled = _snapshot(home, unanswered=np.array([0, 0, 26, 0, 0, 0]))
+    assert wd.check(now, now, stalled) == "lost_feedback" and "joints [3]" in wd.fault_detail
+    assert wd.check(now + int(0.6e9), now + int(0.6e9), _snapshot(home)) == "lost_feedback"

@@ -44,3 +44,47 @@ def test_the_retargeter_seam_returns_56_targets_that_follow_the_wrist():
     # The wrists move in circles with the clutch held: the arm joints move too.
     assert np.ptp(qs[:, joints.LEFT_ARM], axis=0).max() > 0.01
     np.testing.assert_allclose(qs[0, joints.LEFT_HAND], spd_sim.home_qpos()[joints.LEFT_HAND], atol=1e-6)
+
+
+def test_the_leader_process_drives_an_arm_through_spd_retarget():
+    pytest.importorskip("spd_retarget.retargeter")
+    import json
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from spd_hw.launcher import GraphConfig, Launcher, ProcessSpec
+    from spd_hw.messages import Safety
+    from spd_hw.node import Node
+
+    run_dir = tempfile.mkdtemp(prefix="spd-hw-rt-")
+    graph = GraphConfig(
+        run_dir,
+        [
+            ProcessSpec("operator", "operator_replay", {}, stop_order=0),
+            ProcessSpec("leader", "leader", {"operator": "operator", "mode": "retarget"}, stop_order=0),
+            ProcessSpec(
+                "left_arm", "arm", {"side": "left", "sim": True, "leader": "leader"}, on_exit="stop_graph"
+            ),
+        ],
+    )
+    launcher = Launcher(graph)
+    launcher.start()
+    probe = Node("probe", run_dir)
+    cmd_sub = probe.subscribe("leader", ["command"], mode="all")
+    arm_sub = probe.subscribe("left_arm", ["left_arm"], mode="all")
+    cmds, safety = [], []
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 4.0:
+            cmds += [m["q_rad"].copy() for m in cmd_sub.poll(20)]
+            safety += [int(m["safety"]) for m in arm_sub.poll(0)]
+            launcher.poll()
+    finally:
+        launcher.stop("test over")
+        probe.close()
+    stats = json.loads(Path(run_dir, "leader.stats.json").read_text())
+    assert stats["retargeted"] > 60 and stats["direct"] == 0
+    cmds = np.array(cmds)
+    assert np.ptp(cmds[:, joints.LEFT_ARM], axis=0).max() > 0.05  # the wrist circles move the arm
+    assert safety.count(Safety.ACTIVE) > 100 and Safety.DAMPED not in safety

@@ -8,6 +8,15 @@ _os.environ.setdefault("MUJOCO_GL", "egl")
 
 from spd_hw import messages as messages
 from spd_hw import wire as wire
+from spd_hw.arm_node import ArmController as ArmController
+from spd_hw.dm_driver import DmArmDriver as DmArmDriver
+from spd_hw.dm_driver import DriverConfig as DriverConfig
+from spd_hw.dm_motor import MOTOR_MODELS as MOTOR_MODELS
+from spd_hw.dm_motor import YAM_PRO_MOTORS as YAM_PRO_MOTORS
+from spd_hw.dm_motor import MotorSpec as MotorSpec
+from spd_hw.dm_motor import MotorStatus as MotorStatus
+from spd_hw.emulator import DmMotorEmulator as DmMotorEmulator
+from spd_hw.emulator import EmulatorConfig as EmulatorConfig
 from spd_hw.errors import BackendUnavailable as BackendUnavailable
 from spd_hw.errors import CanBusError as CanBusError
 from spd_hw.errors import ConfigError as ConfigError
@@ -16,6 +25,8 @@ from spd_hw.errors import MotorFault as MotorFault
 from spd_hw.errors import RecorderError as RecorderError
 from spd_hw.errors import SpdHwError as SpdHwError
 from spd_hw.errors import UnknownNameError as UnknownNameError
+from spd_hw.follower import ArmFollower as ArmFollower
+from spd_hw.follower import FollowerConfig as FollowerConfig
 from spd_hw.launcher import GraphConfig as GraphConfig
 from spd_hw.launcher import Launcher as Launcher
 from spd_hw.launcher import ProcessSpec as ProcessSpec
@@ -23,5 +34,56 @@ from spd_hw.node import Node as Node
 from spd_hw.node import Subscription as Subscription
 from spd_hw.rate_loop import LoopStats as LoopStats
 from spd_hw.rate_loop import RateLoop as RateLoop
+from spd_hw.recorder import STREAMS as STREAMS
+from spd_hw.recorder import EpisodeRecorder as EpisodeRecorder
+from spd_hw.recorder import preflight as preflight
+from spd_hw.teleop import SimTeleopConfig as SimTeleopConfig
+from spd_hw.teleop import TeleopReport as TeleopReport
+from spd_hw.teleop import run_sim_teleop as run_sim_teleop
+from spd_hw.teleop import start_sim_teleop as start_sim_teleop
+from spd_hw.watchdog import Watchdog as Watchdog
+from spd_hw.watchdog import WatchdogConfig as WatchdogConfig
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "MOTOR_MODELS",
+    "STREAMS",
+    "YAM_PRO_MOTORS",
+    "ArmController",
+    "ArmFollower",
+    "BackendUnavailable",
+    "CanBusError",
+    "ConfigError",
+    "DmArmDriver",
+    "DmMotorEmulator",
+    "DriverConfig",
+    "EmulatorConfig",
+    "EpisodeRecorder",
+    "FollowerConfig",
+    "GraphConfig",
+    "Launcher",
+    "LoopStats",
+    "MalformedMessage",
+    "MotorFault",
+    "MotorSpec",
+    "MotorStatus",
+    "Node",
+    "ProcessSpec",
+    "RateLoop",
+    "RecorderError",
+    "SimTeleopConfig",
+    "SpdHwError",
+    "Subscription",
+    "TeleopReport",
+    "UnknownNameError",
+    "Watchdog",
+    "WatchdogConfig",
+    "__version__",
+    "_os",
+    "messages",
+    "preflight",
+    "run_sim_teleop",
+    "start_sim_teleop",
+    "wire",
+]

@@ -83,15 +83,7 @@ class ArmController:
         wd = self.watchdog
         fault = "none"
         if not wd.safe_state:
-            fault = wd.check(
-                now_ns,
-                self.last_command_ns,
-                st.q_rad,
-                st.dq_rad_s,
-                st.status,
-                st.last_reply_ns,
-                np.maximum(st.temp_mosfet_c, st.temp_rotor_c),
-            )
+            fault = wd.check(now_ns, self.last_command_ns, st)
         safety = wd.update(now_ns, fault)
         if safety == Safety.DAMPED:
             c = self.follower.damped()

@@ -54,6 +54,10 @@ class DriverState:
     temp_mosfet_c: np.ndarray
     temp_rotor_c: np.ndarray
     last_reply_ns: np.ndarray
+    unanswered: np.ndarray
+    """(n,) commands (or special frames) sent to each motor since its last accepted reply."""
+    last_cycle_ns: int
+    """Monotonic time the servo thread last completed a send cycle (0 = never)."""
     replies: int
     commands_sent: int
     garbage_frames: int
@@ -90,6 +94,8 @@ class DmArmDriver:
             temp_mosfet_c=np.zeros(n, np.float32),
             temp_rotor_c=np.zeros(n, np.float32),
             last_reply_ns=np.zeros(n, np.int64),
+            unanswered=np.zeros(n, np.int64),
+            last_cycle_ns=0,
             replies=0,
             commands_sent=0,
             garbage_frames=0,
@@ -154,6 +160,7 @@ class DmArmDriver:
                 temp_mosfet_c=s.temp_mosfet_c.copy(),
                 temp_rotor_c=s.temp_rotor_c.copy(),
                 last_reply_ns=s.last_reply_ns.copy(),
+                unanswered=s.unanswered.copy(),
                 mode=self._mode,
             )
 
@@ -185,7 +192,12 @@ class DmArmDriver:
                     self._pending = []
                 for arb_id, data in pending:
                     self._send(arb_id, data)
+                sent = np.zeros(len(self.motors), np.int64)
+                for arb_id, _ in pending:
+                    for i, m in enumerate(self.motors):
+                        sent[i] += m.can_id == arb_id
                 for i, m in enumerate(self.motors):
+                    sent[i] += mode in ("mit", "off")
                     if mode == "mit":
                         p, v, kp, kd, tau = cmd[i]
                         d = m.direction
@@ -193,6 +205,9 @@ class DmArmDriver:
                         self._send(m.can_id, data)
                     elif mode == "off":
                         self._send(m.can_id, dm_motor.DISABLE)
+                with self._lock:
+                    self._state.unanswered += sent
+                    self._state.last_cycle_ns = time.monotonic_ns()
                 self.cycles += 1
                 deadline += period_ns
                 self._receive_until(deadline)
@@ -249,6 +264,7 @@ class DmArmDriver:
             s.temp_mosfet_c[i] = r.temp_mosfet_c
             s.temp_rotor_c[i] = r.temp_rotor_c
             s.last_reply_ns[i] = time.monotonic_ns()
+            s.unanswered[i] = 0
             s.replies += 1
 
 

@@ -2,7 +2,10 @@
 
 Faults (checked every follower tick, 120 Hz):
     stale_command   no leader command for `command_timeout_s` (after the first one)
-    lost_feedback   a motor has not replied for `feedback_timeout_s`
+    lost_feedback   a motor left the last `feedback_timeout_cycles` commands unanswered (100 ms at 250 Hz), or
+                    the servo thread has not completed a cycle for `servo_stall_s`. Counting unanswered
+                    commands, not wall time, keeps a host stall (every thread of the process descheduled,
+                    nothing sent) from reading as lost feedback; a stalled host is the firmware timeout's job.
     motor_error     a motor reports an error state (0x8..0xE) or DISABLED while it should be enabled
     out_of_range    a reading outside the joint limits by more than `range_margin_rad`, a speed above
                     `max_speed_rad_s`, or a temperature above `max_temp_c`
@@ -13,7 +16,7 @@ the last good reading) on that same tick; after `damped_hold_s` it goes OFF (dis
 latched: only an explicit reset (pedal reset button, or restarting the process) leaves the safe state.
 
 Bounds (documented in README and checked by tests with margin):
-    detection <= timeout + 1 follower period (8.3 ms)       (stale_command, lost_feedback)
+    detection <= timeout + 1 follower period (8.3 ms)       (stale_command; lost_feedback: 25 servo cycles)
     detection <= 1 servo period (4 ms) + 1 follower period  (motor_error, out_of_range)
     damped hold starts on the detecting tick; the servo thread sends it within 1 servo period (4 ms)
     torque off = damped start + `damped_hold_s` (+ 1 follower period)
@@ -27,6 +30,7 @@ import logging
 
 import numpy as np
 
+from spd_hw.dm_driver import DriverState
 from spd_hw.dm_motor import MotorStatus
 from spd_hw.messages import Safety
 
@@ -47,8 +51,9 @@ FAULT_CODES: dict[str, int] = {
 class WatchdogConfig:
     command_timeout_s: float = 0.25
     """15 leader periods at 60 Hz."""
-    feedback_timeout_s: float = 0.1
-    """25 servo periods at 250 Hz (a shared 2-core dev box stalls processes for tens of ms)."""
+    feedback_timeout_cycles: int = 25
+    """Unanswered servo cycles per motor: 100 ms at 250 Hz."""
+    servo_stall_s: float = 0.5
     damped_hold_s: float = 0.5
     range_margin_rad: float = 0.15
     max_speed_rad_s: float = 8.0
@@ -79,21 +84,19 @@ class Watchdog:
     def safe_state(self) -> bool:
         return self.safety in (Safety.DAMPED, Safety.OFF)
 
-    def check(
-        self,
-        now_ns: int,
-        last_command_ns: int,
-        q_rad: np.ndarray,
-        dq_rad_s: np.ndarray,
-        status: np.ndarray,
-        last_reply_ns: np.ndarray,
-        temps_c: np.ndarray,
-    ) -> str:
-        """Return the fault found now ("none" if none). Does not change state; see `update`."""
+    def check(self, now_ns: int, last_command_ns: int, st: DriverState) -> str:
+        """Return the fault found now ("none" if none) in a driver snapshot. Does not change state."""
         c = self.config
-        if np.any(now_ns - last_reply_ns > c.feedback_timeout_s * 1e9):
-            late = np.flatnonzero(now_ns - last_reply_ns > c.feedback_timeout_s * 1e9)
-            self.fault_detail = f"no reply from joints {list(late + 1)} for > {c.feedback_timeout_s} s"
+        q_rad, dq_rad_s, status = st.q_rad, st.dq_rad_s, st.status
+        temps_c = np.maximum(st.temp_mosfet_c, st.temp_rotor_c)
+        late = np.flatnonzero(st.unanswered > c.feedback_timeout_cycles)
+        if len(late):
+            self.fault_detail = (
+                f"joints {[int(i) + 1 for i in late]} left {c.feedback_timeout_cycles}+ commands unanswered"
+            )
+            return "lost_feedback"
+        if st.last_cycle_ns and now_ns - st.last_cycle_ns > c.servo_stall_s * 1e9:
+            self.fault_detail = f"servo thread stalled for {(now_ns - st.last_cycle_ns) / 1e9:.3f} s"
             return "lost_feedback"
         bad = [i for i, s in enumerate(status) if int(s) != MotorStatus.OK]
         if bad:
