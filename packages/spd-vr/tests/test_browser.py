@@ -128,3 +128,30 @@ def test_desktop_fallback_renders_the_scene_read_only(browser, make_server):
         time.sleep(0.05)
     assert not server.sim.collection.paused
     page.close()
+
+
+def test_page_reconnects_and_reloads_the_scene_after_a_server_restart(browser, retargeter, free_port):
+    from spd_vr import Collection, CollectionConfig, ServerConfig, SimLoop, SimServer
+
+    def serve() -> SimServer:
+        collection = Collection(CollectionConfig(scene="jenga", out_dir=None, seed=7))
+        server = SimServer(SimLoop(collection, retargeter), ServerConfig(port=free_port, token="t"))
+        server.start()
+        return server
+
+    server = serve()
+    page = browser.new_page(viewport={"width": 320, "height": 200})
+    try:
+        page.goto(server.url)
+        page.wait_for_function("window.spdVr && window.spdVr.state.posesReceived > 5", timeout=60_000)
+        server.stop()
+        page.wait_for_function("!window.spdVr.state.connected", timeout=30_000)
+        server = serve()
+        page.wait_for_function(
+            "window.spdVr.state.connections === 2 && window.spdVr.state.connected && "
+            "window.spdVr.state.meshesReceived === window.spdVr.state.bodies && window.spdVr.state.posesReceived > 5",
+            timeout=60_000,
+        )
+    finally:
+        page.close()
+        server.stop()
