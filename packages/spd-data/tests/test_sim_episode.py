@@ -146,3 +146,26 @@ def test_killed_writer_loses_at_most_the_rows_since_the_last_flush(tmp_path):
     assert ep.n_ticks >= flushed[-1]
     assert np.all(np.diff(ep.t_ns) == 16_666_667)
     assert json.loads(json.dumps(ep.task_sample)) == {"task": "killed"}
+
+
+def test_episode_in_a_registry_scene_replays_bit_exactly_through_reconstruct(tmp_path, scripted):
+    import mujoco
+
+    from spd_sim import hand_object_contacts, home_qpos, tasks
+
+    scene, sample = tasks.reset_task("jenga_tower", seed=3)
+    model, data = scene.model, scene.data
+    home = home_qpos()
+    path = tmp_path / "jenga.h5"
+    with SimEpisodeWriter(path, model, sample, robot_qpos_adr=scene.qpos_adr) as w:
+        for i in range(45):
+            touching = hand_object_contacts(scene)
+            cmd = scripted(i, home)
+            w.append(10**9 + i * 16_666_667, cmd, data, (bool(touching["left"]), bool(touching["right"])))
+            data.ctrl[:56] = cmd
+            for _ in range(8):
+                mujoco.mj_step(model, data)
+    ep = read_sim_episode(path)
+    assert ep.task_sample["task"] == "jenga_tower" and ep.task_sample["seed"] == 3
+    report = replay_sim_episode(ep, lambda s: tasks.reconstruct(s).model)
+    assert report.bit_exact and report.ticks_compared == 44

@@ -17,6 +17,7 @@ Parts (each in this process, so ratios compare like with like):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import platform
 import sys
@@ -99,12 +100,15 @@ def bench_render_cpu(
 def bench_render_warp(
     model, states: np.ndarray, nworld: int, device: str | None, batches: int, quiet: bool
 ) -> dict[str, Any]:
+    import warp
+
+    warp.config.quiet = True  # Warp prints to stdout, which carries only the JSON object
     from spd_data.render import WarpBatchRenderer
 
     t0 = time.perf_counter()
     r = WarpBatchRenderer(model, nworld=nworld, device=device)
     batch = states[np.arange(nworld) % len(states)]
-    r.render_batch(batch)  # compiles kernels
+    rgb, masks = r.render_batch(batch)  # compiles kernels
     setup_s = time.perf_counter() - t0
     times = []
     for _ in range(batches):
@@ -124,7 +128,8 @@ def bench_render_warp(
         "includes": "host->device qpos copy, kinematics, camlight, BVH refit, render, device->host RGB + masks",
     }
     _log(quiet, f"render warp ({res['device']}, nworld {nworld}): {res['frames_per_s']:.1f} frames/s")
-    return res
+    n = len(states)
+    return res, (rgb[:n], masks[:n])
 
 
 def build_bench_dataset(
@@ -190,7 +195,10 @@ def bench_storage(ds: Path) -> dict[str, Any]:
                 if not isinstance(obj, h5py.Dataset):
                     continue
                 key = name if name in ("images", "masks") else "lowdim"
-                sizes[key] += obj.id.get_storage_size()
+                if h5py.check_vlen_dtype(obj.dtype) is not None:  # JPEG bytes live in the global heap
+                    sizes[key] += sum(int(x.size) for row in obj[:] for x in row)
+                else:
+                    sizes[key] += obj.id.get_storage_size()
                 if name == "images":
                     raw[name] += obj.shape[0] * obj.shape[1] * 168 * 224 * 3
                 elif name == "masks":
@@ -214,7 +222,9 @@ def bench_storage(ds: Path) -> dict[str, Any]:
     }
 
 
-def bench_loader(ds: Path, batches: int, train_batch: int, quiet: bool) -> dict[str, Any]:
+def bench_loader(
+    ds: Path, batches: int, train_batch: int, workers_list: list[int], quiet: bool
+) -> dict[str, Any]:
     import torch
 
     from spd_data.loader import LoaderConfig, WindowDataset, make_loader
@@ -229,7 +239,7 @@ def bench_loader(ds: Path, batches: int, train_batch: int, quiet: bool) -> dict[
         wds[d]
         t_sample.append((time.perf_counter() - t0) * 1e3)
     out["sample_ms_in_process"] = _pct(t_sample)
-    for workers in (0, 2):
+    for workers in workers_list:
         cfg = LoaderConfig(
             batch_size=8, num_workers=workers, samples_per_epoch=8 * (batches + 2), seed=workers
         )
@@ -248,15 +258,42 @@ def bench_loader(ds: Path, batches: int, train_batch: int, quiet: bool) -> dict[
         out[f"batch_ms_{workers}_workers"] = _pct(times)
         del it, loader
         _log(quiet, f"loader {workers} workers: {batches * 8 / dt:.1f} samples/s")
+        if workers == workers_list[-1]:
+            out["batch_pinned"] = bool(b["images"].is_pinned()) if torch.cuda.is_available() else None
     assert b["images"].dtype == torch.uint8
-    out["ratio_2_workers_vs_0"] = out["samples_per_s_2_workers"] / out["samples_per_s_0_workers"]
+    base = workers_list[0]
+    for w in workers_list[1:]:
+        out[f"ratio_{w}_workers_vs_{base}"] = (
+            out[f"samples_per_s_{w}_workers"] / out[f"samples_per_s_{base}_workers"]
+        )
     out["train_batch"] = train_batch
-    out["train_steps_per_s_sustained_2_workers"] = out["samples_per_s_2_workers"] / train_batch
+    for w in workers_list:
+        out[f"train_steps_per_s_sustained_{w}_workers"] = out[f"samples_per_s_{w}_workers"] / train_batch
     out["cpu_cores"] = os.cpu_count()
     return out
 
 
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send everything written to fd 1 (Warp's and OpenGL's chatter too) to stderr while measuring, so that
+    stdout carries only the JSON object."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def run(argv: list[str]) -> dict[str, Any]:
+    with _stdout_to_stderr():
+        return _run(argv)
+
+
+def _run(argv: list[str]) -> dict[str, Any]:
     p = argparse.ArgumentParser(prog="spd bench data")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--scene-task", default="jenga_tower", help="spd-sim task whose scene is rendered")
@@ -270,6 +307,7 @@ def run(argv: list[str]) -> dict[str, Any]:
     p.add_argument("--train-batch", type=int, default=64, help="samples a training step consumes")
     p.add_argument("--skip-loader", action="store_true")
     p.add_argument("--codecs", default="gzip,jpeg", help="image codecs of the storage/loader parts")
+    p.add_argument("--workers", default="0,2", help="loader worker counts timed (the first is the baseline)")
     p.add_argument("--workdir", default=None)
     a = p.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -285,13 +323,14 @@ def run(argv: list[str]) -> dict[str, Any]:
     result["scene"] = {"nq": scene.model.nq, "ngeom": scene.model.ngeom, "nbody": scene.model.nbody}
     states = _states(scene.model, scene.data, a.render_states)
     frames = None
-    if a.render_backend in ("cpu", "both") or not a.skip_loader:
+    if a.render_backend in ("cpu", "both"):
         result["render_cpu"], frames = bench_render_cpu(scene.model, states, a.quiet)
     if a.render_backend in ("warp", "both"):
         try:
-            result["render_warp"] = bench_render_warp(
+            result["render_warp"], warp_frames = bench_render_warp(
                 scene.model, states, a.nworld, a.warp_device, a.warp_batches, a.quiet
             )
+            frames = frames if frames is not None else warp_frames
             if "render_cpu" in result:
                 result["render_warp"]["ratio_vs_cpu"] = (
                     result["render_warp"]["frames_per_s"] / result["render_cpu"]["frames_per_s"]
@@ -303,7 +342,8 @@ def run(argv: list[str]) -> dict[str, Any]:
             with tempfile.TemporaryDirectory(dir=a.workdir) as tmp:
                 ds = build_bench_dataset(Path(tmp), scene, sample, a.seconds, frames, codec, a.quiet)
                 result[f"storage_{codec}"] = bench_storage(ds)
-                result[f"loader_{codec}"] = bench_loader(ds, a.batches, a.train_batch, a.quiet)
+                workers = [int(w) for w in a.workers.split(",")]
+                result[f"loader_{codec}"] = bench_loader(ds, a.batches, a.train_batch, workers, a.quiet)
     return result
 
 
