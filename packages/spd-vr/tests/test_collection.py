@@ -150,3 +150,10 @@ def test_a_killed_collector_loses_at_most_a_second(tmp_path):
     ep = read_sim_episode(path, allow_incomplete=True)
     assert not ep.complete
     assert last - 60 <= ep.n_ticks <= last  # at most one second (60 ticks) lost
+
+
+def test_a_task_of_another_scene_is_refused_naming_the_valid_ones(tmp_path):
+    from spd_vr import InvalidConfigError
+
+    with pytest.raises(InvalidConfigError, match="jenga_tower"):
+        Collection(CollectionConfig(scene="jenga", task="mugs_hang_mug", out_dir=tmp_path))

@@ -12,6 +12,7 @@ __version__ = "0.1.0"
 from spd_vr.collection import Collection as Collection
 from spd_vr.collection import CollectionConfig as CollectionConfig
 from spd_vr.collection import Outcome as Outcome
+from spd_vr.errors import InvalidConfigError as InvalidConfigError
 from spd_vr.errors import MessageRejected as MessageRejected
 from spd_vr.errors import SpdVrError as SpdVrError
 from spd_vr.frames import WorldPlacement as WorldPlacement
@@ -28,6 +29,7 @@ __all__ = [
     "Collection",
     "CollectionConfig",
     "HandsMessage",
+    "InvalidConfigError",
     "MeshMessage",
     "MessageRejected",
     "Outcome",

@@ -21,7 +21,7 @@ from spd_data import SimEpisodeWriterConfig
 from spd_sim import RobotConfig, tasks
 from spd_sim.contacts import hand_object_contacts
 from spd_sim.scene import Scene, SceneConfig
-from spd_vr.errors import SpdVrError
+from spd_vr.errors import InvalidConfigError
 from spd_vr.recorder import EpisodeRecorder
 
 
@@ -61,12 +61,12 @@ class Collection:
 
     def __init__(self, config: CollectionConfig):
         if config.task is not None and config.task not in tasks.list_tasks(config.scene):
-            raise SpdVrError(
+            raise InvalidConfigError(
                 f"task {config.task!r} is not a task of scene {config.scene!r}; "
                 f"valid: {', '.join(tasks.list_tasks(config.scene))}"
             )
         if not tasks.list_tasks(config.scene):
-            raise SpdVrError(f"scene {config.scene!r} has no tasks to collect")
+            raise InvalidConfigError(f"scene {config.scene!r} has no tasks to collect")
         self.config = config
         self._rng = random.Random(config.seed)
         self.scene_config = SceneConfig(robot=RobotConfig(translucent_arms=config.robot_alpha))

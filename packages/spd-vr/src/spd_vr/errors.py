@@ -14,3 +14,7 @@ class MessageRejected(SpdVrError, ValueError):
         self.reason = reason
         self.detail = detail
         super().__init__(f"{reason}: {detail}")
+
+
+class InvalidConfigError(SpdVrError, ValueError):
+    """A collection or server setting that cannot work (unknown task for the scene, half a TLS pair, ...)."""

@@ -33,7 +33,7 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
-from spd_vr.errors import MessageRejected, SpdVrError
+from spd_vr.errors import InvalidConfigError, MessageRejected
 from spd_vr.messages import (
     Cue,
     HandsMessage,
@@ -81,7 +81,7 @@ class SimServer:
 
     def __init__(self, sim: SimLoop, config: ServerConfig = ServerConfig()):
         if (config.tls_cert is None) != (config.tls_key is None):
-            raise SpdVrError("TLS needs both tls_cert and tls_key")
+            raise InvalidConfigError("TLS needs both tls_cert and tls_key")
         self.sim = sim
         self.config = config
         self.token = config.token or secrets.token_urlsafe(16)
