@@ -4,7 +4,10 @@
 
 Pinned to one CPU core (`os.sched_setaffinity`, core K, default the first allowed one). All variants run in
 this process on the same recorded target streams, so ratios compare like with like:
-    * `tick_*`: `Retargeter.tick` with the default config on the synthetic operator (both sides engaged).
+    * `tick_*`: `Retargeter.tick` with the default config on the synthetic operator (both sides engaged);
+      `tick_total_ms` is wall time, `tick_total_cpu_ms` the thread's CPU time (`time.thread_time`), which
+      leaves out time the scheduler gave to other processes -- on a shared box the p99 of the first is
+      mostly other people's load, the second is the cost of the code.
     * `wrist_ik_variants`: both arms per tick on the wrist-target stream recorded from that run;
       model per_arm/full x QP path lean/mink (plain mink loop) x every installed qpsolvers solver.
     * `hand_ik_variants`: one hand per tick on a reachable stream (fingertips of a smooth random joint
@@ -76,15 +79,18 @@ def bench_retargeter(ticks: int, warmup: int) -> tuple[dict, list[dict], dict[st
     """Default Retargeter on the synthetic operator; also returns the wrist targets and fingertip targets seen."""
     rt = Retargeter(RetargeterConfig())
     inputs = _operator_inputs(ticks + warmup)
-    total, wrist, hand, tick_wall = [], [], [], []
+    total, wrist, hand, tick_wall, tick_cpu = [], [], [], [], []
     wrist_targets, tip_targets = [], {s: [] for s in joints.SIDES}
     for i, inp in enumerate(inputs):
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         out = rt.tick(inp, True)
         t1 = time.perf_counter()
+        c1 = time.thread_time()
         if i < warmup:
             continue
         tick_wall.append(t1 - t0)
+        tick_cpu.append(c1 - c0)
         tm = out.status.timings_ms
         total.append(tm["total_ms"] / 1e3)
         wrist.append(tm["wrist_ik_ms"] / 1e3)
@@ -94,6 +100,7 @@ def bench_retargeter(ticks: int, warmup: int) -> tuple[dict, list[dict], dict[st
             tip_targets[s].append(out.status.fingertip_targets_m[s])
     result = {
         "tick_total_ms": _stats_ms(tick_wall),
+        "tick_total_cpu_ms": _stats_ms(tick_cpu),
         "wrist_ik_ms": _stats_ms(wrist),
         "hand_ik_ms": _stats_ms(hand),
         "tick_budget_ms": round(1e3 / 60.0, 2),
@@ -110,12 +117,13 @@ def bench_wrist_variants(targets: list[dict], quiet: bool) -> dict:
     out = {}
     for name, cfg in variants.items():
         ik = WristIK(cfg)
-        times, pos_err, rot_err = [], [], []
+        times, cpu, pos_err, rot_err = [], [], [], []
         try:
             for tg in targets:
-                t0 = time.perf_counter()
+                c0, t0 = time.thread_time(), time.perf_counter()
                 ik.step(tg)
                 times.append(time.perf_counter() - t0)
+                cpu.append(time.thread_time() - c0)
                 for s in joints.SIDES:
                     e_p, e_r = pose_error(*ik.wrist_pose(s), *tg[s])
                     pos_err.append(1e3 * e_p)
@@ -125,10 +133,11 @@ def bench_wrist_variants(targets: list[dict], quiet: bool) -> dict:
             continue
         out[name] = {
             "both_arms_ms": _stats_ms(times),
+            "both_arms_cpu_ms": _stats_ms(cpu),
             "tracking_pos_err_mm": _stats(pos_err),
             "tracking_rot_err_deg": _stats(rot_err),
         }
-        _log(quiet, f"wrist {name:24s} p50 {out[name]['both_arms_ms']['p50']:.3f} ms")
+        _log(quiet, f"wrist {name:24s} cpu p50 {out[name]['both_arms_cpu_ms']['p50']:.3f} ms")
     return out
 
 
@@ -150,16 +159,17 @@ def reachable_hand_stream(side: str, ticks: int, seed: int = 0) -> tuple[np.ndar
 
 
 def _hand_run(ik_solve, fk: HandKinematics, targets: np.ndarray, warmup: int) -> dict:
-    times, err = [], []
+    times, cpu, err = [], [], []
     for i, tg in enumerate(targets):
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         q = ik_solve(tg)
-        dt = time.perf_counter() - t0
+        dt, dc = time.perf_counter() - t0, time.thread_time() - c0
         if i < warmup:
             continue
         times.append(dt)
+        cpu.append(dc)
         err.append(1e3 * float(np.linalg.norm(fk.fingertips_m(q) - tg, axis=1).max()))
-    return {"per_hand_ms": _stats_ms(times), "tip_err_mm": _stats(err)}
+    return {"per_hand_ms": _stats_ms(times), "per_hand_cpu_ms": _stats_ms(cpu), "tip_err_mm": _stats(err)}
 
 
 def bench_hand_variants(ticks: int, warmup: int, operator_tips: np.ndarray, quiet: bool) -> dict:
@@ -174,8 +184,7 @@ def bench_hand_variants(ticks: int, warmup: int, operator_tips: np.ndarray, quie
         variants[f"mocap/steps={steps}"] = HandIKConfig(method="mocap", mocap_steps=steps)
     out: dict = {}
     for name, cfg in variants.items():
-        ik = HandIK(side, cfg)
-        ik.reset(_first_q(stream, fk, side))
+        ik = HandIK(side, cfg)  # every solver starts from the open hand: the same warm start for all
         res = _hand_run(ik.solve, fk, stream, warmup)
         ik2 = HandIK(side, cfg)
         res["operator_stream_tip_err_mm"] = _hand_run(
@@ -184,14 +193,9 @@ def bench_hand_variants(ticks: int, warmup: int, operator_tips: np.ndarray, quie
         out[name] = res
         _log(
             quiet,
-            f"hand {name:22s} p50 {res['per_hand_ms']['p50']:.3f} ms  err p50 {res['tip_err_mm']['p50']:.2f} mm",
+            f"hand {name:22s} cpu p50 {res['per_hand_cpu_ms']['p50']:.3f} ms  err p50 {res['tip_err_mm']['p50']:.2f} mm",
         )
     return out
-
-
-def _first_q(stream: np.ndarray, fk: HandKinematics, side: str) -> np.ndarray:
-    # Start every solver from the open hand: same warm start for all.
-    return np.zeros(joints.NUM_HAND_JOINTS)
 
 
 def bench_dex(dex_python: str, ticks: int, warmup: int, quiet: bool) -> dict:
@@ -220,15 +224,19 @@ def bench_dex(dex_python: str, ticks: int, warmup: int, quiet: bool) -> dict:
         if proc.returncode != 0:
             return {"error": f"dex_baseline failed ({proc.returncode}): {proc.stderr.strip()[-400:]}"}
         data = np.load(out_path)
-        q, tick_s = data["q_rad"], data["tick_s"]
+        q, tick_s, tick_cpu_s = data["q_rad"], data["tick_s"], data["tick_cpu_s"]
     err = [
         1e3 * float(np.linalg.norm(fk.fingertips_m(qi) - tg, axis=1).max())
         for qi, tg in zip(q[warmup:], stream[warmup:], strict=True)
     ]
-    res = {"per_hand_ms": _stats_ms(tick_s[warmup:]), "tip_err_mm": _stats(err)}
+    res = {
+        "per_hand_ms": _stats_ms(tick_s[warmup:]),
+        "per_hand_cpu_ms": _stats_ms(tick_cpu_s[warmup:]),
+        "tip_err_mm": _stats(err),
+    }
     _log(
         quiet,
-        f"hand dex-retargeting        p50 {res['per_hand_ms']['p50']:.3f} ms  err p50 {res['tip_err_mm']['p50']:.2f} mm",
+        f"hand dex-retargeting       cpu p50 {res['per_hand_cpu_ms']['p50']:.3f} ms  err p50 {res['tip_err_mm']['p50']:.2f} mm",
     )
     return res
 
@@ -283,22 +291,26 @@ def run(argv: list[str]) -> dict:
     result["hand_ik_variants"] = hands
     wv = result["wrist_ik_variants"]
     ratios: dict[str, float] = {}
-    base = wv.get("per_arm/mink/daqp", {}).get("both_arms_ms")
-    if base and "both_arms_ms" in wv.get("per_arm/lean/daqp", {}):
-        ratios["wrist_plain_mink_over_default_p50"] = round(
-            base["p50"] / wv["per_arm/lean/daqp"]["both_arms_ms"]["p50"], 2
-        )
-    full = wv.get("full/mink/daqp", {}).get("both_arms_ms")
-    if full and "both_arms_ms" in wv.get("per_arm/lean/daqp", {}):
-        ratios["wrist_full_model_plain_mink_over_default_p50"] = round(
-            full["p50"] / wv["per_arm/lean/daqp"]["both_arms_ms"]["p50"], 2
-        )
-    d = hands[default_name]["per_hand_ms"]["p50"]
-    for name in ("mink/mink/iters=4", "mocap/steps=8", "dex_retargeting"):
-        if "per_hand_ms" in hands.get(name, {}):
-            ratios[
-                f"hand_{name.split('/')[0] if name != 'mink/mink/iters=4' else 'plain_mink'}_over_default_p50"
-            ] = round(hands[name]["per_hand_ms"]["p50"] / d, 2)
+    # Ratios of CPU-time medians (robust to other processes on a shared machine): baseline / default.
+    default_wrist = wv.get("per_arm/lean/daqp", {}).get("both_arms_cpu_ms")
+    for key, name in (
+        ("wrist_plain_mink_over_default_p50", "per_arm/mink/daqp"),
+        ("wrist_full_model_lean_over_default_p50", "full/lean/daqp"),
+        ("wrist_full_model_plain_mink_over_default_p50", "full/mink/daqp"),
+    ):
+        other = wv.get(name, {}).get("both_arms_cpu_ms")
+        if default_wrist and other:
+            ratios[key] = round(other["p50"] / default_wrist["p50"], 2)
+    d = hands[default_name]["per_hand_cpu_ms"]["p50"]
+    for key, name in (
+        ("hand_lean_mink_iters4_over_default_p50", "mink/lean/iters=4"),
+        ("hand_plain_mink_iters4_over_default_p50", "mink/mink/iters=4"),
+        ("hand_mocap_steps8_over_default_p50", "mocap/steps=8"),
+        ("hand_mocap_steps16_over_default_p50", "mocap/steps=16"),
+        ("hand_dex_retargeting_over_default_p50", "dex_retargeting"),
+    ):
+        if "per_hand_cpu_ms" in hands.get(name, {}):
+            ratios[key] = round(hands[name]["per_hand_cpu_ms"]["p50"] / d, 2)
     result["ratios"] = ratios
     return result
 
