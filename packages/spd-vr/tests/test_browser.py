@@ -43,6 +43,12 @@ def iwer_script() -> str:
     return IWER_BUNDLE.read_text() + INSTALL_IWER
 
 
+def _drawn_fraction(png: bytes) -> float:
+    """Share of pixels that differ from the page's clear colour (0x202428)."""
+    pixels = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int32)
+    return float((np.abs(pixels - np.array([0x20, 0x24, 0x28])).sum(axis=2) > 30).mean())
+
+
 def _state(page) -> dict:
     return page.evaluate("(() => { const s = {...window.spdVr.state}; delete s.scene; return s; })()")
 
@@ -70,6 +76,10 @@ def test_page_enters_the_emulated_immersive_session_and_its_hands_drive_the_robo
     s = _state(page)
     assert s["lastHandFlags"] == 7  # head + both hands, 25 joints each
     assert s["rendered"] > 10 and s["canDrive"] and not errors
+    page.evaluate("window.__iwer.quaternion.set(-0.3827, 0, 0, 0.9239)")  # look 45 degrees down
+    n = s["rendered"]
+    page.wait_for_function(f"window.spdVr.state.rendered > {n + 10}", timeout=30_000)
+    assert _drawn_fraction(page.screenshot()) > 0.2  # the XR views show the table and the robot
 
     deadline = time.monotonic() + 30
     while server.hands_received < 10:  # frames from the emulated hands reach the retargeter
@@ -116,11 +126,7 @@ def test_desktop_fallback_renders_the_scene_read_only(browser, make_server):
     assert (
         page.evaluate("document.getElementById('prompt').textContent") == server.sim.collection.scene.prompt
     )
-    png = page.screenshot()
-    pixels = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int32)
-    background = np.array([0x20, 0x24, 0x28])
-    drawn = np.abs(pixels - background).sum(axis=2) > 30
-    assert drawn.mean() > 0.2  # the table, robot and floor cover much of the view
+    assert _drawn_fraction(page.screenshot()) > 0.2  # the table, robot and floor cover much of the view
     page.keyboard.press("2")  # pedal key: refused for a view-only page
     deadline = time.monotonic() + 20
     while server.rejected["unauthorized"] < 1:
