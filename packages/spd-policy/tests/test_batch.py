@@ -70,3 +70,13 @@ def test_from_mapping_lists_missing_fields_and_round_trips():
 def test_from_mapping_accepts_numpy_arrays():
     m = {k: v.numpy() for k, v in _published_shape_batch().to_mapping().items()}
     PolicyBatch.from_mapping(m).validate()
+
+
+def test_spec_describes_the_fields_that_validate_accepts():
+    spec = PolicyBatch.spec(batch_size=1, n_steps=16)
+    b = _published_shape_batch()
+    assert set(spec) == set(PolicyBatch.FIELDS)
+    for name, tensor in b.to_mapping().items():
+        shape = spec[name]["shape"]
+        assert tuple(tensor.shape) in (shape, shape[1:]), name  # image_step_index may drop B
+        assert str(tensor.dtype).removeprefix("torch.") in spec[name]["dtypes"], name

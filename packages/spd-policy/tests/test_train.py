@@ -5,7 +5,7 @@ import torch
 
 from spd_policy import finetune
 from spd_policy import train as train_mod
-from spd_policy.checkpoint import latest_checkpoint, load_model_weights
+from spd_policy.checkpoint import latest_checkpoint, load_model_weights, load_policy
 from spd_policy.errors import SpdPolicyError
 from spd_policy.model import Policy, PolicyConfig
 from spd_policy.synthetic import SyntheticTask
@@ -61,6 +61,12 @@ def test_checkpoint_round_trip_restores_model_and_ema_weights(tmp_path):
     load_model_weights(fresh, folder, which="ema")
     for n, s in trainer.ema.shadow.items():
         assert torch.equal(dict(fresh.named_parameters())[n], s), n
+    rebuilt = load_policy(tmp_path)  # config.json + EMA weights
+    assert rebuilt.cfg == trainer.cfg.model
+    assert all(
+        torch.equal(a, b)
+        for a, b in zip(rebuilt.state_dict().values(), fresh.state_dict().values(), strict=True)
+    )
 
 
 def test_resume_is_bit_exact(tmp_path):

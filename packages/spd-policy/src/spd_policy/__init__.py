@@ -10,6 +10,7 @@ from spd_policy.batch import IMAGE_HW as IMAGE_HW
 from spd_policy.batch import JOINT_DIM as JOINT_DIM
 from spd_policy.batch import PolicyBatch as PolicyBatch
 from spd_policy.checkpoint import load_model_weights as load_model_weights
+from spd_policy.checkpoint import load_policy as load_policy
 from spd_policy.checkpoint import resolve_checkpoint as resolve_checkpoint
 from spd_policy.ema import Ema as Ema
 from spd_policy.ema import ema_decay as ema_decay
@@ -62,6 +63,7 @@ __all__ = [
     "ema_decay",
     "load_dinov3_weights",
     "load_model_weights",
+    "load_policy",
     "resolve_checkpoint",
     "split_parameters",
 ]

@@ -78,6 +78,35 @@ class PolicyBatch:
     )
 
     @classmethod
+    def spec(
+        cls,
+        batch_size: int | str = "B",
+        n_steps: int = 256,
+        image_every_steps: int = IMAGE_EVERY_STEPS,
+        n_cameras: int = len(CAMERA_NAMES),
+        image_hw: tuple[int, int] = IMAGE_HW,
+    ) -> dict[str, dict]:
+        """The layout as data, for cross-package tests: field -> {"shape", "dtypes", "required"}.
+
+        `image_features` has symbolic P, E; `images` and `image_features` are each optional, one is needed.
+        """
+        B, T, S, K, D = batch_size, n_steps, n_steps // image_every_steps, n_cameras, JOINT_DIM
+        return {
+            "proprio": {"shape": (B, T, D), "dtypes": ("float32",), "required": True},
+            "prev_action": {"shape": (B, T, D), "dtypes": ("float32",), "required": True},
+            "actions": {"shape": (B, T, D), "dtypes": ("float32",), "required": True},
+            "timestamps_s": {"shape": (B, T), "dtypes": ("float32", "float64"), "required": True},
+            "valid": {"shape": (B, T), "dtypes": ("bool",), "required": True},
+            "image_step_index": {"shape": (B, S), "dtypes": ("int64",), "required": True},
+            "images": {"shape": (B, S, K, 3, *image_hw), "dtypes": ("uint8",), "required": False},
+            "image_features": {
+                "shape": (B, S, K, "P", "E"),
+                "dtypes": ("float16", "bfloat16", "float32"),
+                "required": False,
+            },
+        }
+
+    @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any]) -> PolicyBatch:
         """Build from spd-data's mapping of named tensors (numpy arrays are converted); extra keys are ignored."""
         required = [f for f in cls.FIELDS if f not in ("images", "image_features")]

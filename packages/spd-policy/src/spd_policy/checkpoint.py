@@ -97,6 +97,18 @@ def load_model_weights(model: nn.Module, folder: str | Path, which: str = "model
     model.load_state_dict(sd, strict=False)
 
 
+def load_policy(path: str | Path, which: str = "ema", device: str | torch.device = "cpu"):
+    """Rebuild the Policy of a checkpoint from its config.json and load its EMA (default) or raw weights."""
+    from spd_policy.model import Policy, PolicyConfig
+
+    folder = resolve_checkpoint(path)
+    cfg = PolicyConfig.from_dict(json.loads((folder / "config.json").read_text())["train"]["model"])
+    with torch.device(device):
+        model = Policy(cfg)
+    load_model_weights(model, folder, which=which)
+    return model.eval()
+
+
 def load_train_state(folder: str | Path) -> dict:
     folder = resolve_checkpoint(folder)
     return {

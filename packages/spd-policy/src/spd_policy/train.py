@@ -324,7 +324,7 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
     p.add_argument(
         "--vision-checkpoint", default=None, help="local DINOv3 ViT-B/16 weights (.safetensors/.pth)"
     )
-    p.add_argument("--vision-provider", choices=("native", "timm"), default="native")
+    p.add_argument("--vision-provider", choices=("native", "timm", "transformers"), default="native")
     p.add_argument("--compile", action="store_true", help="torch.compile the training forward")
     p.add_argument("--compile-encoder", action="store_true", help="torch.compile the frozen encoder only")
     p.add_argument("--no-bf16", action="store_true")

@@ -24,6 +24,7 @@ from torch import nn
 
 from spd_policy.errors import UnknownChoiceError, WeightLoadingError
 
+PROVIDERS = ("native", "timm", "transformers")
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
@@ -44,8 +45,11 @@ class VisionConfig:
     # 168 px is not a multiple of 16: the frame is centre-cropped to 160 x 224 -> 10 x 14 = 140 patches.
     crop_hw: tuple[int, int] = (160, 224)
     checkpoint_path: str | None = None  # local .safetensors / .pth; None = random init (tests)
-    provider: str = "native"  # "native" (this file) or "timm" (timm.create_model)
+    # "native": this file, weights from checkpoint_path; "timm": timm.create_model(timm_name);
+    # "transformers": this file, weights from transformers' AutoModel.from_pretrained(checkpoint_path or hf_name)
+    provider: str = "native"
     timm_name: str = "vit_base_patch16_dinov3.lvd1689m"
+    hf_name: str = "facebook/dinov3-vitb16-pretrain-lvd1689m"
 
     @property
     def grid_hw(self) -> tuple[int, int]:
@@ -232,8 +236,19 @@ def build_encoder(cfg: VisionConfig) -> nn.Module:
             load_dinov3_weights(enc, cfg.checkpoint_path)
     elif cfg.provider == "timm":
         enc = TimmEncoder(cfg)
+    elif cfg.provider == "transformers":
+        try:
+            from transformers import AutoModel
+        except ImportError as e:  # pragma: no cover - depends on the environment
+            raise ImportError(
+                "VisionConfig(provider='transformers') needs the transformers package (`pip install transformers`)"
+                " or use provider='native' with a local checkpoint_path"
+            ) from e
+        hf = AutoModel.from_pretrained(cfg.checkpoint_path or cfg.hf_name)
+        enc = DinoVisionTransformer(cfg)
+        _load_converted(enc, hf.state_dict(), cfg.checkpoint_path or cfg.hf_name)
     else:
-        raise UnknownChoiceError("vision provider", cfg.provider, ("native", "timm"))
+        raise UnknownChoiceError("vision provider", cfg.provider, PROVIDERS)
     for p in enc.parameters():
         p.requires_grad_(False)
     return enc.eval()
@@ -324,7 +339,11 @@ def convert_dinov3_state_dict(sd: dict[str, torch.Tensor]) -> dict[str, torch.Te
 
 def load_dinov3_weights(encoder: DinoVisionTransformer, path: str | Path) -> None:
     """Load a local DINOv3 checkpoint (.safetensors or .pth; Meta, timm or HF naming) into `encoder`."""
-    sd = convert_dinov3_state_dict(_read_state_dict(path))
+    _load_converted(encoder, _read_state_dict(path), path)
+
+
+def _load_converted(encoder: DinoVisionTransformer, raw: dict[str, torch.Tensor], path: object) -> None:
+    sd = convert_dinov3_state_dict(raw)
     own = encoder.state_dict()
     sd.setdefault("rope_embed.periods", own["rope_embed.periods"])  # timm/HF recompute it
     missing = sorted(set(own) - set(sd))
