@@ -23,7 +23,7 @@ import pytest
 from spd_hw import messages, wire
 from spd_hw.messages import Safety, SimFault
 from spd_hw.node import Node
-from spd_hw.teleop import SimTeleopConfig, read_stats, start_sim_teleop
+from spd_hw.teleop import SIM_WATCHDOG, SimTeleopConfig, read_stats, start_sim_teleop
 from spd_hw.watchdog import FAULT_CODES, WatchdogConfig
 from spd_sim import joints
 
@@ -117,6 +117,14 @@ def test_two_episodes_were_recorded_and_the_first_survived_the_recorder_kill(run
         assert kill - t[-1] <= 1e9, name  # at most one second lost
 
 
+def test_episode_metadata_names_operator_task_calibration_and_versions(run):
+    meta = json.loads((run["episodes"][1] / "episode.json").read_text())
+    assert meta["operator"] == "sim" and meta["task"] == "sim_teleop"
+    assert meta["calibration"]["arms"]["left"][3]["model"] == "DM4340"
+    assert "spd-hw" in meta["software_versions"] and "mujoco" in meta["software_versions"]
+    assert meta["stop_ns"] > meta["start_ns"] and meta["error"] is None
+
+
 def test_spd_data_reads_both_episodes(run):
     spd_data = pytest.importorskip("spd_data")
     first, second = run["episodes"]
@@ -193,7 +201,7 @@ def test_malformed_messages_and_garbage_frames_were_counted_and_the_arm_kept_tra
 
 
 def test_lost_can_feedback_makes_the_arm_safe_within_the_bound(run):
-    wd = WatchdogConfig()
+    wd = WatchdogConfig(**SIM_WATCHDOG)
     arm = _stream(run["episodes"][0], "right_arm")
     damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
     off = np.flatnonzero(arm["safety"] == Safety.OFF)
@@ -206,7 +214,7 @@ def test_lost_can_feedback_makes_the_arm_safe_within_the_bound(run):
 
 
 def test_stopping_the_leader_makes_the_arm_safe_within_the_bound(run):
-    wd = WatchdogConfig()
+    wd = WatchdogConfig(**SIM_WATCHDOG)
     arm = _stream(run["episodes"][0], "left_arm")
     damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
     off = np.flatnonzero(arm["safety"] == Safety.OFF)

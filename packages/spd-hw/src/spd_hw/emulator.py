@@ -126,6 +126,10 @@ class DmMotorEmulator:
         t_sim_ns = time.monotonic_ns()
         try:
             while not self._stop.is_set():
+                msg = self.bus.recv(timeout=0.0)  # answer what is queued first, as the firmware would
+                while msg is not None:
+                    self._on_frame(msg)
+                    msg = self.bus.recv(timeout=0.0)
                 now = time.monotonic_ns()
                 due = (now - t_sim_ns) // dt_ns
                 if due > 0:
@@ -135,9 +139,8 @@ class DmMotorEmulator:
                     t_sim_ns = t_sim_ns + n * dt_ns if n == due else now  # slip when far behind
                 timeout = max(0.0, (t_sim_ns + dt_ns - time.monotonic_ns()) * 1e-9)
                 msg = self.bus.recv(timeout=timeout)
-                while msg is not None:
+                if msg is not None:
                     self._on_frame(msg)
-                    msg = self.bus.recv(timeout=0.0)
         except Exception:  # pragma: no cover
             _log.exception("DM emulator crashed")
 

@@ -36,6 +36,13 @@ from spd_sim.rates import CAMERA_FPS
 _log = logging.getLogger(__name__)
 
 
+SIM_WATCHDOG: dict = {"command_timeout_s": 0.5, "feedback_timeout_cycles": 75}
+"""Watchdog bounds of the sim graph: twice/three times the hardware defaults, because the simulated motors
+(an emulator thread sharing the arm process) and the leader run on a shared dev box whose scheduler stalls
+processes for 100-250 ms at times; a real DM motor answers within the servo period. The fault tests
+check the sim graph against these bounds; the in-process tests check the hardware defaults."""
+
+
 @dataclasses.dataclass
 class SimTeleopConfig:
     operator_stream: str | None = None
@@ -46,8 +53,8 @@ class SimTeleopConfig:
     """Sim camera rate. 30 fps as on the robot; a software-rendering (no GPU) box may need less."""
     record: bool = True
     metadata: dict = dataclasses.field(default_factory=lambda: {"operator": "sim", "task": "sim_teleop"})
-    watchdog: dict = dataclasses.field(default_factory=dict)
-    """`spd_hw.watchdog.WatchdogConfig` overrides for both arms."""
+    watchdog: dict = dataclasses.field(default_factory=lambda: dict(SIM_WATCHDOG))
+    """`spd_hw.watchdog.WatchdogConfig` overrides for both arms (default: `SIM_WATCHDOG`)."""
     sim_control: str | None = None
     """A publisher of `sim_fault` messages the sim arms obey (fault-injection runs)."""
     extra_command_publishers: tuple[str, ...] = ()
@@ -64,6 +71,18 @@ class TeleopReport:
     stats: dict[str, dict]
     events: list[tuple[float, str, str]]
     stop_reason: str | None
+
+
+def sim_calibration() -> dict:
+    """The calibration recorded with a sim episode: each arm's motor map (ids, models, directions, zero
+    offsets), the motor table, and the hands' (nominal) calibration."""
+    from spd_hw.dm_motor import MOTOR_MODELS, YAM_PRO_MOTORS
+
+    return {
+        "arms": {side: [dataclasses.asdict(m) for m in YAM_PRO_MOTORS] for side in joints.SIDES},
+        "motor_models": {k: dataclasses.asdict(v) for k, v in MOTOR_MODELS.items()},
+        "hands": {side: "nominal (sim)" for side in joints.SIDES},
+    }
 
 
 def build_sim_graph(config: SimTeleopConfig, out_dir: str | os.PathLike, run_dir: str) -> GraphConfig:
@@ -127,7 +146,7 @@ def build_sim_graph(config: SimTeleopConfig, out_dir: str | os.PathLike, run_dir
                     "root": str(out_dir),
                     "sources": sources,
                     "auto_start": True,
-                    "metadata": config.metadata,
+                    "metadata": {"calibration": sim_calibration(), "robot": "sim", **config.metadata},
                     "min_free_bytes": config.min_free_bytes,
                 },
                 stop_order=2,
