@@ -54,8 +54,9 @@ class SimLoopConfig:
     """Tick durations kept for `tick_times_ms` (one minute at 60 Hz)."""
     realtime_priority: int | None = None
     """Run the sim thread under SCHED_FIFO at this priority (1-99; Linux, needs CAP_SYS_NICE). The thread
-    sleeps most of each tick, so this costs others little and keeps ticks on time on a busy machine; None
-    (default) leaves the scheduler alone."""
+    sleeps most of each tick, so this costs others little and keeps ticks on time on a busy machine (were
+    ticks to overrun, it would hold one core; the other stays free). None (default) leaves the scheduler
+    alone; `spd collect` and the benchmark use 10."""
 
 
 @dataclasses.dataclass(frozen=True)
