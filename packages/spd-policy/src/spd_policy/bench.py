@@ -172,8 +172,7 @@ def bench_training(
 ) -> dict[str, Any]:
     from spd_policy.train import TrainConfig, Trainer
 
-    task = SyntheticTask(cfg, batch_size, seed=0, device="cpu")
-    batch = task.batch(0).to(device)
+    batch = SyntheticTask(cfg, batch_size, seed=0, device=device).batch(0)
     with tempfile.TemporaryDirectory() as run_dir:
         tcfg = TrainConfig(
             run_dir=run_dir,

@@ -45,9 +45,11 @@ class SyntheticTask:
         prev_action = torch.cat((torch.zeros(B, 1, A), actions[:, :-1]), dim=1)
         t0 = torch.rand(B, 1, generator=g) * 100.0
         timestamps_s = t0 + torch.arange(T) / cfg.rate_hz
-        noise = torch.randint(0, 32, (B, S, K, 3, H, W), generator=g, dtype=torch.uint8)
-        level = ((amp - 0.5) * 200).to(torch.uint8)  # brightness 0..200 of the top camera
-        images = noise
+        # pixels are drawn on the target device (0.7 GB per batch of 64 in the published configuration)
+        dev = torch.device(self.device)
+        g_img = torch.Generator(device=dev).manual_seed(self.seed * 1_000_003 + step * 101 + self.rank)
+        images = torch.randint(0, 32, (B, S, K, 3, H, W), generator=g_img, dtype=torch.uint8, device=dev)
+        level = ((amp - 0.5) * 200).to(torch.uint8).to(dev)  # brightness 0..200 of the top camera
         images[:, :, 0] += level[:, :, None, None, None]
         b = PolicyBatch(
             proprio=proprio,
@@ -58,11 +60,11 @@ class SyntheticTask:
             image_step_index=torch.arange(S) * e,
             images=images,
         )
-        return b.to(self.device)
+        return b.to(dev)
 
     def amplitude(self, batch: PolicyBatch) -> torch.Tensor:
         """(B, S) the amplitude a_k shown in the images of `batch`."""
         if not self.amplitude_from_image:
             return torch.ones(batch.images.shape[:2])
         top = batch.images[:, :, 0].float().flatten(2)  # (B, S, 3HW)
-        return 0.5 + (top.min(-1).values) / 200.0
+        return 0.5 + (top.min(-1).values.cpu()) / 200.0
