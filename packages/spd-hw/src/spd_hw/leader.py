@@ -35,7 +35,7 @@ class RetargeterSeam:
 
     def __init__(self):
         try:
-            from spd_retarget.retargeter import HandInput, Retargeter
+            from spd_retarget import HandInput, Retargeter
         except ImportError as e:
             raise BackendUnavailable(
                 f"spd_retarget.Retargeter is not importable ({e}); use a replayed stream carrying "
