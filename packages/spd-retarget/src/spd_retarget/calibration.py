@@ -49,7 +49,7 @@ class HandCalibration:
         p = np.asarray(p_operator_tips_m, dtype=np.float64)
         if p.shape != (5, 3):
             raise InvalidInputError(f"operator fingertips must have shape (5, 3), got {p.shape}")
-        return np.einsum("dij,dj->di", self.A, p) + self.b
+        return np.matmul(self.A, p[:, :, None])[:, :, 0] + self.b
 
     def to_json_dict(self) -> dict:
         return {

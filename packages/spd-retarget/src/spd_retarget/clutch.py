@@ -75,9 +75,8 @@ class WristClutch:
         valid = (
             p_tracking_wrist_m is not None
             and wxyz_tracking_wrist is not None
-            and np.all(np.isfinite(p_tracking_wrist_m))
-            and np.all(np.isfinite(wxyz_tracking_wrist))
-            and np.linalg.norm(wxyz_tracking_wrist) > 1e-6
+            and np.isfinite(np.sum(p_tracking_wrist_m) + np.sum(wxyz_tracking_wrist))  # NaN/inf anywhere
+            and np.dot(wxyz_tracking_wrist, wxyz_tracking_wrist) > 1e-12
         )
         if not engaged or not valid:
             self._anchor_op = None  # disengaged or lost: hold; the next valid engaged tick re-anchors
@@ -88,13 +87,12 @@ class WristClutch:
         if self._anchor_op is None:
             self._anchor_op = (p_op.copy(), R_op.copy())
             self._anchor_ee = (self.target_p.copy(), self.target_R.copy())
+            # R_ee0 @ dR_ee = dR_world @ R_ee0 = R_wt @ R_op @ (R_op0^T @ R_wt^T @ R_ee0): keep the bracket.
+            self._R_right = R_op.T @ self._R_wt.T @ self.target_R
         assert self._anchor_ee is not None
-        p_op0, R_op0 = self._anchor_op
-        p_ee0, R_ee0 = self._anchor_ee
-        dp_world = self.config.translation_scale * (self._R_wt @ (p_op - p_op0))
-        dR_world = self._R_wt @ (R_op @ R_op0.T) @ self._R_wt.T
-        dR_ee = R_ee0.T @ dR_world @ R_ee0
-        self.target_p = p_ee0 + dp_world
-        self.target_R = R_ee0 @ dR_ee
+        p_op0, _ = self._anchor_op
+        p_ee0, _ = self._anchor_ee
+        self.target_p = p_ee0 + self.config.translation_scale * (self._R_wt @ (p_op - p_op0))
+        self.target_R = self._R_wt @ R_op @ self._R_right
         self.engaged = True
         return self.target

@@ -41,7 +41,10 @@ def installed_qp_solvers() -> tuple[str, ...]:
 
 @dataclasses.dataclass(frozen=True)
 class BoxLimits:
-    """Per-dof limits, all (nv,): positions [rad], speeds [rad/s]; `position_gain` as mink's ConfigurationLimit."""
+    """Per-dof limits, all (nv,): positions [rad], speeds [rad/s]; `position_gain` as mink's ConfigurationLimit.
+
+    With hinge/slide joints only, dof i is joint i, so `model.jnt_range[:, 0]` / `[:, 1]` are the position bounds.
+    """
 
     q_lower_rad: np.ndarray
     q_upper_rad: np.ndarray

@@ -143,7 +143,7 @@ class HandIK:
     def solve(self, p_palm_tips_m: np.ndarray) -> np.ndarray:
         """One tick: fingertip targets (5, 3) [m] in the robot palm frame (thumb..pinky) -> joints (22,) [rad]."""
         targets = np.asarray(p_palm_tips_m, dtype=np.float64)
-        if targets.shape != (5, 3) or not np.all(np.isfinite(targets)):
+        if targets.shape != (5, 3) or not np.isfinite(np.sum(targets)):
             raise InvalidInputError(
                 f"fingertip targets must be finite with shape (5, 3), got {targets.shape}"
             )

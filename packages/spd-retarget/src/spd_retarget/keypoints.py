@@ -83,7 +83,8 @@ CONVENTIONS: dict[str, KeypointConvention] = {
 
 
 def convention(name: str) -> KeypointConvention:
-    return CONVENTIONS[check_choice("keypoint convention", name, CONVENTIONS)]
+    conv = CONVENTIONS.get(name)
+    return conv if conv is not None else CONVENTIONS[check_choice("keypoint convention", name, CONVENTIONS)]
 
 
 def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -104,7 +105,7 @@ def keypoints_valid(keypoints: np.ndarray | None) -> bool:
     if keypoints is None:
         return False
     k = np.asarray(keypoints)
-    if k.shape != (NUM_KEYPOINTS, 3) or not np.all(np.isfinite(k)):
+    if k.shape != (NUM_KEYPOINTS, 3) or not np.isfinite(np.sum(k)):  # a sum is NaN/inf iff an entry is
         return False
     a, b = k[KNUCKLES["index"]] - k[WRIST], k[KNUCKLES["pinky"]] - k[WRIST]
     n = _cross3(a, b)
@@ -114,9 +115,11 @@ def keypoints_valid(keypoints: np.ndarray | None) -> bool:
 
 def to_right_handed_m(keypoints: np.ndarray, conv: KeypointConvention) -> np.ndarray:
     """Input-convention points (25, 3) -> right-handed coordinates in metres (same axes otherwise)."""
-    k = check_keypoints(keypoints) * conv.unit_m
+    k = check_keypoints(keypoints)
+    if conv.unit_m != 1.0:
+        k = k * conv.unit_m
     if not conv.right_handed:
-        k[:, 2] = -k[:, 2]
+        k = k * np.array([1.0, 1.0, -1.0])
     return k
 
 

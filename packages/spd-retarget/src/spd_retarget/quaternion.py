@@ -33,7 +33,7 @@ def normalized_wxyz(quat_wxyz: np.ndarray, name: str = "quat_wxyz") -> np.ndarra
     q = np.asarray(quat_wxyz, dtype=np.float64)
     if q.shape != (4,):
         raise InvalidInputError(f"{name} must have shape (4,), got {q.shape}")
-    n = float(np.linalg.norm(q))
+    n = float(np.sqrt(np.dot(q, q)))
     if not np.isfinite(n) or n < 1e-9:
         raise InvalidInputError(f"{name} must be a finite non-zero quaternion, got {q.tolist()}")
     q = q / n

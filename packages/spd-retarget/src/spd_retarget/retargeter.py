@@ -154,10 +154,7 @@ class Retargeter:
                     )
                 wxyz = xyzw_to_wxyz(quat)
             wrist_lost[side] = not (
-                wxyz is not None
-                and np.all(np.isfinite(p))
-                and np.all(np.isfinite(wxyz))
-                and np.linalg.norm(wxyz) > 1e-6
+                wxyz is not None and np.isfinite(np.sum(p) + np.sum(wxyz)) and np.dot(wxyz, wxyz) > 1e-12
             )
             raw = self.clutches[side].update(
                 engaged[side], None if wrist_lost[side] else p, None if wrist_lost[side] else wxyz
