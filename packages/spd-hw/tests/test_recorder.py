@@ -131,3 +131,48 @@ def test_a_sigkilled_recorder_leaves_readable_files_up_to_one_second_before_the_
     spd_data = pytest.importorskip("spd_data")
     s = spd_data.read_real_stream(ep / "command.h5")
     assert s.n > 60
+
+
+def test_a_nearly_full_disk_stops_the_recording_cleanly_keeping_every_sample(tmp_path):
+    # The threshold is above any real free space: the first flush sees "nearly full" (real statvfs).
+    rec = EpisodeRecorder(tmp_path, "ep", streams=("command",), min_free_bytes=0, stop_free_bytes=1 << 60)
+    for i in range(10):
+        rec.append("command", 100 + i, command=np.zeros(56))
+    rec.flush()
+    assert rec.closed and "disk nearly full" in rec.error
+    assert not rec.append("command", 1000, command=np.zeros(56))  # nothing after the stop
+    meta = json.loads((tmp_path / "ep" / "episode.json").read_text())
+    assert "disk nearly full" in meta["error"] and not (tmp_path / "ep" / "COMPLETE").exists()
+    with h5py.File(tmp_path / "ep" / "command.h5") as f:
+        assert f["t_ns"].shape == (10,) and int(f["n_rows"][0]) == 10 and f["complete"][0] == 0
+
+
+_LIMITED_WRITER = """
+import json, resource, signal, sys, time, numpy as np
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+from spd_hw.recorder import EpisodeRecorder
+rec = EpisodeRecorder(sys.argv[1], "ep", streams=("cam_top", "command"), min_free_bytes=0, flush_every_s=0.05)
+resource.setrlimit(resource.RLIMIT_FSIZE, (2_000_000, 2_000_000))  # writes past 2 MB fail: EFBIG
+rng = np.random.default_rng(0)
+while not rec.closed:
+    t = time.monotonic_ns()
+    rec.append("cam_top", t, jpeg=rng.integers(0, 255, 20000, dtype=np.uint8), publish_t_ns=t)
+    rec.append("command", t, command=np.zeros(56))
+    time.sleep(0.002)
+print(json.dumps({"error": rec.error}))
+"""
+
+
+def test_a_failing_write_stops_the_recording_without_crashing_and_keeps_the_other_streams(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-c", _LIMITED_WRITER, str(tmp_path)], capture_output=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr.decode()[-2000:]
+    error = json.loads(out.stdout.decode().strip().splitlines()[-1])["error"]
+    assert "cam_top.h5 failed" in error and "File too large" in error
+    ep = tmp_path / "ep"
+    assert "cam_top.h5 failed" in json.loads((ep / "episode.json").read_text())["error"]
+    assert not (ep / "COMPLETE").exists()
+    with h5py.File(ep / "command.h5") as f:  # the stream that did not fail is whole and closed
+        n = int(f["n_rows"][0])
+        assert n > 10 and f["command"][:n].shape == (n, 56) and np.all(np.diff(f["t_ns"][:n]) > 0)

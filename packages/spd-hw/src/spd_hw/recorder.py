@@ -161,6 +161,8 @@ class _StreamFile:
             self.ds[ds_name] = self.f.create_dataset(
                 ds_name, (0, *shape), dtype, maxshape=(None, *shape), chunks=(chunk_rows, *shape)
             )
+        self.n_rows_ds = self.f.create_dataset("n_rows", data=np.zeros(1, np.int64))
+        self.complete_ds = self.f.create_dataset("complete", data=np.zeros(1, np.uint8))
         self.f.flush()
         self.rows: list[tuple[int, dict]] = []
         self.n = 0
@@ -189,14 +191,24 @@ class _StreamFile:
                 else:
                     col = np.stack([np.asarray(d[name], dtype).reshape(shape) for _, d in self.rows])
                     self.ds[name][self.n : n1] = col
-            self.n = n1
             self.rows = []
+            self.f.flush()  # the rows first ...
+            self.n = n1
+            self.n_rows_ds[0] = n1  # ... then the count of whole rows, flushed on its own
         self.f.flush()
 
-    def close(self) -> None:
+    def close(self, complete: bool) -> None:
         try:
             self.flush()
+            if complete:
+                self.complete_ds[0] = 1
+                self.f.flush()
         finally:
+            self.f.close()
+
+    def abandon(self) -> None:
+        """After a failed write: close without writing anything more (errors ignored)."""
+        with contextlib.suppress(Exception):
             self.f.close()
 
 
@@ -212,6 +224,7 @@ class EpisodeRecorder:
         flush_every_s: float = 0.25,
         chunk_rows: int = 64,
         min_free_bytes: int = 1 << 30,
+        stop_free_bytes: int = 64 << 20,
     ):
         unknown = [s for s in streams if s not in STREAMS]
         if unknown:
@@ -226,6 +239,7 @@ class EpisodeRecorder:
         except FileExistsError:
             raise RecorderError(f"episode {self.path} exists; refusing to overwrite it") from None
         self.flush_every_s = flush_every_s
+        self.stop_free_bytes = stop_free_bytes
         self.start_ns = time.monotonic_ns()
         self.meta = {
             "episode_id": self.episode_id,
@@ -243,6 +257,7 @@ class EpisodeRecorder:
         self.files = {s: _StreamFile(self.path / f"{s}.h5", s, STREAMS[s], chunk_rows) for s in streams}
         self._last_flush = time.monotonic()
         self.error: str | None = None
+        self.failed: set[str] = set()
         self.closed = False
 
     def _write_meta(self) -> None:
@@ -271,12 +286,24 @@ class EpisodeRecorder:
     def flush(self) -> None:
         self._last_flush = time.monotonic()
         try:
-            for f in self.files.values():
+            free = shutil.disk_usage(self.path).free
+        except OSError:
+            free = None
+        if free is not None and free < self.stop_free_bytes:
+            self._fail(
+                f"disk nearly full ({free / 2**20:.0f} MiB free < {self.stop_free_bytes / 2**20:.0f} MiB)",
+                clean=True,
+            )
+            return
+        for name, f in self.files.items():
+            try:
                 f.flush()
-        except OSError as e:
-            self._fail(f"write failed (disk full?): {e}")
+            except (OSError, RuntimeError) as e:  # h5py raises RuntimeError for some failed writes
+                self.failed.add(name)
+                self._fail(f"writing {name}.h5 failed (disk full?): {e}", clean=False)
+                return
 
-    def _fail(self, error: str) -> None:
+    def _fail(self, error: str, clean: bool) -> None:
         _log.error("recorder: %s; stopping the recording, keeping what was written", error)
         self.error = error
         self.close(complete=False)
@@ -289,12 +316,17 @@ class EpisodeRecorder:
         if self.closed:
             return
         self.closed = True
-        for f in self.files.values():
+        complete = complete and self.error is None
+        for name, f in self.files.items():
+            if name in self.failed:
+                f.abandon()
+                continue
             try:
-                f.close()
-            except OSError as e:
-                self.error = self.error or f"close failed: {e}"
+                f.close(complete)
+            except (OSError, RuntimeError) as e:
+                self.error = self.error or f"closing {name}.h5 failed: {e}"
                 complete = False
+                f.abandon()
         self.meta.update(
             stop_ns=time.monotonic_ns(),
             samples={s: f.n for s, f in self.files.items()},
