@@ -27,13 +27,22 @@ from spd_policy.optim import OptimConfig as OptimConfig
 from spd_policy.optim import build_optimizers as build_optimizers
 from spd_policy.optim import split_parameters as split_parameters
 from spd_policy.synthetic import SyntheticTask as SyntheticTask
-from spd_policy.train import TrainConfig as TrainConfig
-from spd_policy.train import Trainer as Trainer
 from spd_policy.vision import VisionConfig as VisionConfig
 from spd_policy.vision import build_encoder as build_encoder
 from spd_policy.vision import load_dinov3_weights as load_dinov3_weights
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # TrainConfig and Trainer load lazily, so that `python -m spd_policy.train` (torchrun) runs the module
+    # fresh instead of over a copy imported by this package.
+    if name in ("TrainConfig", "Trainer"):
+        from spd_policy import train as _train
+
+        return getattr(_train, name)
+    raise AttributeError(f"module 'spd_policy' has no attribute {name!r}")
+
 
 __all__ = [
     "CAMERA_NAMES",
