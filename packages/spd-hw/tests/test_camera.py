@@ -40,3 +40,18 @@ def test_optional_and_unknown_backends_fail_clearly():
         make_camera("opencv", "top", device="/nonexistent/video")
     with pytest.raises(SpdHwError):
         decode_jpeg(np.zeros(10, np.uint8))
+
+
+def test_opencv_capture_reads_and_resizes_a_real_video_source(tmp_path):
+    import cv2
+
+    path = str(tmp_path / "clip.avi")
+    writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"MJPG"), 30, (320, 240))
+    for _i in range(3):
+        writer.write(np.full((240, 320, 3), (0, 0, 200), np.uint8))  # BGR: red
+    writer.release()
+    cam = make_camera("opencv", "top", device=path)
+    rgb, t_ns = cam.read()
+    assert rgb.shape == (168, 224, 3) and t_ns > 0
+    assert rgb[..., 0].mean() > 150 and rgb[..., 2].mean() < 50  # RGB order out
+    cam.close()
