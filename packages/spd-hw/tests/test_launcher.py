@@ -97,3 +97,30 @@ def test_unknown_kinds_and_policies_name_the_valid_choices():
         GraphConfig("/tmp", [ProcessSpec("a", "heartbeat", on_exit="explode")])
     with pytest.raises(ConfigError, match="unique"):
         GraphConfig("/tmp", [ProcessSpec("a", "heartbeat"), ProcessSpec("a", "heartbeat")])
+
+
+def test_the_robot_graph_is_one_config_that_round_trips_through_json(tmp_path):
+    from spd_hw.nodes import KINDS
+    from spd_hw.teleop import RobotTeleopConfig, build_robot_graph
+
+    graph = build_robot_graph(RobotTeleopConfig(), tmp_path / "episodes", str(tmp_path))
+    back = GraphConfig.from_json(graph.to_json())
+    assert [p.name for p in back.processes] == [p.name for p in graph.processes]
+    assert all(p.kind in KINDS for p in back.processes)
+    arms = [p for p in back.processes if p.kind == "arm"]
+    assert [a.params["can_channel"] for a in arms] == ["can0", "can1"] and all(
+        a.on_exit == "stop_graph" for a in arms
+    )
+    assert back.process("recorder").params["pedal"] == "pedal"
+
+
+def test_the_launcher_cli_runs_a_graph_file(tmp_path):
+    graph = GraphConfig(str(tmp_path), [ProcessSpec("hb", "heartbeat", {"rate_hz": 20})])
+    (tmp_path / "g.json").write_text(graph.to_json())
+    out = subprocess.run(
+        [sys.executable, "-m", "spd_hw.launcher", str(tmp_path / "g.json"), "--duration-s", "1"],
+        capture_output=True,
+        timeout=60,
+    )
+    assert out.returncode == 0 and b"duration reached" in out.stdout
+    assert json.loads((tmp_path / "hb.stats.json").read_text())["loop"]["ticks"] > 0

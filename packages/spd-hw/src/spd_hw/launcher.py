@@ -243,3 +243,22 @@ class Launcher:
                     self._event(c.spec.name, "killed after stop timeout")
                 self._event(c.spec.name, f"stopped rc={c.proc.returncode}")
                 self._reap(c)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m spd_hw.launcher GRAPH.json [--duration-s S]`: run any graph file until Ctrl-C."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m spd_hw.launcher", description=main.__doc__)
+    parser.add_argument("graph", type=Path)
+    parser.add_argument("--duration-s", type=float, default=None)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    launcher = Launcher(GraphConfig.from_json(args.graph.read_text()))
+    launcher.run(duration_s=args.duration_s)
+    print(json.dumps({"stop_reason": launcher.stop_reason}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

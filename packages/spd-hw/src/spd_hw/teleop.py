@@ -163,6 +163,109 @@ def build_sim_graph(config: SimTeleopConfig, out_dir: str | os.PathLike, run_dir
     return GraphConfig(run_dir=run_dir, processes=procs, env=env)
 
 
+@dataclasses.dataclass
+class RobotTeleopConfig:
+    """The real robot's graph: CAN channels per arm, hand IPs, camera serials/devices, input devices."""
+
+    can_channels: dict = dataclasses.field(default_factory=lambda: {"left": "can0", "right": "can1"})
+    can_interface: str = "socketcan"
+    hand_backend: str = "sharpa_sdk"
+    hand_args: dict = dataclasses.field(default_factory=lambda: {"left": {}, "right": {}})
+    camera_backend: str = "realsense"
+    camera_args: dict = dataclasses.field(default_factory=lambda: {c: {} for c in CAMERA_NAMES})
+    """camera -> backend kwargs (`serial` for RealSense, `device` for OpenCV)."""
+    glove_source: str = "manus"
+    pedal_backend: str = "hid"
+    pedal_args: dict = dataclasses.field(default_factory=dict)
+    webxr: dict = dataclasses.field(default_factory=dict)
+    """`spd_hw.webxr.WebXrConfig` fields (host, port, token)."""
+    metadata: dict = dataclasses.field(default_factory=dict)
+
+
+def build_robot_graph(config: RobotTeleopConfig, out_dir: str | os.PathLike, run_dir: str) -> GraphConfig:
+    """The hardware graph: webxr + glove + pedal -> leader (spd-retarget) -> DM arms on CAN, vendor hands,
+    RealSense cameras; the recorder starts and stops episodes on the pedal's record button."""
+    procs = [
+        ProcessSpec("webxr", "webxr", {"server": config.webxr}, stop_order=0),
+        ProcessSpec("glove", "glove", {"source": config.glove_source}, stop_order=0),
+        ProcessSpec(
+            "pedal",
+            "pedal",
+            {"backend": config.pedal_backend, "backend_args": config.pedal_args},
+            stop_order=0,
+        ),
+        ProcessSpec(
+            "leader",
+            "leader",
+            {"webxr": "webxr", "glove": "glove", "pedal": "pedal", "mode": "retarget"},
+            stop_order=0,
+        ),
+    ]
+    for side in joints.SIDES:
+        procs.append(
+            ProcessSpec(
+                f"{side}_arm",
+                "arm",
+                {
+                    "side": side,
+                    "sim": False,
+                    "can_interface": config.can_interface,
+                    "can_channel": config.can_channels[side],
+                    "leader": "leader",
+                    "pedal": "pedal",
+                    "hand": f"{side}_hand",
+                },
+                on_exit="stop_graph",
+                stop_order=1,
+            )
+        )
+        procs.append(
+            ProcessSpec(
+                f"{side}_hand",
+                "hand",
+                {
+                    "side": side,
+                    "backend": config.hand_backend,
+                    "backend_args": config.hand_args.get(side, {}),
+                },
+                stop_order=1,
+                nice=2,
+            )
+        )
+    for cam in CAMERA_NAMES:
+        procs.append(
+            ProcessSpec(
+                f"cam_{cam}",
+                "camera",
+                {
+                    "camera": cam,
+                    "backend": config.camera_backend,
+                    "backend_args": config.camera_args.get(cam, {}),
+                },
+                stop_order=1,
+                nice=5,
+            )
+        )
+    sources = {"command": "leader", **{f"{s}_{k}": f"{s}_{k}" for s in joints.SIDES for k in ("arm", "hand")}}
+    sources.update({f"cam_{c}": f"cam_{c}" for c in CAMERA_NAMES})
+    procs.append(
+        ProcessSpec(
+            "recorder",
+            "recorder",
+            {
+                "root": str(out_dir),
+                "sources": sources,
+                "pedal": "pedal",
+                "auto_start": False,
+                "metadata": {"robot": "yam_pro_sharpa", **config.metadata},
+            },
+            stop_order=2,
+            nice=1,
+        )
+    )
+    return GraphConfig(run_dir=run_dir, processes=procs, env={"OMP_NUM_THREADS": "1"})
+
+
 def read_stats(run_dir: str | os.PathLike) -> dict[str, dict]:
     out = {}
     for p in Path(run_dir).glob("*.stats.json"):
