@@ -638,3 +638,12 @@ def count_parameters(model: Policy) -> dict[str, int]:
         else:
             parts["other"] += p.numel()
     return {"total": sum(parts.values()), **parts}
+
+
+def format_parameter_counts(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v / 1e6:.2f}M" for k, v in counts.items())
+
+
+if __name__ == "__main__":  # python -m spd_policy.model: the published configuration's parameter counts
+    with torch.device("meta"):
+        print(format_parameter_counts(count_parameters(Policy(PolicyConfig()))))

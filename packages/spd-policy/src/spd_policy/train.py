@@ -37,7 +37,7 @@ from spd_policy.batch import PolicyBatch
 from spd_policy.checkpoint import latest_checkpoint, load_model_weights, load_train_state, save_checkpoint
 from spd_policy.ema import Ema
 from spd_policy.errors import SpdPolicyError, UnknownChoiceError
-from spd_policy.model import Policy, PolicyConfig
+from spd_policy.model import Policy, PolicyConfig, count_parameters, format_parameter_counts
 from spd_policy.optim import OptimConfig, build_optimizers
 from spd_policy.synthetic import SyntheticTask
 from spd_policy.training_log import TrainingLog
@@ -219,6 +219,13 @@ class Trainer:
         self.log = TrainingLog(
             cfg.run_dir, cfg.total_steps, self.step, quiet=cfg.quiet or not self.dist.is_main
         )
+        if not cfg.quiet and self.dist.is_main:
+            print(
+                f"parameters: {format_parameter_counts(count_parameters(self.model))} | task {cfg.task}: "
+                f"{cfg.total_steps} steps from step {self.step} | {self.device} x {self.dist.world_size}",
+                file=sys.stderr,
+                flush=True,
+            )
 
     def _resume(self, folder: Path) -> None:
         state = load_train_state(folder)
