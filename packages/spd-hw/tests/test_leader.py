@@ -88,3 +88,43 @@ def test_the_leader_process_drives_an_arm_through_spd_retarget():
     cmds = np.array(cmds)
     assert np.ptp(cmds[:, joints.LEFT_ARM], axis=0).max() > 0.05  # the wrist circles move the arm
     assert safety.count(Safety.ACTIVE) > 100 and Safety.DAMPED not in safety
+
+
+def test_the_leader_retargets_webxr_wrists_with_the_pedal_clutch():
+    pytest.importorskip("spd_retarget.retargeter")
+    import json
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from spd_hw.launcher import GraphConfig, Launcher, ProcessSpec
+    from spd_hw.messages import JointCommand, PedalState, WristPoses
+    from spd_hw.node import Node
+
+    run_dir = tempfile.mkdtemp(prefix="spd-hw-xr-")
+    inputs = Node("inputs", run_dir)  # stands in for the webxr and pedal processes
+    inputs.bind()
+    graph = GraphConfig(
+        run_dir, [ProcessSpec("leader", "leader", {"webxr": "inputs", "pedal": "inputs", "mode": "retarget"})]
+    )
+    launcher = Launcher(graph)
+    launcher.start()
+    sub = Node("probe", run_dir).subscribe("leader", [JointCommand.TOPIC], mode="all")
+    cmds = []
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 4.0:
+            t = time.monotonic() - t0
+            p = np.array([[-0.2, 1.1 + 0.1 * np.sin(3 * t), -0.3], [0.2, 1.1, -0.3]])
+            xyzw = np.tile([0.0, 0.0, 0.0, 1.0], (2, 1))
+            inputs.publish_msg(WristPoses(p, xyzw, np.array([True, True])))
+            inputs.publish_msg(PedalState(np.array([0, 1, 0], np.uint8)))  # clutch held
+            cmds += [m["q_rad"].copy() for m in sub.poll(0)]
+            time.sleep(1 / 60)
+    finally:
+        launcher.stop("test over")
+        inputs.close()
+    stats = json.loads(Path(run_dir, "leader.stats.json").read_text())
+    assert stats["retargeted"] > 30
+    cmds = np.array(cmds)
+    assert np.ptp(cmds[:, joints.LEFT_ARM], axis=0).max() > 0.02  # the left wrist moved up and down
