@@ -255,8 +255,11 @@ def run(argv: list[str]) -> dict:
     parser.add_argument("--dex-python", default=DEFAULT_DEX_PYTHON)
     parser.add_argument("--cpu", type=int, default=None)
     parser.add_argument("--quiet", action="store_true")
+    parser.add_argument(
+        "--json", action="store_true", help="same as --quiet (`spd bench` may pass it through)"
+    )
     args = parser.parse_args(argv)
-    quiet = args.quiet
+    quiet = args.quiet or args.json
     cpu = None
     if hasattr(os, "sched_setaffinity"):
         allowed = sorted(os.sched_getaffinity(0))
