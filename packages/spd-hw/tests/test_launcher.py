@@ -124,3 +124,27 @@ def test_the_launcher_cli_runs_a_graph_file(tmp_path):
     )
     assert out.returncode == 0 and b"duration reached" in out.stdout
     assert json.loads((tmp_path / "hb.stats.json").read_text())["loop"]["ticks"] > 0
+
+
+def test_a_subscriber_keeps_receiving_from_a_restarted_publisher(tmp_path):
+    from spd_hw.node import Node
+
+    graph = GraphConfig(
+        str(tmp_path), [ProcessSpec("hb", "heartbeat", {"rate_hz": 50})], restart_backoff_s=0.1
+    )
+    launcher = Launcher(graph)
+    launcher.start()
+    sub = Node("probe", tmp_path).subscribe("hb", ["heartbeat"], mode="all")
+    try:
+        assert _wait_for(lambda: len(sub.poll(10)) > 0)
+        first_pid = launcher.pid("hb")
+        t_kill = time.monotonic_ns()
+        launcher.send_signal("hb", signal.SIGKILL)
+        assert _wait_for(lambda: (launcher.poll(), launcher.pid("hb"))[1] not in (None, first_pid))
+        sub.poll()
+        # The restarted process binds the same IPC path; ZeroMQ reconnects the existing SUB socket.
+        got = []
+        assert _wait_for(lambda: got.extend(sub.poll(10)) or any(m.t_ns > t_kill for m in got))
+    finally:
+        launcher.stop("test over")
+        sub.close()
