@@ -150,3 +150,20 @@ def test_cached_encoder_mode_trains(tmp_path):
 def test_an_unknown_encoder_mode_lists_the_choices(tmp_path):
     with pytest.raises(SpdPolicyError, match="online, cached"):
         Trainer(_cfg(tmp_path, 1, encoder_mode="frozen"))
+
+
+@pytest.mark.slow
+def test_the_same_entry_point_trains_under_torchrun_ddp(tmp_path):
+    """Two CPU ranks (gloo) through torchrun, the checkpoint written by rank 0."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port", "29531",
+           "-m", "spd_policy.train", "--tiny", "--steps", "2", "--batch-size", "4", "--device", "cpu",
+           "--run-dir", str(tmp_path), "--quiet"]  # fmt: skip
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    folder = latest_checkpoint(tmp_path)
+    assert folder is not None and folder.name == "step_00000002"
