@@ -75,7 +75,9 @@ def test_engine_runs_with_sampled_noise(tiny_model):
 
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
-def test_cuda_graph_engine_matches_the_full_forward_pass_on_gpu():
+def test_cuda_graph_engine_matches_the_full_forward_pass_on_gpu(monkeypatch):
+    monkeypatch.setattr(torch.backends.cudnn, "allow_tf32", False)  # the patch-embedding conv in float32
+    monkeypatch.setattr(torch.backends.cuda.matmul, "allow_tf32", False)
     cfg = PolicyConfig.tiny()
     model = make_policy(cfg).cuda()
     batch = SyntheticTask(cfg, 1, seed=4, device="cuda").batch(0)
