@@ -87,3 +87,14 @@ def test_cuda_graph_engine_matches_the_full_forward_pass_on_gpu(monkeypatch):
     assert engine._graphs
     inc = _run_engine(engine, batch, noise)
     torch.testing.assert_close(inc, full, rtol=1e-3, atol=1e-3)
+
+
+def test_ticks_faster_than_the_grid_are_refused(tiny_model):
+    from spd_policy.errors import SpdPolicyError
+
+    engine = InferenceEngine(tiny_model)
+    p = torch.zeros(1, tiny_model.cfg.proprio_dim)
+    engine.observe(p, p, 10.0)
+    with pytest.raises(SpdPolicyError, match="half a step"):
+        engine.observe(p, p, 10.0 + 0.2 / 30)
+    engine.observe(p, p, 10.0 + 1 / 30)  # the next grid tick is fine

@@ -28,6 +28,7 @@ import math
 import torch
 import torch.nn.functional as F
 
+from spd_policy.errors import SpdPolicyError
 from spd_policy.model import Policy, rope_cos_sin
 
 _EMPTY_POS = -1.0e9  # position of an empty cache slot: outside every window
@@ -65,6 +66,7 @@ class InferenceEngine:
         self.slot_pos = torch.full((self.capacity,), _EMPTY_POS, device=dev)  # (C,) steps
         self.ptr = torch.zeros((), dtype=torch.long, device=dev)
         self.origin_s: float | None = None
+        self._last_pos: float | None = None
         # static inputs (CUDA graphs read these buffers)
         A, K = cfg.action_dim, cfg.n_cameras
         h, w = cfg.image_hw
@@ -88,6 +90,7 @@ class InferenceEngine:
         self.slot_pos.fill_(_EMPTY_POS)
         self.ptr.zero_()
         self.origin_s = None
+        self._last_pos = None
 
     @torch.no_grad()
     def observe(
@@ -100,9 +103,19 @@ class InferenceEngine:
         """Append one tick: proprio, prev_action (B, 56) normalised; images (B, K, 3, H, W) uint8 or None."""
         if self.origin_s is None:
             self.origin_s = float(timestamp_s)
+            self._last_pos = None
+        pos = (float(timestamp_s) - self.origin_s) * self.cfg.rate_hz
+        if self._last_pos is not None and pos - self._last_pos < 0.5:
+            # the ring holds one window of ticks on the 30 Hz grid; faster or backward ticks would overwrite
+            # tokens still inside the window
+            raise SpdPolicyError(
+                f"tick at {timestamp_s:.4f} s is {(pos - self._last_pos) / self.cfg.rate_hz * 1e3:.1f} ms after the "
+                f"previous one; ticks must advance by at least half a step (1 / {self.cfg.rate_hz:g} s grid)"
+            )
+        self._last_pos = pos
         self._proprio.copy_(proprio)
         self._prev.copy_(prev_action)
-        self._pos.fill_((float(timestamp_s) - self.origin_s) * self.cfg.rate_hz)
+        self._pos.fill_(pos)
         if images is not None:
             self._images.copy_(images)
         self._run("observe_images" if images is not None else "observe")
