@@ -84,3 +84,38 @@ def test_background_and_table_swap_leave_robot_and_object_pixels(sim_dataset):
     )
     assert torch.equal(out["images"][keep], batch["images"][keep])
     assert (out["images"][changed] != batch["images"][changed]).float().mean() > 0.5
+
+
+def test_mirror_batch_images_equal_the_render_of_the_mirrored_state(robot):
+    import mujoco
+
+    import spd_sim
+    from spd_data.mirror import mirror_robot_qpos
+    from spd_data.render import CpuRenderer, instance_map
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    d = mujoco.MjData(robot)
+    q = robot.qpos0.copy()
+    q[spd_sim.joint_qpos_adr(robot)] = spd_sim.joints.clip_to_limits(
+        spd_sim.home_qpos() + np.random.default_rng(0).normal(0, 0.2, 56)
+    )
+    states = []
+    for qq in (q, mirror_robot_qpos(robot, q)):
+        d.qpos[:] = qq
+        mujoco.mj_forward(robot, d)
+        s = np.empty(mujoco.mj_stateSize(robot, spec))
+        mujoco.mj_getState(robot, d, s, spec)
+        states.append(s)
+    r = CpuRenderer(robot)
+    _, masks = r.render_batch(np.stack(states))
+    r.close()
+    names = instance_map(robot).names
+    assert names == ("background", "left_arm", "right_arm")
+    batch = {key: torch.zeros(1, 8, 56) for key in ("proprio", "prev_action", "actions")}
+    batch["masks"] = torch.from_numpy(masks[:1]).unsqueeze(1)  # (B=1, S=1, K, H, W)
+    mirrored = mirror_batch(batch)["masks"][0, 0].numpy()
+    # mirror_batch keeps instance ids; in the mirrored render the arms trade ids (both are kind "robot")
+    swap_ids = np.array([0, 2, 1], np.int16)
+    agree = (swap_ids[mirrored] == masks[1]).mean(axis=(1, 2))
+    assert np.all(agree > 0.99), agree  # measured: 1.0 for all three cameras
+    assert (masks[0] > 0).mean() > 0.05  # the robot is in view
