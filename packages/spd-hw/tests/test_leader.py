@@ -46,10 +46,9 @@ def test_the_retargeter_seam_returns_56_targets_that_follow_the_wrist():
     np.testing.assert_allclose(qs[0, joints.LEFT_HAND], spd_sim.home_qpos()[joints.LEFT_HAND], atol=1e-6)
 
 
-def test_the_leader_process_drives_an_arm_through_spd_retarget():
+def test_the_leader_process_drives_an_arm_through_spd_retarget(tmp_path):
     pytest.importorskip("spd_retarget.retargeter")
     import json
-    import tempfile
     import time
     from pathlib import Path
 
@@ -57,7 +56,7 @@ def test_the_leader_process_drives_an_arm_through_spd_retarget():
     from spd_hw.messages import Safety
     from spd_hw.node import Node
 
-    run_dir = tempfile.mkdtemp(prefix="spd-hw-rt-")
+    run_dir = str(tmp_path)
     graph = GraphConfig(
         run_dir,
         [
@@ -90,10 +89,9 @@ def test_the_leader_process_drives_an_arm_through_spd_retarget():
     assert safety.count(Safety.ACTIVE) > 100 and Safety.DAMPED not in safety
 
 
-def test_the_leader_retargets_webxr_wrists_with_the_pedal_clutch():
+def test_the_leader_retargets_webxr_wrists_with_the_pedal_clutch(tmp_path):
     pytest.importorskip("spd_retarget.retargeter")
     import json
-    import tempfile
     import time
     from pathlib import Path
 
@@ -101,7 +99,7 @@ def test_the_leader_retargets_webxr_wrists_with_the_pedal_clutch():
     from spd_hw.messages import JointCommand, PedalState, WristPoses
     from spd_hw.node import Node
 
-    run_dir = tempfile.mkdtemp(prefix="spd-hw-xr-")
+    run_dir = str(tmp_path)
     inputs = Node("inputs", run_dir)  # stands in for the webxr and pedal processes
     inputs.bind()
     graph = GraphConfig(

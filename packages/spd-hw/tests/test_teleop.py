@@ -13,7 +13,6 @@ Timeline after start-up (all processes ready):
 
 import json
 import signal
-import tempfile
 import time
 
 import h5py
@@ -34,7 +33,7 @@ MARGIN_S = 0.5
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("episodes")
-    run_dir = tempfile.mkdtemp(prefix="spd-hw-t-")
+    run_dir = str(tmp_path_factory.mktemp("run"))
     fuzz = Node("fuzz", run_dir)
     fuzz.bind()
     cfg = SimTeleopConfig(
