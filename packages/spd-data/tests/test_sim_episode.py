@@ -169,3 +169,39 @@ def test_episode_in_a_registry_scene_replays_bit_exactly_through_reconstruct(tmp
     assert ep.task_sample["task"] == "jenga_tower" and ep.task_sample["seed"] == 3
     report = replay_sim_episode(ep, lambda s: tasks.reconstruct(s).model)
     assert report.bit_exact and report.ticks_compared == 44
+
+
+_STALLED_WRITER = r"""
+import sys, time
+import mujoco, spd_sim
+from spd_data import SimEpisodeWriter
+model = spd_sim.robot_model()
+data = mujoco.MjData(model)
+w = SimEpisodeWriter(sys.argv[1], model, {"task": "stalled"})
+for i in range(5):  # far fewer rows than a chunk: only the background flusher writes them
+    w.append(10**9 + i * 16_666_667, spd_sim.home_qpos(), data, (False, False))
+print("appended", flush=True)
+time.sleep(600)  # a pause: no appends, no close
+"""
+
+
+def test_rows_reach_the_disk_while_the_writer_stalls_and_read_while_it_runs(tmp_path):
+    import time
+
+    path = tmp_path / "stalled.h5"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _STALLED_WRITER, str(path)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout.readline().strip() == "appended"
+        n = 0
+        for _ in range(600):  # wait for the background flush (expected within 0.5 s; generous ceiling)
+            n = read_sim_episode(path, allow_incomplete=True).n_ticks
+            if n == 5:
+                break
+            time.sleep(0.05)
+        assert n == 5
+        assert proc.poll() is None  # read while the writer is still running (SWMR)
+    finally:
+        proc.kill()
+        proc.wait()

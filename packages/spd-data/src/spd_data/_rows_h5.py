@@ -4,11 +4,13 @@ The file is opened with `libver="latest"` and switched to SWMR mode once its dat
 file on disk is consistent after every flush: a writer killed at any point leaves a file that opens with
 `h5py.File(path, "r", swmr=True)` and holds every row up to the last flush. Rows are buffered in memory
 and written + flushed when `flush_every_s` of wall time has passed (checked at each append) or a chunk is
-full, whichever comes first; the `n_rows` counter is written after the data, so rows below it are whole.
+full, whichever comes first, and (with `background_flush`) by a thread when appends stop; the `n_rows`
+counter is written after the data, so rows below it are whole.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from typing import Any
 
@@ -28,8 +30,11 @@ class RowTable:
         flush_every_s: float,
         group: str = "/",
         compression: str | None = None,
+        background_flush: bool = False,
     ):
         self._f = f
+        self._lock = threading.RLock()
+        """Held by every write to the file (appends, flushes, the owner's other writes)."""
         self._group = f.require_group(group)
         self._columns = columns
         self._chunk_rows = int(chunk_rows)
@@ -49,12 +54,39 @@ class RowTable:
         self._complete_ds = self._group.create_dataset("complete", data=np.zeros(1, np.uint8))
         self.n_written = 0
         self._last_flush = time.monotonic()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        if background_flush:
+            # rows buffered while the caller stops appending (a pause, a stall) still reach the disk in time
+            self._thread = threading.Thread(target=self._flush_loop, name="spd-data-flush", daemon=True)
+            self._thread.start()
+
+    @property
+    def lock(self) -> threading.RLock:
+        return self._lock
+
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(self._flush_every_s / 4):
+            with self._lock:
+                if self.n_buffered and time.monotonic() - self._last_flush >= self._flush_every_s:
+                    self.flush()
+
+    def stop(self) -> None:
+        """Stop the background flusher (before the file is closed)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
 
     @property
     def n_buffered(self) -> int:
         return len(next(iter(self._buffers.values()))) if self._buffers else 0
 
     def append(self, **row: Any) -> None:
+        with self._lock:
+            self._append(row)
+
+    def _append(self, row: dict[str, Any]) -> None:
         if row.keys() != self._buffers.keys():
             missing = sorted(set(self._buffers) - set(row))
             extra = sorted(set(row) - set(self._buffers))
@@ -65,6 +97,10 @@ class RowTable:
             self.flush()
 
     def flush(self) -> None:
+        with self._lock:
+            self._flush()
+
+    def _flush(self) -> None:
         n_new = self.n_buffered
         if n_new:
             n0 = self.n_written
@@ -84,9 +120,11 @@ class RowTable:
 
     def mark_complete(self) -> None:
         """Flush, then write the completion marker and flush again: the marker is the last thing written."""
-        self.flush()
-        self._complete_ds[0] = 1
-        self._f.flush()
+        self.stop()
+        with self._lock:
+            self._flush()
+            self._complete_ds[0] = 1
+            self._f.flush()
 
 
 def open_for_read(path: str) -> tuple[h5py.File, bool]:

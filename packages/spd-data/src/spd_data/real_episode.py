@@ -226,7 +226,9 @@ class RealEpisodeWriter:
         for name, ds in spec.datasets.items():
             if ds.required:
                 cols[name] = ((), h5py.vlen_dtype(np.uint8)) if ds.vlen else (ds.tail, np.float64)
-        table = RowTable(f, cols, chunk_rows=self._chunk_rows, flush_every_s=self._flush_every_s)
+        table = RowTable(
+            f, cols, chunk_rows=self._chunk_rows, flush_every_s=self._flush_every_s, background_flush=True
+        )
         f.swmr_mode = True
         self._files[stream] = (f, table)
         return table
@@ -241,7 +243,11 @@ class RealEpisodeWriter:
 
     def close(self, *, complete: bool = True) -> None:
         for f, table in self._files.values():
-            table.mark_complete() if complete else table.flush()
+            if complete:
+                table.mark_complete()
+            else:
+                table.stop()
+                table.flush()
             f.close()
         self._files.clear()
         if complete:

@@ -17,8 +17,9 @@ File layout (`spd.sim_episode` v1, one HDF5 file per episode, rows = 60 Hz contr
     events     (E,)   {t_ns, tick, kind, detail_json}  operator events, kind in `EVENT_KINDS`
     n_rows, complete  (1,) counters: rows below `n_rows` are whole; `complete[0] == 1` is written last
 
-Crash safety: SWMR mode, rows flushed at least every `flush_every_s` (0.5 s); a killed writer loses at most
-the rows since the last flush (< 1 s). Such a file reads with `allow_incomplete=True`.
+Crash safety: SWMR mode, rows flushed at least every `flush_every_s` (0.5 s; by the appends, and by a
+background thread when appends stop); a killed writer loses at most the rows since the last flush (< 1 s).
+Such a file reads with `allow_incomplete=True`, also while the writer is still running.
 """
 
 from __future__ import annotations
@@ -107,6 +108,8 @@ class SimEpisodeWriterConfig:
     """HDF5 chunk length along the row axis: 1 s at 60 Hz (a full chunk also triggers a flush)."""
     compression: str | None = "lzf"
     """Fast lossless compression of the numeric datasets (h5py's built-in lzf); None for raw."""
+    background_flush: bool = True
+    """A thread flushes buffered rows when appends stop (pause, stall), so the 0.5 s bound always holds."""
     substeps_per_tick: int = rates.SUBSTEPS_PER_CONTROL
     """Physics steps per control tick (480 Hz / 60 Hz = 8)."""
 
@@ -190,6 +193,7 @@ class SimEpisodeWriter:
                 chunk_rows=config.chunk_rows,
                 flush_every_s=config.flush_every_s,
                 compression=config.compression,
+                background_flush=config.background_flush,
             )
             self._events = self._f.create_dataset(
                 "events", shape=(0,), maxshape=(None,), chunks=(64,), dtype=EVENT_DTYPE
@@ -257,13 +261,14 @@ class SimEpisodeWriter:
         detail_json = json.dumps(detail or {}, sort_keys=True).encode()
         if len(detail_json) > EVENT_DTYPE["detail_json"].itemsize:
             raise InvalidConfigError(f"event detail is {len(detail_json)} bytes as JSON; at most 240 fit")
-        row = np.array([(int(t_ns), self.n_ticks, kind.encode(), detail_json)], dtype=EVENT_DTYPE)
-        n = self._events.shape[0]
-        self._events.resize(n + 1, axis=0)
-        self._events[n:] = row
-        if kind in ("revert", "resume"):
-            self._next_reset = True
-        self._rows.flush()
+        with self._rows.lock:
+            row = np.array([(int(t_ns), self.n_ticks, kind.encode(), detail_json)], dtype=EVENT_DTYPE)
+            n = self._events.shape[0]
+            self._events.resize(n + 1, axis=0)
+            self._events[n:] = row
+            if kind in ("revert", "resume"):
+                self._next_reset = True
+            self._rows.flush()
 
     def flush(self) -> None:
         """Write buffered rows now (appends do this at least every `flush_every_s`)."""
@@ -277,6 +282,7 @@ class SimEpisodeWriter:
             if complete:
                 self._rows.mark_complete()
             else:
+                self._rows.stop()
                 self._rows.flush()
         finally:
             self._closed = True
