@@ -19,49 +19,67 @@ from spd_apps.scripted_operator import Operator, hand_shape, rot_axis, rot_z
 def jenga_push(op: Operator) -> Iterator[None]:
     """Push a middle block of the tower out with the index finger of a pointing hand (rubric stage 1).
 
-    Chooses a layer whose bricks run along the push direction (even layers, long axis ~ +x), the centre
-    brick of it, and the hand; approaches 5 cm in front of the brick's near end at its height, pushes
-    3-4 cm along the brick's axis, and backs off.
+    Like a player: feel for loose blocks (the bricks of the even middle layers, whose long axis runs away from
+    the robot, carrying the least load from above), push one slowly with the index fingertip while watching
+    the bricks above it; if they start to move along, back off and try the next candidate (at most 2); stop
+    once the brick is ~2 cm out, and retract.
     """
     from spd_sim.assets import jenga
 
     rng = op.rng
-    # Like a player who feels for a loose block: the bricks carrying the least load from above (bricks differ
-    # by +-0.4 mm, so in each layer one or two carry the layer above), among the even middle layers.
     candidates = [
         layer * jenga.BRICKS_PER_LAYER + i for layer in range(6, jenga.N_LAYERS - 2, 2) for i in range(3)
     ]
     loads = brick_loads_n(op, candidates)
-    loosest = [candidates[i] for i in np.argsort(loads)[:3]]
-    brick = f"brick_{int(rng.choice(loosest)):02d}"
-    p_brick, R_brick = op.body_pose(brick)
-    axis = R_brick[:, 0].copy()
-    axis[2] = 0.0
-    axis /= np.linalg.norm(axis)
-    if axis[0] < 0:
-        axis = -axis  # push away from the robot
+    order = [candidates[i] for i in np.argsort(loads)]
+    first = int(rng.integers(0, 2))  # some variety in which loose brick comes first
+    order = [order[first]] + [b for k, b in enumerate(order) if k != first]
     side = "right" if rng.random() < 0.5 else "left"
     point = hand_shape(side, rest=1.0, index=0.0, thumb=0.9)
-    yaw = float(np.arctan2(axis[1], axis[0]))
-    # Tip pitched up: the finger behind the tip slopes down onto the (heavily loaded, crosswise) layer below
-    # instead of dragging the lightly loaded layer above along.
-    pitch = float(rng.uniform(0.15, 0.25))
-    R = rot_axis(np.cross([0.0, 0.0, 1.0], axis), -pitch) @ rot_z(yaw) @ op.home[side].R_world
-    near_end = p_brick - axis * (jenga.BRICK_SIZE_M[0] / 2)
-    push_m = float(rng.uniform(0.022, 0.03))
     speed = float(rng.uniform(0.8, 1.2))
-    # Form the pointing hand, then servo the index fingertip.
     yield from op.move(side, 0.6 * speed, shape=point)  # (the tower is settled: loads were read above)
     yield from op.wait(0.3)
     op.set_point(side, op.point_offset(side, op.fingertip(side, "index")))
     op.servo[side] = True
-    above = near_end - 0.06 * axis + np.array([0.0, 0.0, 0.05])
-    yield from op.move(side, 1.2 * speed, p_world_m=above, R_world=R)
-    yield from op.move(side, 0.7 * speed, p_world_m=near_end - 0.04 * axis)
-    yield from op.wait(0.4)
-    yield from op.move(side, 1.6 * speed, p_world_m=near_end + push_m * axis)
-    yield from op.wait(0.3)
-    yield from op.move(side, 0.8 * speed, p_world_m=near_end - 0.06 * axis)
+    for attempt, b in enumerate(order[:2]):
+        brick = f"brick_{b:02d}"
+        layer = b // jenga.BRICKS_PER_LAYER
+        p_brick, R_brick = op.body_pose(brick)
+        axis = R_brick[:, 0].copy()
+        axis[2] = 0.0
+        axis /= np.linalg.norm(axis)
+        if axis[0] < 0:
+            axis = -axis  # push away from the robot
+        yaw = float(np.arctan2(axis[1], axis[0]))
+        # Tip pitched up: the finger behind the tip slopes down onto the crosswise layer below instead of
+        # dragging the lightly loaded layer above along; the tip aims 2 mm below the brick's centre line.
+        pitch = float(rng.uniform(0.15, 0.25))
+        R = rot_axis(np.cross([0.0, 0.0, 1.0], axis), -pitch) @ rot_z(yaw) @ op.home[side].R_world
+        near_end = p_brick - axis * (jenga.BRICK_SIZE_M[0] / 2) - np.array([0.0, 0.0, 0.002])
+        above = near_end - 0.06 * axis + np.array([0.0, 0.0, 0.05])
+        yield from op.move(side, (1.2 if attempt == 0 else 0.8) * speed, p_world_m=above, R_world=R)
+        yield from op.move(side, 0.7 * speed, p_world_m=near_end - 0.04 * axis)
+        yield from op.wait(0.3)
+        watched = [f"brick_{i:02d}" for i in range((layer + 1) * 3, (layer + 2) * 3)]
+        watched += [f"brick_{i:02d}" for i in range((jenga.N_LAYERS - 1) * 3, jenga.N_LAYERS * 3)]
+        start = {w: op.body_pose(w)[0] for w in watched}
+        p0 = op.body_pose(brick)[0]
+        outcome = "short"
+        for _ in op.move(side, 2.0 * speed, p_world_m=near_end + 0.035 * axis):
+            yield
+            # The tower leans ~1 cm under the push (soft contacts); 1.8 cm means it is dragged along.
+            if max(np.linalg.norm(op.body_pose(w)[0] - start[w]) for w in watched) > 0.018:
+                outcome = "tower moves"
+                break
+            if float(np.dot(op.body_pose(brick)[0] - p0, axis)) > 0.02:
+                outcome = "out"
+                break
+        # Back off along the brick's axis, out of the tower, whatever happened.
+        tip_now = op.target[side].p_world_m.copy()
+        yield from op.move(side, 0.6 * speed, p_world_m=tip_now - 0.05 * axis)
+        if outcome == "out":
+            break
+    yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + np.array([0.0, 0.0, 0.04]))
     op.servo[side] = False
     yield from op.wait(0.3)
 
@@ -84,7 +102,64 @@ def brick_loads_n(op: Operator, bricks: list[int]) -> np.ndarray:
     return loads
 
 
+# -------------------------------------------------------------------------------------------- Bottles
+
+
+def _bottle_params(op: Operator, i: int) -> tuple[float, float]:
+    """(radius, body height) [m] of bottle i, from the task sample (what the operator sees)."""
+    v = op.scene.sample.values
+    return float(v[f"bottle_{i}/radius_m"]), float(v[f"bottle_{i}/body_height_m"])
+
+
+def bottles_toss(op: Operator) -> Iterator[None]:
+    """Pick the outermost bottle by its neck from above, lift it over the bin and let go (1 bottle in bin).
+
+    The hand on that bottle's side comes down palm first over the cap, fingers pointing away from the
+    robot, and closes into a fist around the neck: the shoulder, wider than the neck, rests on the curled
+    fingers, so the bottle hangs in the hand. Lift above the bin's rim, move over the bin centre, open.
+    """
+    from spd_sim.assets import bottles
+
+    rng = op.rng
+    names = [o.body for o in op.scene.objects if o.body.startswith("bottle_")]
+    pos = np.array([op.body_pose(n)[0] for n in names])
+    k = int(np.argmin(pos[:, 1])) if rng.random() < 0.5 else int(np.argmax(pos[:, 1]))
+    side = "right" if pos[k, 1] <= np.median(pos[:, 1]) else "left"
+    i = int(names[k].split("_")[1])
+    v = op.scene.sample.values
+    radius, height = _bottle_params(op, i)
+    neck_r, neck_h = float(v[f"bottle_{i}/neck_radius_m"]), float(v[f"bottle_{i}/neck_height_m"])
+    shoulder = (
+        0.0
+        if v[f"bottle_{i}/shape"] == "slim"
+        else radius * (0.6 if v[f"bottle_{i}/shape"] != "square" else 0.3)
+    )
+    z_neck = height + shoulder + 0.5 * neck_h
+    R = op.home[side].R_world
+    op.set_point(side, np.array([neck_r + 0.03, 0.0, 0.07]))  # neck axis in the wrist frame
+    op.servo[side] = True
+    xy = pos[k, :2]
+    open_hand = hand_shape(side, rest=0.0, thumb=0.3)
+    grip = hand_shape(side, rest=1.0, thumb=1.0)
+    speed = float(rng.uniform(0.9, 1.2))
+    yield from op.move(side, 1.4 * speed, p_world_m=[*xy, z_neck + 0.08], R_world=R, shape=open_hand)
+    yield from op.move(side, 0.9 * speed, p_world_m=[*xy, z_neck])
+    yield from op.move(side, 0.7 * speed, shape=grip)
+    yield from op.wait(0.3)
+    bin_p, _ = op.body_pose(bottles.BIN_NAME)
+    rim = float(v["bin/wall_height_m"])
+    z_carry = rim + z_neck + 0.05
+    yield from op.move(side, 1.0 * speed, p_world_m=[*xy, z_carry])
+    yield from op.move(side, 1.2 * speed, p_world_m=[bin_p[0], bin_p[1], z_carry])
+    yield from op.move(side, 0.4 * speed, shape=open_hand)
+    yield from op.wait(0.6)
+    yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + np.array([-0.1, 0.0, 0.05]))
+    op.servo[side] = False
+    yield from op.wait(0.4)
+
+
 SCRIPTS = {
+    "bottles_toss_in_bin": bottles_toss,
     "jenga_tower_extract": jenga_push,
 }
 """Task name -> operator script (literal registry)."""

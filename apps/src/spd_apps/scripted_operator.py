@@ -85,9 +85,9 @@ def interp_rot(R0: np.ndarray, R1: np.ndarray, s: float) -> np.ndarray:
     """Geodesic interpolation R0 -> R1 at fraction s."""
     dR = R1 @ R0.T
     angle = np.arccos(np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0))
-    if angle < 1e-9:
-        return R1.copy()
-    axis = np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]]) / (2 * np.sin(angle))
+    axis = np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])
+    if np.linalg.norm(axis) < 1e-9:  # no rotation (or exactly 180 degrees, which scripts never ask for)
+        return R1.copy() if s >= 1.0 else R0.copy()
     return rot_axis(axis, s * angle) @ R0
 
 
