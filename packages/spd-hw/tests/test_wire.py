@@ -107,3 +107,14 @@ def test_big_endian_arrays_are_sent_little_endian():
     msg = wire.decode(wire.encode("x", 0, 0, {"a": np.arange(3, dtype=">f8")}))
     assert msg["a"].dtype.str == "<f8"
     np.testing.assert_array_equal(msg["a"], [0, 1, 2])
+
+
+def test_a_cached_layout_still_rejects_a_short_payload_and_decodes_fresh_values():
+    t, h, p = wire.encode("cache", 0, 1, {"a": np.arange(8.0)})
+    wire.decode([t, h, p])  # first decode validates and caches the layout
+    with pytest.raises(MalformedMessage) as e:
+        wire.decode([t, h, p[:16]])
+    assert e.value.reason == "byte_length"
+    t2, h2, p2 = wire.encode("cache", 1, 2, {"a": np.arange(8.0) + 1})
+    np.testing.assert_array_equal(wire.decode([t2, h2, p2])["a"], np.arange(8.0) + 1)
+    assert wire.decode([t2, h2, p2]).seq == 1

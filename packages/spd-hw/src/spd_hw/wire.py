@@ -75,29 +75,49 @@ class Message:
             ) from None
 
 
+_LAYOUT_CACHE_MAX = 256
+_encode_layouts: dict[tuple, tuple[str, tuple[int, ...], int]] = {}
+_decode_layouts: dict[bytes, tuple[tuple[tuple[str, np.dtype, int, int, tuple[int, ...]], ...], int]] = {}
+"""Layouts seen before (a topic's field names, dtypes and shapes rarely change): encode reuses the fields
+JSON and offsets; decode reuses a validated field list, keyed by the header text from `"fields":` on
+(which determines the parsed fields list; the header is still parsed and checked in full every time)."""
+
+
 def encode(topic: str, seq: int, t_ns: int, fields: Mapping[str, np.ndarray]) -> list[bytes]:
     """Encode arrays into the three frames (one copy of the data into the payload)."""
-    specs = []
-    offset = 0
     arrays = []
     for name, value in fields.items():
         a = np.asarray(value)
         if a.dtype.byteorder == ">":
             a = a.astype(a.dtype.newbyteorder("<"))
-        dt = a.dtype.str
-        if dt not in DTYPES:
-            raise MalformedMessage(
-                "unknown_dtype", f"field {name!r} has dtype {dt}; allowed: {sorted(DTYPES)}"
-            )
-        specs.append({"name": name, "dtype": dt, "shape": list(a.shape), "offset": offset})
-        arrays.append((offset, a))
-        offset += -(-a.nbytes // _ALIGN) * _ALIGN
-    payload = bytearray(offset)
-    for off, a in arrays:
+        arrays.append((name, a))
+    key = tuple((name, a.dtype.str, a.shape) for name, a in arrays)
+    layout = _encode_layouts.get(key)
+    if layout is None:
+        specs, offsets, offset = [], [], 0
+        for name, a in arrays:
+            dt = a.dtype.str
+            if dt not in DTYPES:
+                raise MalformedMessage(
+                    "unknown_dtype", f"field {name!r} has dtype {dt}; allowed: {sorted(DTYPES)}"
+                )
+            specs.append({"name": name, "dtype": dt, "shape": list(a.shape), "offset": offset})
+            offsets.append(offset)
+            offset += -(-a.nbytes // _ALIGN) * _ALIGN
+        layout = (json.dumps(specs, separators=(",", ":")), tuple(offsets), offset)
+        if len(_encode_layouts) >= _LAYOUT_CACHE_MAX:
+            _encode_layouts.clear()
+        _encode_layouts[key] = layout
+    fields_json, offsets, total = layout
+    payload = bytearray(total)
+    for off, (_name, a) in zip(offsets, arrays):
         if a.nbytes:
             np.frombuffer(payload, dtype=a.dtype, count=a.size, offset=off)[:] = a.reshape(-1)
-    header = {"v": WIRE_VERSION, "topic": topic, "seq": int(seq), "t_ns": int(t_ns), "fields": specs}
-    return [topic.encode(), json.dumps(header, separators=(",", ":")).encode(), bytes(payload)]
+    header = (
+        f'{{"v":{WIRE_VERSION},"topic":{json.dumps(topic)},"seq":{int(seq)},"t_ns":{int(t_ns)},'
+        f'"fields":{fields_json}}}'
+    )
+    return [topic.encode(), header.encode(), bytes(payload)]
 
 
 def _buffer(frame: object) -> memoryview:
@@ -137,18 +157,39 @@ def decode(frames: Sequence[object]) -> Message:
         raise MalformedMessage("bad_header", f"seq {seq!r} / t_ns {t_ns!r} must be integers, seq >= 0")
     if not isinstance(specs, list) or len(specs) > MAX_FIELDS:
         raise MalformedMessage("bad_header", f"'fields' must be a list of at most {MAX_FIELDS} entries")
+    header_bytes = bytes(header_b)
+    at = header_bytes.find(b'"fields":')
+    key = header_bytes[at:]
+    cached = _decode_layouts.get(key)
+    if cached is not None:
+        layout, max_end = cached
+        if max_end > payload.nbytes:
+            raise MalformedMessage(
+                "byte_length", f"fields need {max_end} payload bytes, got {payload.nbytes}"
+            )
+        fields = {
+            name: np.frombuffer(payload, dtype=dtype, count=count, offset=offset).reshape(shape)
+            for name, dtype, count, offset, shape in layout
+        }
+        return Message(topic=topic, seq=seq, t_ns=t_ns, fields=fields)
     fields: dict[str, np.ndarray] = {}
     spans = []
+    layout = []
     for spec in specs:
         name, arr, start, end = _field(spec, payload)
         if name in fields:
             raise MalformedMessage("bad_header", f"field {name!r} appears twice")
         fields[name] = arr
         spans.append((start, end, name))
+        layout.append((name, arr.dtype, arr.size, start, arr.shape))
     spans.sort()
     for (_s0, e0, n0), (s1, _e1, n1) in itertools.pairwise(spans):
         if s1 < e0:
             raise MalformedMessage("byte_length", f"fields {n0!r} and {n1!r} overlap in the payload")
+    if at >= 0:
+        if len(_decode_layouts) >= _LAYOUT_CACHE_MAX:
+            _decode_layouts.clear()
+        _decode_layouts[key] = (tuple(layout), max((e for _s, e, _n in spans), default=0))
     return Message(topic=topic, seq=seq, t_ns=t_ns, fields=fields)
 
 
