@@ -154,7 +154,7 @@ def _cv2(purpose: str):
     try:
         import cv2
     except ImportError as e:
-        raise MissingDependencyError("cv2", "torch", purpose) from e
+        raise MissingDependencyError("cv2", "lerobot", purpose) from e
     cv2.setNumThreads(1)  # loader workers are the parallelism; OpenCV's own threads only contend
     return cv2
 
