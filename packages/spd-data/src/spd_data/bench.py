@@ -295,7 +295,7 @@ def run(argv: list[str]) -> dict[str, Any]:
 
 def _run(argv: list[str]) -> dict[str, Any]:
     p = argparse.ArgumentParser(prog="spd bench data")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", "--json", action="store_true", help="no progress on stderr (--json: same)")
     p.add_argument("--scene-task", default="jenga_tower", help="spd-sim task whose scene is rendered")
     p.add_argument("--render-states", type=int, default=12, help="states rendered on the CPU")
     p.add_argument("--render-backend", choices=("cpu", "warp", "both"), default="both")
