@@ -26,15 +26,23 @@ def test_arm_submodel_forward_kinematics_matches_the_full_robot():
             assert np.allclose(d.site(site).xmat, ds.site(site).xmat, atol=1e-12)
 
 
-def _random_reachable_targets(rng, ik, n):
-    """FK of random joint configurations (within limits, away from them by 0.1 rad)."""
+def _random_reachable_targets(rng, n, width_rad=1.2):
+    """FK of random joint configurations: uniform within +-width_rad of home per joint, inside the limits.
+
+    Differential IK is local: from home it converges for every such target; for configurations drawn over
+    the whole joint range it may settle on another branch or stall at a joint limit (not a teleop case:
+    the clutch feeds it continuous targets).
+    """
     fk = WristIK()
+    home = WristIK()
     out = []
     for _ in range(n):
         q = {}
         for side in joints.SIDES:
             lo, hi = joints.JOINT_LIMITS_RAD[joints.arm_slice(side)].T
-            q[side] = np.clip(ik.q_arm_rad(side) + rng.uniform(-0.8, 0.8, 6), lo + 0.1, hi - 0.1)
+            q[side] = np.clip(
+                home.q_arm_rad(side) + rng.uniform(-width_rad, width_rad, 6), lo + 0.05, hi - 0.05
+            )
         fk.reset(q)
         out.append({s: fk.wrist_pose(s) for s in joints.SIDES})
     return out
@@ -42,12 +50,12 @@ def _random_reachable_targets(rng, ik, n):
 
 @pytest.mark.parametrize("model", ["per_arm", "full"])
 def test_wrist_ik_reaches_random_reachable_targets_within_1mm_and_1deg_within_limits_and_speed(model):
-    ik = WristIK(WristIKConfig(model=model))
     rng = np.random.default_rng(42)
-    max_step = ik.max_step_rad
-    for targets in _random_reachable_targets(rng, ik, 6 if model == "per_arm" else 3):
+    for targets in _random_reachable_targets(rng, 8 if model == "per_arm" else 3):
+        ik = WristIK(WristIKConfig(model=model))  # from home each time
+        max_step = ik.max_step_rad
         prev = {s: ik.q_arm_rad(s) for s in joints.SIDES}
-        for _ in range(240):  # 4 s at 60 Hz
+        for _ in range(400):  # 6.7 s at 60 Hz
             q = ik.step(targets)
             for s in joints.SIDES:
                 lo, hi = joints.JOINT_LIMITS_RAD[joints.arm_slice(s)].T
@@ -77,7 +85,7 @@ def test_unreachable_targets_never_break_joint_or_velocity_limits():
 
 def test_per_arm_and_full_model_give_the_same_commands():
     a, b = WristIK(WristIKConfig(model="per_arm")), WristIK(WristIKConfig(model="full"))
-    targets = _random_reachable_targets(np.random.default_rng(5), a, 1)[0]
+    targets = _random_reachable_targets(np.random.default_rng(5), 1)[0]
     for _ in range(30):
         qa, qb = a.step(targets), b.step(targets)
     for s in joints.SIDES:
