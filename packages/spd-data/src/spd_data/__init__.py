@@ -13,6 +13,11 @@ if "mujoco" not in _sys.modules and not _os.environ.get("DISPLAY"):
     # headless: MuJoCo picks its OpenGL platform when first imported; EGL renders without a display
     _os.environ.setdefault("MUJOCO_GL", "egl")
 
+from spd_data.contact_cuts import ContactCutConfig as ContactCutConfig
+from spd_data.contact_cuts import kept_spans as kept_spans
+from spd_data.edit import delete_episodes as delete_episodes
+from spd_data.edit import merge_datasets as merge_datasets
+from spd_data.edit import split_episode as split_episode
 from spd_data.errors import DatasetError as DatasetError
 from spd_data.errors import EpisodeFormatError as EpisodeFormatError
 from spd_data.errors import IncompleteEpisodeError as IncompleteEpisodeError
@@ -23,11 +28,26 @@ from spd_data.errors import RenderError as RenderError
 from spd_data.errors import ReplayMismatchError as ReplayMismatchError
 from spd_data.errors import SchemaVersionError as SchemaVersionError
 from spd_data.errors import SpdDataError as SpdDataError
+from spd_data.lerobot_export import export_lerobot as export_lerobot
+from spd_data.lerobot_export import import_lerobot as import_lerobot
+from spd_data.mirror import mirror_replay_error as mirror_replay_error
+from spd_data.mirror import mirror_robot_qpos as mirror_robot_qpos
 from spd_data.real_episode import RealEpisode as RealEpisode
 from spd_data.real_episode import RealEpisodeWriter as RealEpisodeWriter
 from spd_data.real_episode import RealStream as RealStream
 from spd_data.real_episode import read_real_episode as read_real_episode
 from spd_data.real_episode import read_real_stream as read_real_stream
+from spd_data.render import CpuRenderer as CpuRenderer
+from spd_data.render import InstanceMap as InstanceMap
+from spd_data.render import RenderConfig as RenderConfig
+from spd_data.render import WarpBatchRenderer as WarpBatchRenderer
+from spd_data.render import instance_map as instance_map
+from spd_data.render import render_model as render_model
+from spd_data.resample import GridEpisode as GridEpisode
+from spd_data.resample import grid_real_episode as grid_real_episode
+from spd_data.resample import grid_sim_episode as grid_sim_episode
+from spd_data.resample import resample as resample
+from spd_data.resample import training_grid as training_grid
 from spd_data.schema import EVENT_KINDS as EVENT_KINDS
 from spd_data.schema import REAL_SCHEMA as REAL_SCHEMA
 from spd_data.schema import REAL_SCHEMA_VERSION as REAL_SCHEMA_VERSION
@@ -42,6 +62,14 @@ from spd_data.sim_episode import SimEpisodeWriterConfig as SimEpisodeWriterConfi
 from spd_data.sim_episode import read_sim_episode as read_sim_episode
 from spd_data.sim_episode import replay_sim_episode as replay_sim_episode
 from spd_data.sim_episode import software_versions as software_versions
+from spd_data.stats import NormStats as NormStats
+from spd_data.stats import dataset_table as dataset_table
+from spd_data.stats import format_table as format_table
+from spd_data.training_format import TrainingFormatConfig as TrainingFormatConfig
+from spd_data.training_format import build_training_dataset as build_training_dataset
+from spd_data.training_format import read_index as read_index
+from spd_data.training_format import rebuild_index as rebuild_index
+from spd_data.training_format import render_dataset as render_dataset
 from spd_data.validate import EpisodeSummary as EpisodeSummary
 from spd_data.validate import InvalidEpisode as InvalidEpisode
 from spd_data.validate import find_episodes as find_episodes
@@ -49,3 +77,68 @@ from spd_data.validate import scan_episodes as scan_episodes
 from spd_data.validate import validate_episode as validate_episode
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "EVENT_KINDS",
+    "REAL_SCHEMA",
+    "REAL_SCHEMA_VERSION",
+    "REAL_STREAMS",
+    "SIM_SCHEMA",
+    "SIM_SCHEMA_VERSION",
+    "ContactCutConfig",
+    "CpuRenderer",
+    "DatasetError",
+    "EpisodeFormatError",
+    "EpisodeSummary",
+    "GridEpisode",
+    "IncompleteEpisodeError",
+    "InstanceMap",
+    "InvalidConfigError",
+    "InvalidEpisode",
+    "MissingDependencyError",
+    "MissingStreamError",
+    "NormStats",
+    "OperatorEvent",
+    "RealEpisode",
+    "RealEpisodeWriter",
+    "RealStream",
+    "RenderConfig",
+    "RenderError",
+    "ReplayMismatchError",
+    "ReplayReport",
+    "SchemaVersionError",
+    "SimEpisode",
+    "SimEpisodeWriter",
+    "SimEpisodeWriterConfig",
+    "SpdDataError",
+    "TrainingFormatConfig",
+    "WarpBatchRenderer",
+    "build_training_dataset",
+    "dataset_table",
+    "delete_episodes",
+    "export_lerobot",
+    "find_episodes",
+    "format_table",
+    "grid_real_episode",
+    "grid_sim_episode",
+    "import_lerobot",
+    "instance_map",
+    "kept_spans",
+    "merge_datasets",
+    "mirror_replay_error",
+    "mirror_robot_qpos",
+    "read_index",
+    "read_real_episode",
+    "read_real_stream",
+    "read_sim_episode",
+    "rebuild_index",
+    "render_dataset",
+    "render_model",
+    "replay_sim_episode",
+    "resample",
+    "scan_episodes",
+    "software_versions",
+    "split_episode",
+    "training_grid",
+    "validate_episode",
+]
