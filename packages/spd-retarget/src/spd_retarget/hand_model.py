@@ -65,7 +65,7 @@ def kinematic_hand_model(side: str) -> mujoco.MjModel:
 
 @dataclasses.dataclass(frozen=True)
 class MocapHandConfig:
-    """Dynamics of the mocap hand. The defaults settle a 2 cm target step to < 1 mm in ~6 steps."""
+    """Dynamics of the mocap hand. The defaults settle a 2 cm fingertip step to 1.8 mm in 8 steps, 0.5 mm in 12."""
 
     timestep_s: float = 0.004
     joint_damping_nm_s_per_rad: float = 0.02
