@@ -6,8 +6,8 @@ default the rubric's maximum). Tasks without a rubric in spd-sim get the small s
 `spd_sim.rubrics`):
 
 * spelling_blocks_spelling (`SpellingFirstLetter`): the first step of spelling the word: 1 the word's first
-  letter block lifted 3 cm while a hand touches it (latched), 2 it rests released on the table within 4 cm of
-  the mark where the word starts (`MARK_XY_M`).
+  letter block moved 3 cm towards the mark while a hand touches it (latched), 2 it rests released within
+  4 cm of the mark where the word starts (`MARK_XY_M`).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ STAGES: dict[str, tuple[str, ...]] = {
     "mug_hanging": ("lifted", "handed over", "hung"),
     "plate_racking": tuple(f"stage {i}" for i in range(1, 9)),
     "cup_stacking": tuple(f"stage {i}" for i in range(1, 9)),
-    "spelling_first_letter": ("letter lifted", "letter placed on the mark"),
+    "spelling_first_letter": ("first letter moved", "first letter on the mark"),
 }
 """Stage names per rubric, in order (stage i is reached when the score is >= i)."""
 
@@ -36,25 +36,30 @@ PLACE_TARGET_TOL_M = 0.04
 
 
 class SpellingFirstLetter:
-    """Lift the target word's first letter and put it down on a mark in front of the robot; max 2."""
+    """The first step of spelling the word: slide its first letter onto the mark where the word starts; max 2.
+
+    1. moved (latched): the block came 3 cm closer to the mark while a hand touched it;
+    2. placed (now, after 1): its centre within `PLACE_TARGET_TOL_M` of the mark, released (a cube rests on
+       any face).
+    The mark is `MARK_XY_M`, in front of the robot between the hands.
+    """
 
     name = "spelling_first_letter"
     max_score = 2
-    MARK_XY_M = np.array([0.30, 0.0])
+    MARK_XY_M = np.array([0.34, 0.0])
 
     def __init__(self, scene):
         import mujoco
 
         word = scene.sample.values.get("spelling/word") if scene.sample is not None else None
         if word is None:
-            raise ValueError("spelling scorer needs a task that draws a word (spelling_blocks_spelling)")
+            raise ValueError("the spelling scorer needs a task that draws a word (spelling_blocks_spelling)")
         self.word = str(word)
-        blocks = [o for o in scene.objects if o.kind.startswith("block_")]
-        first = next(o for o in blocks if o.kind == f"block_{self.word[0]}")
+        first = next(o for o in scene.objects if o.kind == f"block_{self.word[0]}")
         self.body = first.body
         self.id = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, first.body)
-        self.start_z_m = float(scene.data.xipos[self.id, 2])
-        self.lifted = False
+        self.start_dist_m = float(np.linalg.norm(scene.data.xipos[self.id, :2] - self.MARK_XY_M))
+        self.moved = False
         self.score = 0
 
     def update(self, scene) -> int:
@@ -62,15 +67,11 @@ class SpellingFirstLetter:
 
         held = set().union(*hand_object_contacts(scene).values())
         p = scene.data.xipos[self.id]
-        if not self.lifted and self.body in held and p[2] > self.start_z_m + 0.03:
-            self.lifted = True
-        placed = (
-            self.lifted
-            and self.body not in held
-            and np.linalg.norm(p[:2] - self.MARK_XY_M) < PLACE_TARGET_TOL_M
-            and p[2] < self.start_z_m + 0.01
-        )
-        self.score = int(self.lifted) + int(placed)
+        dist = float(np.linalg.norm(p[:2] - self.MARK_XY_M))
+        if not self.moved and self.body in held and dist < self.start_dist_m - 0.03:
+            self.moved = True
+        placed = self.moved and self.body not in held and dist < PLACE_TARGET_TOL_M
+        self.score = int(self.moved) + int(placed)
         return self.score
 
 
