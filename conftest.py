@@ -6,11 +6,18 @@ Without chromium the browser tests skip locally, and fail under CI (CI=true), wh
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import socket
 
 import pytest
+
+# Mesa's llvmpipe (MuJoCo's EGL offscreen rendering here) and Triton (pulled in by torch.compile and
+# FlexAttention) each carry their own LLVM; loading Triton after Mesa segfaults the process. Tests of several
+# packages share one pytest process, so load Triton first when it is installed.
+if importlib.util.find_spec("triton") is not None:
+    import triton  # noqa: F401
 
 CHROMIUM_ARGS = [
     "--headless",
