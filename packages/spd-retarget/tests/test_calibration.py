@@ -108,3 +108,26 @@ def test_calibration_file_round_trips_and_rejects_other_versions(tmp_path):
         load_calibration(path)
     with pytest.raises(CalibrationFileError, match="no calibration file"):
         load_calibration(tmp_path / "nobody_left_hand.json")
+
+
+def test_recorder_collects_poses_refuses_invalid_frames_and_fits():
+    from spd_retarget import CalibrationRecorder
+
+    rng = np.random.default_rng(10)
+    rec = CalibrationRecorder("right", "carol", min_frames_per_pose=3)
+    assert rec.missing_poses == CALIBRATION_POSES
+    bad = pose_keypoints_palm("flat", "right")
+    bad[0] = np.nan
+    assert not rec.add("flat", bad) and rec.rejected_frames == 1
+    for pose in CALIBRATION_POSES[:-1]:
+        for _ in range(3):
+            k = palm_to_world(
+                pose_keypoints_palm(pose, "right"), rng.normal(size=3), mat_from_wxyz(random_wxyz(rng))
+            )
+            assert rec.add(pose, k)
+    with pytest.raises(CalibrationError, match="spread"):
+        rec.fit()
+    for _ in range(3):
+        rec.add("spread", pose_keypoints_palm("spread", "right"))
+    cal = rec.fit()
+    assert cal.operator == "carol" and cal.num_samples == 3 * len(CALIBRATION_POSES)

@@ -101,3 +101,21 @@ def test_bad_inputs_raise_named_errors(retargeter):
         retargeter.tick({"left": HandInput(None, None, np.zeros((21, 3)))}, True)
     with pytest.raises(UnknownChoiceError, match="webxr"):
         Retargeter(RetargeterConfig(keypoint_convention="leap"))
+
+
+def test_an_operator_pinch_makes_the_robot_thumb_and_finger_meet(retargeter):
+    """End to end through palm frame, nominal calibration and hand IK: each pinch closes to < 5 mm."""
+    from spd_retarget.hand_model import HandKinematics
+    from spd_retarget.synthetic_hand import palm_to_world, pose_keypoints_palm
+
+    retargeter.reset(home_qpos())
+    for side in joints.SIDES:
+        fk = HandKinematics(side)
+        for f, finger in enumerate(("index", "middle", "ring", "pinky"), start=1):
+            k = palm_to_world(
+                pose_keypoints_palm(f"pinch_{finger}", side), np.array([0.2, 1.1, -0.3]), np.eye(3)
+            )
+            for _ in range(30):
+                out = retargeter.tick({side: HandInput(None, None, k)}, False)
+            tips = fk.fingertips_m(out.q_rad[joints.hand_slice(side)])
+            assert np.linalg.norm(tips[0] - tips[f]) < 5e-3, (side, finger)

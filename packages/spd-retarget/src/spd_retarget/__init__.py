@@ -5,6 +5,7 @@ The package API is what this module re-exports. The 60 Hz entry point is `Retarg
 
 from spd_retarget.calibration import CALIBRATION_FORMAT as CALIBRATION_FORMAT
 from spd_retarget.calibration import CALIBRATION_VERSION as CALIBRATION_VERSION
+from spd_retarget.calibration import CalibrationRecorder as CalibrationRecorder
 from spd_retarget.calibration import HandCalibration as HandCalibration
 from spd_retarget.calibration import calibration_path as calibration_path
 from spd_retarget.calibration import calibration_samples_from_keypoints as calibration_samples_from_keypoints

@@ -201,3 +201,60 @@ def load_calibration(path: str | Path) -> HandCalibration:
         )
     except (KeyError, TypeError, ValueError) as e:
         raise CalibrationFileError(f"{path}: malformed calibration: {e}") from e
+
+
+class CalibrationRecorder:
+    """Collects an operator's calibration frames pose by pose, then fits (the live-calibration helper).
+
+    `add(pose, keypoints)` per tracked frame while the operator holds `pose` (invalid frames are refused and
+    counted); `missing_poses` says what is left; `fit()` fits against the robot reference poses.
+    """
+
+    def __init__(
+        self, side: str, operator: str, convention_name: str = "webxr", min_frames_per_pose: int = 10
+    ):
+        check_choice("side", side, joints.SIDES)
+        from spd_retarget.keypoints import convention
+
+        convention(convention_name)
+        self.side = side
+        self.operator = operator
+        self.convention_name = convention_name
+        self.min_frames_per_pose = min_frames_per_pose
+        self._tips: dict[str, list[np.ndarray]] = {pose: [] for pose in CALIBRATION_POSES}
+        self.rejected_frames = 0
+
+    def add(self, pose: str, keypoints: np.ndarray | None) -> bool:
+        """Record one frame of `pose`; returns False (and counts it) when the keypoints are not valid."""
+        check_choice("calibration pose", pose, CALIBRATION_POSES)
+        if not keypoints_valid(keypoints):
+            self.rejected_frames += 1
+            return False
+        self._tips[pose].append(fingertips_in_palm(keypoints, self.side, self.convention_name))
+        return True
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return {pose: len(v) for pose, v in self._tips.items()}
+
+    @property
+    def missing_poses(self) -> tuple[str, ...]:
+        return tuple(p for p, n in self.counts.items() if n < self.min_frames_per_pose)
+
+    def fit(self, ridge: float = 1e-4) -> HandCalibration:
+        if self.missing_poses:
+            raise CalibrationError(
+                f"need at least {self.min_frames_per_pose} valid frames of every pose; "
+                f"missing or short: {', '.join(self.missing_poses)}"
+            )
+        from spd_retarget.reference_poses import robot_hand_scale, robot_reference_fingertips
+
+        samples = {pose: np.array(v) for pose, v in self._tips.items()}
+        return fit_calibration(
+            samples,
+            robot_reference_fingertips(self.side),
+            self.side,
+            self.operator,
+            ridge=ridge,
+            ridge_scale=robot_hand_scale(self.side),
+        )
