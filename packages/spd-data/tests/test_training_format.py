@@ -111,3 +111,12 @@ def test_jpeg_image_codec_stores_smaller_and_reads_back_close(tmp_path, make_rea
     x = WindowDataset(gz, LoaderConfig(window_steps=32))[(0, 0)]["images"].astype(int)
     y = WindowDataset(jp, LoaderConfig(window_steps=32))[(0, 0)]["images"].astype(int)
     assert x.shape == y.shape and np.abs(x - y).mean() < 3
+
+
+def test_raw_image_codec_holds_the_same_pixels_as_gzip(tmp_path, make_real_episode):
+    make_real_episode(tmp_path / "src", "r", duration_s=1.5)
+    build_training_dataset(tmp_path / "src", tmp_path / "gz", TrainingFormatConfig())
+    build_training_dataset(tmp_path / "src", tmp_path / "raw", TrainingFormatConfig(image_codec="raw"))
+    with h5py.File(tmp_path / "gz/episodes/r_s0.h5") as a, h5py.File(tmp_path / "raw/episodes/r_s0.h5") as b:
+        assert b["images"].compression is None and a["images"].compression == "gzip"
+        np.testing.assert_array_equal(a["images"][:], b["images"][:])

@@ -69,7 +69,8 @@ class TrainingFormatConfig:
     lowdim_chunk_steps: int = 256
     image_codec: str = "gzip"
     """"gzip": lossless, core only (h5py's gzip, level `image_gzip_level`); "jpeg": `jpeg_quality` JPEG per
-    camera image (needs OpenCV), ~5x smaller and faster to decode (README.md has the measured numbers)."""
+    camera image (needs OpenCV), ~5x smaller than gzip; "raw": uncompressed chunks, ~25x faster to read
+    than gzip for 4x the bytes (README.md has the measured numbers)."""
     image_gzip_level: int = 1
     jpeg_quality: int = 90
     cuts: ContactCutConfig = ContactCutConfig()
@@ -126,14 +127,15 @@ def _decode_frames(jpegs: list[np.ndarray], idx: np.ndarray, path: Path) -> np.n
 def create_image_store(f: h5py.File, n_img: int, n_cam: int, config: TrainingFormatConfig) -> None:
     """The `images` dataset: (I, K, H, W, 3) uint8 gzip chunks of one image step, or (I, K) vlen JPEG bytes."""
     h, w = IMAGE_HW
-    if config.image_codec == "gzip":
+    if config.image_codec in ("gzip", "raw"):
+        gz = config.image_codec == "gzip"
         ds = f.create_dataset(
             "images",
             shape=(n_img, n_cam, h, w, 3),
             dtype=np.uint8,
             chunks=(1, n_cam, h, w, 3),
-            compression="gzip",
-            compression_opts=config.image_gzip_level,
+            compression="gzip" if gz else None,
+            compression_opts=config.image_gzip_level if gz else None,
         )
     elif config.image_codec == "jpeg":
         _cv2("JPEG image storage")
@@ -145,7 +147,7 @@ def create_image_store(f: h5py.File, n_img: int, n_cam: int, config: TrainingFor
         )
         ds.attrs["jpeg_quality"] = config.jpeg_quality
     else:
-        raise InvalidConfigError(f"unknown image codec {config.image_codec!r}; valid codecs: gzip, jpeg")
+        raise InvalidConfigError(f"unknown image codec {config.image_codec!r}; valid codecs: gzip, jpeg, raw")
     ds.attrs["codec"] = config.image_codec
     ds.attrs["hw"] = np.array(IMAGE_HW)
 
@@ -166,7 +168,7 @@ def image_codec(f: h5py.File) -> str:
 def write_images(f: h5py.File, i: int, rgb: np.ndarray) -> None:
     """Store image step i: rgb (K, H, W, 3) uint8."""
     ds = f["images"]
-    if image_codec(f) == "gzip":
+    if image_codec(f) in ("gzip", "raw"):
         ds[i] = rgb
         return
     cv2 = _cv2("JPEG image storage")
@@ -179,7 +181,7 @@ def write_images(f: h5py.File, i: int, rgb: np.ndarray) -> None:
 def read_images(f: h5py.File, i: int) -> np.ndarray:
     """Image step i as (K, H, W, 3) uint8 RGB."""
     ds = f["images"]
-    if image_codec(f) == "gzip":
+    if image_codec(f) in ("gzip", "raw"):
         return ds[i]
     cv2 = _cv2("JPEG image decoding")
     row = ds[i]
