@@ -90,3 +90,13 @@ def test_unrendered_sim_episodes_are_refused_for_image_loading(tmp_path, record_
     with pytest.raises(DatasetError, match="not rendered yet"):
         WindowDataset(tmp_path / "ds")
     assert WindowDataset(tmp_path / "ds", LoaderConfig(load_images=False))[(0, 0)]["valid"].sum() == 48
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="pinned host memory needs a CUDA device")
+def test_batches_are_pinned_when_cuda_is_present(real_dataset):
+    batch = next(
+        iter(make_loader(real_dataset, LoaderConfig(batch_size=2, num_workers=2, samples_per_epoch=2)))
+    )
+    assert batch["images"].is_pinned() and batch["proprio"].is_pinned()
+    assert batch["images"].cuda(non_blocking=True).shape[0] == 2
