@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     module = importlib.import_module(AREAS[args.area])
     rest = list(args.rest)
+    if "--json" in rest:  # `spd bench AREA --json`: argparse's REMAINDER swallows flags after AREA
+        rest.remove("--json")
+        args.json = True
     if args.json:
         rest.append("--quiet")
     result = module.run(rest)
