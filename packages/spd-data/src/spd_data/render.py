@@ -126,6 +126,16 @@ def geom_ids_to_instances(seg_geom: np.ndarray, instances: InstanceMap) -> np.nd
     return lut[np.asarray(seg_geom) + 1]
 
 
+def _load_triton_before_mesa() -> None:
+    """Mesa's llvmpipe (the EGL/OSMesa software renderer) and Triton (torch.compile, FlexAttention) each
+    carry their own LLVM, and loading Triton after Mesa segfaults the process. Rendering and training share a
+    process in `spd demo` and `spd deploy`, so load Triton first when it is installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
+
+
 class CpuRenderer:
     """`mujoco.Renderer` backend. `render_batch` renders states one after another."""
 
@@ -137,6 +147,7 @@ class CpuRenderer:
         self.instances = instance_map(model)
         self._cam_ids = _camera_ids(model, config.cameras)
         self._data = mujoco.MjData(self.model)
+        _load_triton_before_mesa()
         try:
             self._renderer = mujoco.Renderer(self.model, config.height_px, config.width_px)
         except mujoco.FatalError as e:
