@@ -49,10 +49,10 @@ class Stage:
         self._start = self.t0
         self._name = ""
 
-    def begin(self, name: str) -> None:
+    def begin(self, key: str, name: str) -> None:
         self._close()
         self.k += 1
-        self._name = name
+        self._name = key
         self._start = time.perf_counter()
         print(f"[{self.k}/{self.n}] {name} ...", flush=True)
 
@@ -81,7 +81,10 @@ def run(args: argparse.Namespace) -> int:
     episodes_dir, dataset, run_dir, report = out / "episodes", out / "dataset", out / "policy", out / "report"
     stage = Stage(6)
 
-    stage.begin(f"scripted collection: {args.episodes} x {args.task} (wrist poses + keypoints -> Retargeter)")
+    stage.begin(
+        "collect",
+        f"scripted collection: {args.episodes} x {args.task} (wrist poses + keypoints -> Retargeter)",
+    )
     results = []
     for i in range(args.episodes):
         seed = args.seed + i
@@ -103,18 +106,18 @@ def run(args: argparse.Namespace) -> int:
         kept = sorted(episodes_dir.glob("*.h5"))
         print(f"      no success yet: keeping a failed attempt (seed {r.seed}) to continue", flush=True)
 
-    stage.begin("contact-span cutting and the 30 Hz training format")
+    stage.begin("cut", "contact-span cutting and the 30 Hz training format")
     build = build_training_dataset(episodes_dir, dataset, TrainingFormatConfig(image_stride=8))
     print(
         f"      {len(build.written)} written, {len(build.kept)} kept, {build.cut_steps} contact-free steps cut",
         flush=True,
     )
 
-    stage.begin("rendering 3 cameras at 224x168 (CPU)")
+    stage.begin("render", "rendering 3 cameras at 224x168 (CPU)")
     n = render_dataset(dataset, scene_model_for, backend="cpu", progress=True)
     print(f"      {n} image steps rendered", flush=True)
 
-    stage.begin(f"training the small policy for {args.steps} steps")
+    stage.begin("train", f"training the small policy for {args.steps} steps")
     if run_dir.exists():
         shutil.rmtree(run_dir)
     from spd_apps import cmd_train
@@ -138,13 +141,13 @@ def run(args: argparse.Namespace) -> int:
     summary = cmd_train.run_training(train_args)
     print(f"      final loss {summary['final_loss']:.3f} at {summary['steps_per_s']:.2f} steps/s", flush=True)
 
-    stage.begin(f"closed-loop evaluation: {args.trials} trial(s) of {args.trial_s:.0f} s in sim")
+    stage.begin("eval", f"closed-loop evaluation: {args.trials} trial(s) of {args.trial_s:.0f} s in sim")
     from spd_apps.cmd_eval import evaluate
     from spd_apps.policy_runtime import PolicyRuntime
 
     policy = PolicyRuntime.load(run_dir)
     rows, csv_path, md_path, stage_png = evaluate(
-        {"demo policy": policy},
+        {"demo-policy": policy},
         [args.task],
         args.trials,
         1000,
@@ -154,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
         quiet=False,
     )
 
-    stage.begin("report")
+    stage.begin("report", "report")
     report.mkdir(parents=True, exist_ok=True)
     loss_png = report / "loss.png"
     plot_loss(run_dir / "loss.csv", loss_png)
@@ -169,9 +172,7 @@ def run(args: argparse.Namespace) -> int:
         f"training: {summary['steps']} steps of the small policy, final loss {summary['final_loss']:.3f}",
         f"evaluation: {row.trials} trial(s), success rate {row.success_rate:.0%}, mean score {row.mean_score:.2f} / {row.max_score}; "
         + ", ".join(f"{name} {frac:.0%}" for name, frac in zip(row.stage_names, row.stage_fractions)),
-        f"wall time: {total_s:.0f} s ("
-        + ", ".join(f"{k.split(':')[0].split(' (')[0]} {v:.0f} s" for k, v in stage.times.items())
-        + ")",
+        f"wall time: {total_s:.0f} s (" + ", ".join(f"{k} {v:.0f} s" for k, v in stage.times.items()) + ")",
         f"loss curve: {loss_png}",
         f"stage plot: {stage_png}",
         f"evaluation table: {md_path} ({csv_path.name})",

@@ -6,7 +6,8 @@ from typing import Any
 
 
 def scene_model_for(task_sample: dict[str, Any]):
-    """(model, initial state) of the scene a task sample describes; the `build_model` of spd-data's render."""
+    """The compiled scene model of a logged task sample: the `build_model` argument of spd-data's
+    `render_dataset` (states come from the episode rows, so the model is all it needs)."""
     from spd_sim import tasks
 
     scene = tasks.reconstruct(task_sample)
