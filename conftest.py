@@ -42,9 +42,12 @@ def chromium_path() -> str | None:
     return None
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
-    """A Playwright Browser on Debian's headless Chromium (session-scoped)."""
+    """A Playwright Browser on Debian's headless Chromium, one per test module.
+
+    Module scope, not session: Playwright's sync API keeps an asyncio loop running in the main thread while
+    it is open, and tests that later call `asyncio.run` (WebSocket protocol tests) would fail beside it."""
     path = chromium_path()
     if path is None:
         if os.environ.get("CI"):
