@@ -9,6 +9,7 @@ import os
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("LP_NUM_THREADS", "1")  # see spd_apps.cli._environment_defaults
 
 
 def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):

@@ -84,13 +84,16 @@ def _environment_defaults() -> None:
     OMP_NUM_THREADS=1: on a shared or 2-core CPU, torch's intra-op threads oversubscribe the cores and a
     small model's training step got ~30x slower with 2 threads than with 1 (measured on the 2-core dev box
     under load); export OMP_NUM_THREADS=N on an idle many-core machine. MUJOCO_GL=egl: offscreen rendering
-    without a display (`spd doctor` says which backend works here).
+    without a display (`spd doctor` says which backend works here). LP_NUM_THREADS=1: Mesa's software
+    EGL (llvmpipe) renders in the calling thread; with its worker threads the process segfaulted inside
+    libLLVM minutes after rendering, during training (spd demo, 2-core box; spd-hw's cameras do the same).
     """
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if "torch" in sys.modules:  # imported already (in-process callers): apply it there too
         sys.modules["torch"].set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("LP_NUM_THREADS", "1")
 
 
 def main(argv: list[str] | None = None) -> int:

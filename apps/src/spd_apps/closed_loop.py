@@ -60,7 +60,7 @@ class RolloutResult:
     success: bool
     n_steps: int
     clamped_fraction: float
-    """Fraction of policy steps where the speed clamp changed the command."""
+    """Fraction of joint commands (steps x 56 joints) that the speed clamp changed."""
     wall_s: float
     path: str | None
 
@@ -120,7 +120,7 @@ def rollout(
             a = queue.pop(0) if queue else prev
             a = joints.clip_to_limits(np.asarray(a, np.float64))
             safe = clamp.apply(a, prev, 1.0 / TRAIN_HZ)
-            clamped += int(not np.allclose(safe, a))
+            clamped += int(np.count_nonzero(np.abs(safe - a) > 1e-9))
             for _ in range(TICKS_PER_POLICY_STEP):
                 if writer is not None:
                     touching = hand_object_contacts(scene)
@@ -150,7 +150,7 @@ def rollout(
         stages_reached=best,
         success=best >= scorer.success_score,
         n_steps=n_steps,
-        clamped_fraction=clamped / max(n_steps, 1),
+        clamped_fraction=clamped / max(n_steps * joints.NUM_JOINTS, 1),
         wall_s=time.perf_counter() - t0,
         path=None if record_path is None else str(record_path),
     )

@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     print(
         f"spd deploy: {r.task} seed {r.seed}: score {r.score}/{r.max_score} (best {r.stages_reached}), "
-        f"{'success' if r.success else 'no success'}; speed clamp active on {r.clamped_fraction:.0%} of steps; "
+        f"{'success' if r.success else 'no success'}; speed clamp changed {r.clamped_fraction:.1%} of joint commands; "
         f"{r.wall_s:.1f} s" + (f"; recorded {r.path}" if r.path else "")
     )
     return 0
