@@ -1,6 +1,6 @@
-"""`spd collect ...`: VR demonstration collection in sim, spd-vr's entry point (`spd_vr.main(argv)`).
+"""`spd collect ...`: VR demonstration collection in sim, spd-vr's entry point (`spd_vr.collect.main(argv)`).
 
-    spd collect --task jenga_tower_extract --out episodes/    (flags: `spd collect --help`)
+    spd collect --scene jenga --operator ana    (open the printed URL in the headset; `spd collect --help`)
 
 Episodes are written through spd-data's SimEpisodeWriter. Without a headset, `spd script` records the
 same kind of episodes with the scripted operator.
@@ -12,7 +12,7 @@ import argparse
 
 from spd_apps.passthrough import run_passthrough
 
-CANDIDATES = [("spd_vr", "main"), ("spd_vr.collect", "main"), ("spd_vr.server", "main")]
+CANDIDATES = [("spd_vr.collect", "main")]
 
 
 PASSTHROUGH = True

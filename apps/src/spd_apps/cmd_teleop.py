@@ -13,7 +13,7 @@ import argparse
 from spd_apps.passthrough import run_passthrough
 
 SIM = [("spd_hw.teleop", "main")]
-REAL = [("spd_hw.teleop", "main_real"), ("spd_hw.station", "main")]
+REAL = [("spd_hw.launcher", "main")]
 PASSTHROUGH = True
 
 
@@ -25,4 +25,7 @@ def run(args: argparse.Namespace) -> int:
     if "--sim" in argv:
         argv.remove("--sim")
         return run_passthrough("spd-hw", SIM, "the hardware-in-the-loop teleop graph", argv)
-    return run_passthrough("spd-hw", REAL, "the real-robot teleop graph", argv)
+    if "--graph" in argv:  # spd-hw's launcher takes the graph file as its first argument
+        i = argv.index("--graph")
+        argv = [*argv[i + 1 : i + 2], *argv[:i], *argv[i + 2 :]]
+    return run_passthrough("spd-hw", REAL, "the real-robot teleop graph launcher", argv)
