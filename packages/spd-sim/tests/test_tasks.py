@@ -290,3 +290,24 @@ def test_samples_round_trip_through_json_exactly():
         _, sample = reset_task(name, seed=9)
         back = TaskSample.from_json(sample.to_json())
         assert dataclasses.asdict(back) == dataclasses.asdict(sample)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ALL_TASKS)
+def test_every_task_steps_ten_seconds_of_sim_time_without_instability(name):
+    """10 s (600 ticks) from a fresh reset with the arms swaying above the table: no NaN, nothing flies off,
+    nothing falls through the table. Contact-heavy motion per scene is in test_scenes."""
+    scene, _ = reset_task(name, seed=5)
+    home = home_qpos()
+    sway = np.zeros(56)
+    sway[[0, 28]] = 0.15  # both arms' joint1 (yaw)
+    for tick in range(600):
+        scene.step(home + np.sin(2 * np.pi * tick / 240) * sway)
+        assert np.all(np.isfinite(scene.data.qpos)), f"NaN at tick {tick}"
+    free = [i for i, o in enumerate(scene.objects) if o.free]
+    pos = scene.object_positions()[free]
+    assert np.all(pos[:, 2] > -0.02), "an object fell through the table"
+    assert np.all(np.abs(pos[:, :2] - [0.4, 0.0]) < 0.5), "an object left the table"
+    dofs = [scene.model.jnt_dofadr[scene.model.body_jntadr[scene.object_body_ids[i]]] for i in free]
+    speed = np.array([np.linalg.norm(scene.data.qvel[d : d + 3]) for d in dofs])
+    assert speed.max() < 0.2, f"objects still moving at {speed.max():.2f} m/s after 10 s"
