@@ -16,4 +16,7 @@ def test_bench_sim_prints_one_json_object_with_named_units():
         assert jenga[key] == jenga[key]  # a number, not NaN
     assert jenga["stable"] is True
     assert jenga["hand_object_contact_fraction"] >= 0.0
-    assert result["jenga_tuning"]["speedup"] > 0
+    assert (
+        result["jenga_tuning"]["rest"]["speedup_cpu"] > 0
+        and result["jenga_tuning"]["touch"]["speedup_cpu"] > 0
+    )

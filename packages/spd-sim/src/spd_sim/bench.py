@@ -77,6 +77,16 @@ def contact_trajectory(scene: Scene, seconds: float) -> np.ndarray:
     )
 
 
+def rest_trajectory(seconds: float) -> np.ndarray:
+    """(n_ticks, 56) commands: both arms sway +-0.15 rad in yaw above the table, touching nothing."""
+    from spd_sim.robot import home_qpos
+
+    n_ticks = int(seconds * SIM_HZ / SUBSTEPS_PER_CONTROL)
+    sway = np.zeros(56)
+    sway[[0, 28]] = 0.15
+    return np.array([home_qpos() + np.sin(2 * np.pi * t / 240) * sway for t in range(n_ticks)])
+
+
 def _robot_object_contact(scene: Scene) -> bool:
     d, m = scene.data, scene.model
     if d.ncon == 0:
@@ -91,11 +101,11 @@ def _robot_object_contact(scene: Scene) -> bool:
 def _run_wrapper(scene: Scene, traj: np.ndarray) -> dict:
     scene.set_state(scene.initial_state)
     ncon, touching = [], 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for cmd in traj:
         scene.step(cmd)
         ncon.append(scene.data.ncon)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
     # Contact fraction measured on a second pass so the bookkeeping is not in the timed loop.
     scene.set_state(scene.initial_state)
     for cmd in traj:
@@ -106,38 +116,56 @@ def _run_wrapper(scene: Scene, traj: np.ndarray) -> dict:
     return {
         "steps_per_s": steps / wall,
         "realtime_factor": steps / wall / SIM_HZ,
+        "cpu_steps_per_s": steps / cpu,
         "mean_contacts": float(np.mean(ncon)),
         "hand_object_contact_fraction": touching / len(traj),
         "stable": stable,
     }
 
 
-def _run_bare(scene: Scene, traj: np.ndarray) -> float:
+def _run_bare(scene: Scene, traj: np.ndarray) -> tuple[float, float]:
+    """(wall, cpu) steps/s of a bare mj_step loop over the same commands from the same state."""
     m = scene.model
     d = mujoco.MjData(m)
     mujoco.mj_setState(m, d, scene.initial_state, mujoco.mjtState.mjSTATE_INTEGRATION)
     mujoco.mj_forward(m, d)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for cmd in traj:
         d.ctrl[:56] = cmd
         mujoco.mj_step(m, d, nstep=SUBSTEPS_PER_CONTROL)
-    return len(traj) * SUBSTEPS_PER_CONTROL / (time.perf_counter() - t0)
+    steps = len(traj) * SUBSTEPS_PER_CONTROL
+    return steps / (time.perf_counter() - t0), steps / (time.thread_time() - c0)
 
 
-def bench_scene(name: str, seconds: float, physics: PhysicsOptions = DEFAULT_PHYSICS) -> dict:
+def bench_scene(
+    name: str,
+    seconds: float,
+    physics: PhysicsOptions = DEFAULT_PHYSICS,
+    motion_kind: str = "touch",
+    repeats: int = 3,
+) -> dict:
+    """Wrapper vs bare loop, alternated `repeats` times; medians. `motion_kind`: "touch" (hands onto the
+    objects) or "rest" (arms sway above an untouched scene)."""
     scene = build_scene(name, seed=0, config=SceneConfig(physics=physics))
-    traj = contact_trajectory(scene, seconds)
+    traj = contact_trajectory(scene, seconds) if motion_kind == "touch" else rest_trajectory(seconds)
     _run_bare(scene, traj[: len(traj) // 4])  # warm caches
-    # Interleave wrapper and bare runs and take the best of 2 each, so background load hits both alike.
-    wrapper = [_run_wrapper(scene, traj) for _ in range(2)]
-    bare = [_run_bare(scene, traj) for _ in range(2)]
-    best = max(wrapper, key=lambda r: r["steps_per_s"])
-    bare_sps = max(bare)
-    best["bare_mj_step_steps_per_s"] = bare_sps
-    best["bare_realtime_factor"] = bare_sps / SIM_HZ
-    best["wrapper_overhead_pct"] = 100.0 * (bare_sps / best["steps_per_s"] - 1.0)
-    best["sim_seconds"] = seconds
-    return best
+    # Alternate wrapper and bare runs so background load hits both alike; CPU time (time.thread_time) is
+    # what the overhead is computed from, since wall time on a shared machine includes other processes.
+    wrapper, bare = [], []
+    for _ in range(repeats):
+        wrapper.append(_run_wrapper(scene, traj))
+        bare.append(_run_bare(scene, traj))
+    result = {key: float(np.median([w[key] for w in wrapper])) for key in wrapper[0] if key != "stable"}
+    result["stable"] = all(w["stable"] for w in wrapper)
+    bare_wall = float(np.median([b[0] for b in bare]))
+    bare_cpu = float(np.median([b[1] for b in bare]))
+    result["bare_mj_step_steps_per_s"] = bare_wall
+    result["bare_mj_step_cpu_steps_per_s"] = bare_cpu
+    result["bare_realtime_factor"] = bare_wall / SIM_HZ
+    result["wrapper_overhead_pct"] = 100.0 * (bare_cpu / result["cpu_steps_per_s"] - 1.0)
+    result["sim_seconds"] = seconds
+    result["motion"] = motion_kind
+    return result
 
 
 def run(argv: list[str] | None = None) -> dict:
@@ -165,18 +193,26 @@ def run(argv: list[str] | None = None) -> dict:
     if "jenga" in names:
         if not args.quiet:
             print("[bench sim] jenga naive vs tuned ...", file=sys.stderr, flush=True)
-        naive = bench_scene("jenga", args.seconds, NAIVE_PHYSICS)
-        tuned = result["scenes"]["jenga"]
-        result["jenga_tuning"] = {
-            "naive_steps_per_s": naive["steps_per_s"],
-            "naive_realtime_factor": naive["realtime_factor"],
-            "tuned_steps_per_s": tuned["steps_per_s"],
-            "tuned_realtime_factor": tuned["realtime_factor"],
-            "speedup": tuned["steps_per_s"] / naive["steps_per_s"],
-            "tuned_settings": {
-                f.name: str(getattr(DEFAULT_PHYSICS, f.name)) for f in dataclasses.fields(DEFAULT_PHYSICS)
-            },
+        tuning: dict = {}
+        for kind in ("rest", "touch"):
+            naive = bench_scene("jenga", args.seconds, NAIVE_PHYSICS, kind, repeats=1)
+            if kind == "touch":
+                tuned = result["scenes"]["jenga"]
+            else:
+                tuned = bench_scene("jenga", args.seconds, DEFAULT_PHYSICS, kind, repeats=1)
+            tuning[kind] = {
+                "naive_cpu_steps_per_s": naive["cpu_steps_per_s"],
+                "naive_realtime_factor": naive["realtime_factor"],
+                "tuned_cpu_steps_per_s": tuned["cpu_steps_per_s"],
+                "tuned_realtime_factor": tuned["realtime_factor"],
+                "speedup_cpu": tuned["cpu_steps_per_s"] / naive["cpu_steps_per_s"],
+                "hand_object_contact_fraction": tuned["hand_object_contact_fraction"],
+            }
+        tuning["naive_settings"] = "PhysicsOptions(sleep=False): MuJoCo's solver defaults"
+        tuning["tuned_settings"] = {
+            f.name: str(getattr(DEFAULT_PHYSICS, f.name)) for f in dataclasses.fields(DEFAULT_PHYSICS)
         }
+        result["jenga_tuning"] = tuning
     return result
 
 
