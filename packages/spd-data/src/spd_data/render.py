@@ -295,8 +295,11 @@ def make_renderer(
 class Progress:
     """One-line progress on stderr: done/total frames, frames per second, ETA."""
 
-    def __init__(self, total: int, label: str, enabled: bool = True, stream=sys.stderr):
-        self.total, self.label, self.enabled, self.stream = total, label, enabled, stream
+    def __init__(self, total: int, label: str, enabled: bool = True, stream=None):
+        # `stream=None` means sys.stderr as it is when the progress starts (not at import time), so a
+        # redirected or captured stderr is honoured.
+        self.total, self.label, self.enabled = total, label, enabled
+        self.stream = sys.stderr if stream is None else stream
         self.done = 0
         self._t0 = time.monotonic()
 
