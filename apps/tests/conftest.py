@@ -9,10 +9,6 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("LP_NUM_THREADS", "1")  # see spd_apps.cli._environment_defaults
 
-# spd_data.render.Progress binds `stream=sys.stderr` when the module is imported; imported first inside a
-# capsys test it keeps that test's (then closed) stream. Import it here, under the session-wide capture.
-import spd_data.render  # noqa: F401
-
 
 @pytest.fixture(scope="session")
 def jenga_episode(tmp_path_factory):
