@@ -26,8 +26,9 @@ from spd_hw.teleop import SIM_WATCHDOG, SimTeleopConfig, read_stats, start_sim_t
 from spd_hw.watchdog import FAULT_CODES, WatchdogConfig
 from spd_sim import joints
 
-MARGIN_S = 0.5
-"""Extra time allowed over each documented bound: messaging and scheduling on a loaded 2-core box."""
+MARGIN_S = 1.0
+"""Extra time allowed over each documented bound: messaging and scheduling on a loaded 2-core box (the graph
+runs ~10 processes on 2 cores; the servo thread then runs below 250 Hz, so 75 cycles take longer than 0.3 s)."""
 
 
 @pytest.fixture(scope="module")
