@@ -4,9 +4,15 @@
     spd deploy --server ws://127.0.0.1:8000 --task jenga_tower_extract       in sim, policy from `spd serve`
     spd deploy runs/demo/policy --record runs/rollout.h5                     record it (`spd view episode`)
     spd deploy runs/demo/policy --real                                       the robot (spd-hw's graph)
+    spd deploy --real --sim --checkpoint runs/demo/policy --duration 10      spd-hw's graph, hardware-in-
+                                                                             the-loop sim (emulated motors)
 
 Sim: the task's randomized scene, the three cameras rendered at 224x168, 30 Hz control through spd-policy's
 rolling-KV-cache engine, a joint-speed clamp on every command; prints the rubric score.
+Real (`--real`): spd-hw's process graph with the policy node (`spd_apps.policy_node`) in the teleop leader's
+place: arm/hand states and camera JPEGs in, 56-D commands out at 60 Hz (30 Hz policy steps, interpolated,
+speed-clamped), spd-hw's followers and watchdogs as the fail-safe; the recorder writes an spd.real_episode
+under --out. `--sim` runs that graph against the hardware-in-the-loop sim.
 """
 
 from __future__ import annotations
@@ -14,11 +20,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from spd_apps.library_entry import entry_point
-
 
 def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("checkpoint", nargs="?", default=None, help="run folder or checkpoint step folder")
+    parser.add_argument(
+        "--checkpoint", dest="checkpoint_opt", default=None, metavar="CKPT", help="same as the positional"
+    )
     parser.add_argument(
         "--server", default=None, help="ws://HOST:PORT of `spd serve` instead of a checkpoint"
     )
@@ -30,6 +37,10 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def make_policy(args: argparse.Namespace):
+    if getattr(args, "checkpoint_opt", None) is not None:
+        if args.checkpoint is not None and args.checkpoint != args.checkpoint_opt:
+            raise ValueError("give the checkpoint once (positional or --checkpoint)")
+        args.checkpoint = args.checkpoint_opt
     if (args.checkpoint is None) == (args.server is None):
         raise ValueError("give a checkpoint or --server ws://HOST:PORT (one of them)")
     if args.server is not None:
@@ -45,13 +56,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_policy_arguments(parser)
     parser.add_argument("--task", default="jenga_tower_extract", help="task (default jenga_tower_extract)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the randomized reset (default 0)")
-    parser.add_argument("--duration-s", type=float, default=8.0, help="trial length [s] (default 8)")
+    parser.add_argument(
+        "--duration-s", "--duration", type=float, default=8.0, help="trial length [s] (default 8)"
+    )
     parser.add_argument("--arm-speed", type=float, default=2.0, help="arm joint-speed clamp [rad/s]")
     parser.add_argument("--hand-speed", type=float, default=6.0, help="hand joint-speed clamp [rad/s]")
     parser.add_argument(
         "--record", default=None, metavar="PATH", help="record the rollout as a sim episode (.h5)"
     )
     parser.add_argument("--real", action="store_true", help="run on the robot through spd-hw's process graph")
+    parser.add_argument(
+        "--sim", action="store_true", help="with --real: spd-hw's hardware-in-the-loop sim graph"
+    )
+    parser.add_argument(
+        "--out", default="episodes", help="with --real: episode root of the recorder (default episodes)"
+    )
+    parser.add_argument(
+        "--camera-fps", type=float, default=None, help="with --real --sim: sim camera rate (default 30)"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress")
 
 
@@ -59,12 +81,9 @@ def run(args: argparse.Namespace) -> int:
     from spd_apps.closed_loop import JointSpeedClamp, rollout
 
     if args.real:
-        main = entry_point(
-            "spd-hw", [("spd_hw.policy_node", "main"), ("spd_hw.deploy", "main")], "the policy process graph"
-        )
-        argv = ([args.checkpoint] if args.checkpoint else []) + ["--task", args.task]
-        argv += ["--arm-speed", str(args.arm_speed), "--hand-speed", str(args.hand_speed)]
-        return int(main(argv) or 0)
+        return run_real(args)
+    if args.sim:
+        raise ValueError("--sim selects the hardware-in-the-loop graph of --real; give --real --sim")
     policy = make_policy(args)
 
     def progress(k: int, n: int) -> None:
@@ -86,5 +105,49 @@ def run(args: argparse.Namespace) -> int:
         f"spd deploy: {r.task} seed {r.seed}: score {r.score}/{r.max_score} (best {r.stages_reached}), "
         f"{'success' if r.success else 'no success'}; speed clamp changed {r.clamped_fraction:.1%} of joint commands; "
         f"{r.wall_s:.1f} s" + (f"; recorded {r.path}" if r.path else "")
+    )
+    return 0
+
+
+def run_real(args: argparse.Namespace) -> int:
+    import json
+
+    from spd_apps.policy_node import PolicyNodeConfig
+    from spd_apps.real_deploy import POLICY_PROCESS, RealDeployConfig, start_real_deploy
+    from spd_hw.teleop import report
+
+    if getattr(args, "checkpoint_opt", None) is not None:
+        args.checkpoint = args.checkpoint_opt
+    if (args.checkpoint is None) == (args.server is None):
+        raise ValueError("give a checkpoint or --server ws://HOST:PORT (one of them)")
+    policy = PolicyNodeConfig(
+        checkpoint=None if args.checkpoint is None else str(args.checkpoint),
+        server=args.server,
+        token=args.token,
+        device=args.device,
+        norm_stats=args.norm_stats,
+        arm_speed_rad_s=args.arm_speed,
+        hand_speed_rad_s=args.hand_speed,
+    )
+    config = RealDeployConfig(policy, sim=args.sim, camera_fps=args.camera_fps, task=args.task)
+    if not args.quiet:
+        print(f"spd deploy --real{' --sim' if args.sim else ''}: starting spd-hw's graph", file=sys.stderr)
+    launcher = start_real_deploy(config, args.out)
+    launcher.run(duration_s=args.duration_s)
+    rep = report(launcher)
+    node = rep.stats.get(POLICY_PROCESS, {})
+    arms = {s: rep.stats.get(f"{s}_arm", {}).get("safety") for s in ("left", "right")}
+    print(
+        json.dumps(
+            {
+                "episodes": rep.episodes,
+                "run_dir": rep.run_dir,
+                "stop_reason": rep.stop_reason,
+                "commands": node.get("commands", 0),
+                "policy_steps": node.get("policy_steps", 0),
+                "clamped_fraction": round(node.get("clamped_fraction", 0.0), 4),
+                "arm_safety": arms,
+            }
+        )
     )
     return 0

@@ -9,6 +9,7 @@ _os.environ.setdefault("MUJOCO_GL", "egl")
 from spd_hw import messages as messages
 from spd_hw import wire as wire
 from spd_hw.arm_node import ArmController as ArmController
+from spd_hw.command_source import CommandSource as CommandSource
 from spd_hw.dm_driver import DmArmDriver as DmArmDriver
 from spd_hw.dm_driver import DriverConfig as DriverConfig
 from spd_hw.dm_motor import MOTOR_MODELS as MOTOR_MODELS
@@ -54,6 +55,7 @@ __all__ = [
     "ArmFollower",
     "BackendUnavailable",
     "CanBusError",
+    "CommandSource",
     "ConfigError",
     "DmArmDriver",
     "DmMotorEmulator",

@@ -1,6 +1,7 @@
 """The process kinds of the graph: a literal registry kind -> "module:function", and the process entry point.
 
-Each entry function has the signature `run(name: str, params: dict, graph: GraphConfig) -> int` and builds a
+A process kind may also be an importable `"module:function"` itself (a pluggable command source from another
+package, `spd_hw.command_source`). Each entry function has the signature `run(name: str, params: dict, graph: GraphConfig) -> int` and builds a
 `spd_hw.node.Node`. `python -m spd_hw.nodes --graph G --name N` runs process N of graph file G.
 """
 
@@ -31,7 +32,11 @@ KINDS: dict[str, str] = {
 
 
 def entry(kind: str):
-    """The entry function of process kind `kind`."""
+    """The entry function of process kind `kind` (a `KINDS` name, or an importable "module:function")."""
+    if kind not in KINDS and ":" in kind:
+        from spd_hw.command_source import resolve_entry
+
+        return resolve_entry(kind)
     if kind not in KINDS:
         raise UnknownNameError("process kind", kind, KINDS)
     module, func = KINDS[kind].split(":")

@@ -11,6 +11,9 @@ Processes (one per arm, hand, camera and logical component; `build_sim_graph`):
     cam_*      camera (sim)     arm + hand states -> MuJoCo render 224x168 -> JPEG -> cam_<name>, 30 fps
     recorder   recorder         every stream -> <out_dir>/<episode_id>/ (spd.real_episode)
 
+A `command_source` (`spd_hw.command_source.CommandSource`, e.g. a trained policy) replaces operator + leader:
+it gets the arm, hand and camera topics and publishes `command` in the leader's place.
+
 Exit policies: an arm process that dies stops the graph (its motors time out into damping on a real
 robot); every other process is restarted (the leader's absence meanwhile trips the arms' watchdogs).
 
@@ -28,6 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from spd_hw.command_source import CommandSource, command_source_spec
 from spd_hw.launcher import GraphConfig, Launcher, ProcessSpec
 from spd_hw.recorder import preflight
 from spd_sim import CAMERA_NAMES, joints
@@ -62,6 +66,13 @@ class SimTeleopConfig:
     run_dir: str | None = None
     """IPC sockets, logs and stats (a short path; default: a new temp dir)."""
     min_free_bytes: int = 256 << 20
+    command_source: CommandSource | None = None
+    """A process publishing `command` instead of the leader (then no operator replay or leader runs);
+    None: the leader."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.command_source, dict):
+            self.command_source = CommandSource(**self.command_source)
 
 
 @dataclasses.dataclass
@@ -86,11 +97,18 @@ def sim_calibration() -> dict:
 
 
 def build_sim_graph(config: SimTeleopConfig, out_dir: str | os.PathLike, run_dir: str) -> GraphConfig:
-    leaders = ["leader", *config.extra_command_publishers]
-    procs = [
-        ProcessSpec("operator", "operator_replay", {"path": config.operator_stream}, stop_order=0),
-        ProcessSpec("leader", "leader", {"operator": "operator", "mode": config.leader_mode}, stop_order=0),
-    ]
+    if config.command_source is None:
+        source = "leader"
+        procs = [
+            ProcessSpec("operator", "operator_replay", {"path": config.operator_stream}, stop_order=0),
+            ProcessSpec(
+                "leader", "leader", {"operator": "operator", "mode": config.leader_mode}, stop_order=0
+            ),
+        ]
+    else:
+        source = config.command_source.name
+        procs = [command_source_spec(config.command_source, tuple(config.cameras))]
+    leaders = [source, *config.extra_command_publishers]
     for side in joints.SIDES:
         procs.append(
             ProcessSpec(
@@ -134,7 +152,7 @@ def build_sim_graph(config: SimTeleopConfig, out_dir: str | os.PathLike, run_dir
         )
     if config.record:
         sources = {
-            "command": "leader",
+            "command": source,
             **{f"{s}_{k}": f"{s}_{k}" for s in joints.SIDES for k in ("arm", "hand")},
         }
         sources.update({f"cam_{c}": f"cam_{c}" for c in config.cameras})
@@ -180,27 +198,37 @@ class RobotTeleopConfig:
     webxr: dict = dataclasses.field(default_factory=dict)
     """`spd_hw.webxr.WebXrConfig` fields (host, port, token)."""
     metadata: dict = dataclasses.field(default_factory=dict)
+    command_source: CommandSource | None = None
+    """A process publishing `command` instead of the leader (then webxr, glove and leader do not run; the
+    pedal still does: reset and record buttons); None: the leader."""
 
 
 def build_robot_graph(config: RobotTeleopConfig, out_dir: str | os.PathLike, run_dir: str) -> GraphConfig:
     """The hardware graph: webxr + glove + pedal -> leader (spd-retarget) -> DM arms on CAN, vendor hands,
     RealSense cameras; the recorder starts and stops episodes on the pedal's record button."""
     procs = [
-        ProcessSpec("webxr", "webxr", {"server": config.webxr}, stop_order=0),
-        ProcessSpec("glove", "glove", {"source": config.glove_source}, stop_order=0),
         ProcessSpec(
             "pedal",
             "pedal",
             {"backend": config.pedal_backend, "backend_args": config.pedal_args},
             stop_order=0,
         ),
-        ProcessSpec(
-            "leader",
-            "leader",
-            {"webxr": "webxr", "glove": "glove", "pedal": "pedal", "mode": "retarget"},
-            stop_order=0,
-        ),
     ]
+    if config.command_source is None:
+        source = "leader"
+        procs += [
+            ProcessSpec("webxr", "webxr", {"server": config.webxr}, stop_order=0),
+            ProcessSpec("glove", "glove", {"source": config.glove_source}, stop_order=0),
+            ProcessSpec(
+                "leader",
+                "leader",
+                {"webxr": "webxr", "glove": "glove", "pedal": "pedal", "mode": "retarget"},
+                stop_order=0,
+            ),
+        ]
+    else:
+        source = config.command_source.name
+        procs.append(command_source_spec(config.command_source, CAMERA_NAMES))
     for side in joints.SIDES:
         procs.append(
             ProcessSpec(
@@ -211,7 +239,7 @@ def build_robot_graph(config: RobotTeleopConfig, out_dir: str | os.PathLike, run
                     "sim": False,
                     "can_interface": config.can_interface,
                     "can_channel": config.can_channels[side],
-                    "leader": "leader",
+                    "leader": source,
                     "pedal": "pedal",
                     "hand": f"{side}_hand",
                 },
@@ -227,6 +255,7 @@ def build_robot_graph(config: RobotTeleopConfig, out_dir: str | os.PathLike, run
                     "side": side,
                     "backend": config.hand_backend,
                     "backend_args": config.hand_args.get(side, {}),
+                    "leader": source,
                 },
                 stop_order=1,
                 nice=2,
@@ -246,7 +275,7 @@ def build_robot_graph(config: RobotTeleopConfig, out_dir: str | os.PathLike, run
                 nice=5,
             )
         )
-    sources = {"command": "leader", **{f"{s}_{k}": f"{s}_{k}" for s in joints.SIDES for k in ("arm", "hand")}}
+    sources = {"command": source, **{f"{s}_{k}": f"{s}_{k}" for s in joints.SIDES for k in ("arm", "hand")}}
     sources.update({f"cam_{c}": f"cam_{c}" for c in CAMERA_NAMES})
     procs.append(
         ProcessSpec(

@@ -1,0 +1,201 @@
+"""The policy as spd-hw's command source: robot observations in, 56-D joint commands out at 60 Hz.
+
+spd-hw starts this process in the leader's place (`spd_hw.command_source.CommandSource` with entry
+`"spd_apps.policy_node:run_policy_node"`). It subscribes to the arm and hand states and the three camera
+JPEG streams (`params["inputs"]`, topic -> publisher, given by spd-hw) and, at 60 Hz:
+
+    every tick       poll the subscriptions (latest value wins); if an arm or hand state is older than
+                     `state_timeout_s` or a camera frame older than `camera_timeout_s`, publish nothing
+                     (the arms' watchdogs then take them safe, as for a dead leader)
+    every 2nd tick   one 30 Hz policy step, built as `closed_loop.rollout` builds it:
+                       q = measured joints (56,) [rad] (arm + hand states, `spd_sim.joints` order)
+                       images = the cameras decoded with OpenCV to (K, 168, 224, 3) RGB on image steps
+                       actions = policy.step(q, prev_action, t = k / 30 s, images) -> queue of next actions
+                       a = next queued action (held when the queue runs dry), clipped into the joint limits,
+                       then the joint-speed clamp against the previous command over 1/30 s
+    every tick       publish `command`: linear interpolation from the previous policy command to the new
+                     one over the two 60 Hz ticks (so each 60 Hz step is within the speed clamp, too)
+
+The first policy step starts from the measured pose (prev_action = q), so commands never jump. The policy
+is a local checkpoint (`PolicyRuntime`, spd-policy's rolling-KV-cache engine) or a `spd serve` server.
+Stats (`<run_dir>/<name>.stats.json`): commands, policy steps, image steps, stale ticks, clamped fraction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+from spd_apps.closed_loop import TICKS_PER_POLICY_STEP, JointSpeedClamp
+from spd_sim import CAMERA_NAMES, joints
+from spd_sim.rates import CONTROL_HZ, TRAIN_HZ
+
+_log = logging.getLogger(__name__)
+
+ENTRY = "spd_apps.policy_node:run_policy_node"
+"""This process's entry for `spd_hw.command_source.CommandSource`."""
+IMAGE_HW = (168, 224)
+
+
+@dataclasses.dataclass
+class PolicyNodeConfig:
+    """The process params (JSON in spd-hw's graph file); `inputs` is filled in by spd-hw."""
+
+    checkpoint: str | None = None
+    """Run folder or checkpoint step folder (or give `server`)."""
+    server: str | None = None
+    """ws://HOST:PORT of `spd serve` instead of a checkpoint."""
+    token: str | None = None
+    device: str = "cpu"
+    norm_stats: str | None = None
+    arm_speed_rad_s: float = 2.0
+    hand_speed_rad_s: float = 6.0
+    state_timeout_s: float = 0.25
+    """Arm/hand states older than this: no command (the followers publish at 120 Hz)."""
+    camera_timeout_s: float = 1.0
+    """Camera frames older than this: no command (cameras run at 30 fps; sim cameras on a CPU box slower)."""
+    rate_hz: float = CONTROL_HZ
+    inputs: dict = dataclasses.field(default_factory=dict)
+    """topic -> publisher of the observation streams (`spd_hw.command_source.observation_publishers`)."""
+
+
+def decode_rgb(jpeg: np.ndarray, image_hw: tuple[int, int] = IMAGE_HW) -> np.ndarray:
+    """JPEG bytes (n,) uint8 -> (H, W, 3) RGB uint8 at `image_hw`, resized with OpenCV when needed."""
+    import cv2
+
+    bgr = cv2.imdecode(np.asarray(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError("camera frame is not a decodable JPEG")
+    h, w = image_hw
+    if bgr.shape[:2] != (h, w):
+        bgr = cv2.resize(bgr, (w, h), interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
+def load_policy(config: PolicyNodeConfig):
+    if (config.checkpoint is None) == (config.server is None):
+        raise ValueError("the policy node needs a checkpoint or a server (one of them)")
+    if config.server is not None:
+        from spd_apps.policy_server import RemotePolicy
+
+        return RemotePolicy(config.server, token=config.token)
+    from spd_apps.policy_runtime import PolicyRuntime
+
+    return PolicyRuntime.load(config.checkpoint, device=config.device, norm_stats=config.norm_stats)
+
+
+class PolicyCommander:
+    """The node's logic without the sockets: observations in, (56,) commands out, one call per 60 Hz tick."""
+
+    def __init__(self, policy, clamp: JointSpeedClamp):
+        self.policy = policy
+        self.clamp = clamp
+        self.k = 0  # policy steps since the reset
+        self.tick_in_step = 0
+        self.prev: np.ndarray | None = None  # the last policy command (after the clamp)
+        self.start: np.ndarray | None = None  # the command before it (interpolation start)
+        self.queue: list[np.ndarray] = []
+        self.counts = {"policy_steps": 0, "image_steps": 0, "clamped": 0}
+
+    def tick(self, q_rad: np.ndarray, images: np.ndarray | None) -> np.ndarray:
+        """One 60 Hz tick: a policy step on every `TICKS_PER_POLICY_STEP`-th tick; returns the command."""
+        if self.tick_in_step == 0:
+            if self.prev is None:
+                self.policy.reset()
+                self.prev = np.asarray(q_rad, np.float64).copy()
+            actions = self.policy.step(q_rad, self.prev, self.k / TRAIN_HZ, images)
+            if actions is not None:
+                self.queue = [np.asarray(a, np.float64) for a in np.asarray(actions)]
+            a = self.queue.pop(0) if self.queue else self.prev
+            a = joints.clip_to_limits(np.asarray(a, np.float64))
+            safe = self.clamp.apply(a, self.prev, 1.0 / TRAIN_HZ)
+            self.counts["clamped"] += int(np.count_nonzero(np.abs(safe - a) > 1e-9))
+            self.counts["policy_steps"] += 1
+            self.counts["image_steps"] += int(images is not None)
+            self.start, self.prev = self.prev, safe
+            self.k += 1
+        self.tick_in_step = (self.tick_in_step + 1) % TICKS_PER_POLICY_STEP
+        frac = (self.tick_in_step or TICKS_PER_POLICY_STEP) / TICKS_PER_POLICY_STEP
+        return self.start + frac * (self.prev - self.start)
+
+    def needs_images(self) -> bool:
+        return self.tick_in_step == 0 and self.policy.is_image_step()
+
+
+def run_policy_node(name: str, params: dict, graph) -> int:
+    """spd-hw process entry (`run(name, params, graph)`): see the module docstring."""
+    from spd_hw.messages import ArmState, CameraFrame, HandState, JointCommand
+    from spd_hw.node import Node
+
+    config = PolicyNodeConfig(**params)
+    node = Node(name, graph.run_dir)
+    node.install_signal_handlers()
+    node.bind()
+    states = []  # (subscription, topic, class, slice of the 56-D vector)
+    for side in joints.SIDES:
+        for topic, cls, sl in (
+            (ArmState.topic(side), ArmState, joints.arm_slice(side)),
+            (HandState.topic(side), HandState, joints.hand_slice(side)),
+        ):
+            if topic not in config.inputs:
+                raise ValueError(f"policy node: no publisher of {topic!r} in inputs {sorted(config.inputs)}")
+            states.append((node.subscribe(config.inputs[topic], [topic]), topic, cls, sl))
+    policy = load_policy(config)
+    camera_names = tuple(getattr(getattr(policy, "cfg", None), "camera_names", CAMERA_NAMES))
+    image_hw = tuple(getattr(getattr(policy, "cfg", None), "image_hw", IMAGE_HW))
+    cameras = []
+    for cam in camera_names:
+        topic = CameraFrame.topic(cam)
+        if topic not in config.inputs:
+            raise ValueError(
+                f"policy node: the policy needs camera {cam!r}; inputs are {sorted(config.inputs)}"
+            )
+        cameras.append((node.subscribe(config.inputs[topic], [topic]), topic))
+    commander = PolicyCommander(policy, JointSpeedClamp(config.arm_speed_rad_s, config.hand_speed_rad_s))
+    state_timeout_ns = int(config.state_timeout_s * 1e9)
+    camera_timeout_ns = int(config.camera_timeout_s * 1e9)
+    counts = {"commands": 0, "stale": 0, "waiting_for": ""}
+    q = np.zeros(joints.NUM_JOINTS)
+
+    def tick() -> None:
+        now = time.monotonic_ns()
+        missing = []
+        for sub, topic, cls, sl in states:
+            sub.poll()
+            got = sub.get(topic, cls)
+            if got is None or now - got[1] > state_timeout_ns:
+                missing.append(topic)
+            else:
+                q[sl] = got[0].q_rad
+        frames = []
+        for sub, topic in cameras:
+            sub.poll()
+            got = sub.get(topic, CameraFrame)
+            if got is None or now - got[1] > camera_timeout_ns:
+                missing.append(topic)
+            else:
+                frames.append(got[0].jpeg)
+        if missing:
+            counts["stale"] += 1
+            counts["waiting_for"] = ",".join(missing)
+            return
+        counts["waiting_for"] = ""
+        images = None
+        if commander.needs_images():
+            images = np.stack([decode_rgb(j, image_hw) for j in frames])
+        command = commander.tick(q.copy(), images)
+        node.publish_msg(JointCommand(q_rad=command))
+        counts["commands"] += 1
+
+    def stats() -> dict:
+        c = commander.counts
+        n = max(c["policy_steps"] * joints.NUM_JOINTS, 1)
+        return {**counts, **c, "clamped_fraction": c["clamped"] / n}
+
+    node.stats_hook = stats
+    node.spin(config.rate_hz, tick)
+    node.close()
+    return 0

@@ -1,0 +1,175 @@
+"""`spd deploy --real --sim`: a policy checkpoint in closed loop on spd-hw's hardware-in-the-loop graph.
+
+Two runs of the graph (emulated DM motors on a virtual CAN bus, sim hands, sim cameras at 5 fps to fit two
+cores, the recorder): the CLI for a few seconds, and `start_real_deploy` with the policy process SIGKILLed
+mid-run. The policy is an untrained small policy saved as a checkpoint (its commands move the arms).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from spd_apps.closed_loop import JointSpeedClamp
+from spd_apps.policy_node import PolicyCommander, PolicyNodeConfig
+from spd_apps.real_deploy import POLICY_PROCESS, RealDeployConfig, start_real_deploy
+from spd_sim import joints
+
+ARM_SPEED_RAD_S = 1.0
+HAND_SPEED_RAD_S = 4.0
+MARGIN_S = 0.5
+"""Extra time over spd-hw's documented watchdog bound (as spd-hw's own graph test allows)."""
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A run folder with an untrained small policy checkpoint and identity normalisation statistics."""
+    import torch
+
+    from spd_apps.cmd_train import NORM_STATS_JSON
+    from spd_apps.policy_data import small_policy_config
+    from spd_data.stats import NormStats
+    from spd_policy.checkpoint import save_checkpoint
+    from spd_policy.model import Policy
+
+    run = tmp_path_factory.mktemp("policy_run")
+    torch.manual_seed(0)
+    model = Policy(small_policy_config())
+    save_checkpoint(run, 0, model, dict(model.state_dict()), [], {"train": {"model": model.cfg.to_dict()}})
+    z, o = np.zeros(joints.NUM_JOINTS), np.ones(joints.NUM_JOINTS)
+    (run / NORM_STATS_JSON).write_text(json.dumps(NormStats(z, o, z, o, 1).to_json()))
+    return run
+
+
+def _episode(root):
+    (ep,) = sorted(p for p in root.iterdir() if p.is_dir())
+    return ep
+
+
+def _stream(ep, name):
+    with h5py.File(ep / f"{name}.h5", "r") as f:
+        return {k: f[k][:] for k in f}
+
+
+@pytest.fixture(scope="module")
+def cli_run(checkpoint, tmp_path_factory):
+    from spd_apps import cli
+
+    out = tmp_path_factory.mktemp("deploy_episodes")
+    argv = ["deploy", "--real", "--sim", "--checkpoint", str(checkpoint), "--duration", "4", "--quiet"]
+    argv += ["--camera-fps", "5", "--out", str(out)]
+    argv += ["--arm-speed", str(ARM_SPEED_RAD_S), "--hand-speed", str(HAND_SPEED_RAD_S)]
+    return cli.main(argv), _episode(out)
+
+
+def test_deploy_real_sim_runs_and_records_the_policys_commands(cli_run):
+    rc, ep = cli_run
+    assert rc == 0
+    cmd = _stream(ep, "command")
+    assert len(cmd["t_ns"]) > 60  # > 1 s of 60 Hz commands (the policy starts once cameras stream)
+    rate_hz = (len(cmd["t_ns"]) - 1) / ((cmd["t_ns"][-1] - cmd["t_ns"][0]) / 1e9)
+    assert rate_hz > 40, rate_hz
+    assert np.ptp(cmd["command"][:, joints.LEFT_ARM], axis=0).max() > 0.2  # the policy moved the arm
+
+
+def test_the_speed_clamp_held_on_every_published_command(cli_run):
+    cmd = _stream(cli_run[1], "command")["command"]
+    step = np.abs(np.diff(cmd, axis=0))
+    limit = JointSpeedClamp(ARM_SPEED_RAD_S, HAND_SPEED_RAD_S).limits_rad_s() / 60.0
+    assert np.all(step <= limit * (1 + 1e-6) + 1e-9), (step / limit).max()
+    lo, hi = joints.JOINT_LIMITS_RAD[:, 0], joints.JOINT_LIMITS_RAD[:, 1]
+    assert np.all((cmd[1:] >= lo - 1e-9) & (cmd[1:] <= hi + 1e-9))  # the first one is half-way from q
+
+
+def test_the_arms_tracked_the_policys_commands(cli_run):
+    from spd_hw.messages import Safety
+
+    ep = cli_run[1]
+    cmd = _stream(ep, "command")
+    for side in joints.SIDES:
+        arm = _stream(ep, f"{side}_arm")
+        active = arm["safety"] == Safety.ACTIVE
+        assert active.sum() > 100, side
+        idx = np.clip(np.searchsorted(cmd["t_ns"], arm["command_t_ns"][active]), 0, len(cmd["t_ns"]) - 1)
+        err = arm["q_rad"][active] - cmd["command"][idx][:, joints.arm_slice(side)]
+        rms = np.sqrt(np.mean(err[len(err) // 3 :] ** 2))
+        assert rms < 0.08, (side, rms)
+
+
+def test_killing_the_policy_process_makes_the_arms_safe_within_the_bound(checkpoint, tmp_path_factory):
+    from spd_hw.messages import Safety
+    from spd_hw.teleop import SIM_WATCHDOG, read_stats
+    from spd_hw.watchdog import FAULT_CODES, WatchdogConfig
+
+    out = tmp_path_factory.mktemp("kill_episodes")
+    policy = PolicyNodeConfig(checkpoint=str(checkpoint), arm_speed_rad_s=ARM_SPEED_RAD_S)
+    launcher = start_real_deploy(RealDeployConfig(policy, sim=True, camera_fps=5.0), out)
+    try:
+        t_end = time.monotonic() + 30
+        while read_stats(launcher.run_dir).get(POLICY_PROCESS, {}).get("commands", 0) < 60:
+            assert time.monotonic() < t_end, "the policy node published no commands"
+            launcher.poll()
+            time.sleep(0.05)
+        kill_ns = time.monotonic_ns()
+        launcher.send_signal(POLICY_PROCESS, signal.SIGKILL)
+        t_end = time.monotonic() + 2.5
+        while time.monotonic() < t_end:
+            launcher.poll()
+            time.sleep(0.02)
+    finally:
+        launcher.stop("test over")
+    wd = WatchdogConfig(**SIM_WATCHDOG)
+    ep = _episode(out)
+    for side in joints.SIDES:
+        arm = _stream(ep, f"{side}_arm")
+        damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
+        off = np.flatnonzero(arm["safety"] == Safety.OFF)
+        assert len(damped) and len(off), side
+        assert arm["fault"][damped[0]] == FAULT_CODES["stale_command"], side
+        last_cmd = arm["command_t_ns"][damped[0]]
+        assert 0 < last_cmd <= kill_ns + 1e8
+        t_damped, t_off = arm["t_ns"][damped[0]], arm["t_ns"][off[0]]
+        assert (t_damped - last_cmd) / 1e9 <= wd.command_timeout_s + 1 / 120 + MARGIN_S
+        assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
+    exits = [w for _, n, w in launcher.events if n == POLICY_PROCESS and w.startswith("exited")]
+    assert exits == ["exited rc=-9"]
+
+
+class _ConstantPolicy:
+    """Always asks for the same far-away target: the commander must clamp and interpolate towards it."""
+
+    def __init__(self, target):
+        self.target = target
+        self.steps = 0
+
+    def reset(self):
+        self.steps = 0
+
+    def is_image_step(self):
+        return self.steps % 8 == 0
+
+    def step(self, q_rad, prev_action_rad, t_s, images=None):
+        assert (images is not None) == self.is_image_step()
+        self.steps += 1
+        return np.tile(self.target, (8, 1)) if images is not None else None
+
+
+def test_the_commander_starts_at_the_measured_pose_and_interpolates_clamped_steps():
+    q0 = np.clip(np.zeros(joints.NUM_JOINTS), joints.JOINT_LIMITS_RAD[:, 0], joints.JOINT_LIMITS_RAD[:, 1])
+    target = joints.JOINT_LIMITS_RAD[:, 1]
+    clamp = JointSpeedClamp(1.0, 4.0)
+    commander = PolicyCommander(_ConstantPolicy(target), clamp)
+    prev = q0
+    for _ in range(40):
+        images = np.zeros((3, 168, 224, 3), np.uint8) if commander.needs_images() else None
+        cmd = commander.tick(q0, images)
+        assert np.all(np.abs(cmd - prev) <= clamp.limits_rad_s() / 60.0 + 1e-9)
+        prev = cmd
+    assert commander.counts["policy_steps"] == 20 and commander.counts["image_steps"] == 3
+    moved = np.abs(prev - q0)
+    np.testing.assert_allclose(moved, np.minimum(clamp.limits_rad_s() * 20 / 30, np.abs(target - q0)))
