@@ -17,6 +17,8 @@ The registry is the literal dict `RUBRICS` (name -> class); `Task.rubric` names 
 
 from __future__ import annotations
 
+import abc
+
 import mujoco
 import numpy as np
 
@@ -50,7 +52,7 @@ def _in_frame(scene: Scene, body_id: int, point_world_m: np.ndarray) -> np.ndarr
     return d.xmat[body_id].reshape(3, 3).T @ (np.asarray(point_world_m) - d.xpos[body_id])
 
 
-class Rubric:
+class Rubric(abc.ABC):
     """Base: `update(scene)` once per control tick, then read `score` (int) and `max_score` (int)."""
 
     name: str = ""
@@ -59,8 +61,9 @@ class Rubric:
     def __init__(self, scene: Scene):
         self.score = 0
 
+    @abc.abstractmethod
     def update(self, scene: Scene) -> int:
-        raise NotImplementedError
+        """Advance the rubric by one control tick; returns the score."""
 
     @property
     def progress(self) -> tuple[int, int]:
