@@ -235,11 +235,12 @@ def _add_cameras(spec: mujoco.MjSpec, config: RobotConfig) -> None:
     )
     for side in joints.SIDES:
         palm = spec.body(PALM_BODIES[side])
-        # Ulnar side = the pinky side of the palm (-y in the right hand's frame, +y in the left's), 3 cm
-        # behind the knuckles, looking along the fingers (+z) and tilted 15 degrees towards the palm centre.
-        ulnar_y = -0.045 if side == "right" else 0.045
-        eye = np.array([-0.035, ulnar_y, 0.03])
-        look = np.array([0.02, 0.0, 0.20])
+        # Ulnar side = the pinky side of the palm (-y in the right hand's frame, +y in the left's): 2 cm beyond
+        # the pinky edge at the wrist, looking past the fingers towards the palm side (the workspace when the
+        # palms face down); the fingertips show at the top of the image, as on the real D405 mount.
+        ulnar_y = -0.065 if side == "right" else 0.065
+        eye = np.array([-0.01, ulnar_y, 0.0])
+        look = np.array([0.16, 0.0, 0.20])
         palm.add_camera(
             name=f"{side}_wrist",
             pos=eye,
