@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from spd_apps.closed_loop import JointSpeedClamp
-from spd_apps.policy_node import PolicyCommander, PolicyNodeConfig
+from spd_apps.policy_node import PolicyNodeConfig
 from spd_apps.real_deploy import POLICY_PROCESS, RealDeployConfig, start_real_deploy
 from spd_sim import joints
 
@@ -138,38 +138,3 @@ def test_killing_the_policy_process_makes_the_arms_safe_within_the_bound(checkpo
         assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
     exits = [w for _, n, w in launcher.events if n == POLICY_PROCESS and w.startswith("exited")]
     assert exits == ["exited rc=-9"]
-
-
-class _ConstantPolicy:
-    """Always asks for the same far-away target: the commander must clamp and interpolate towards it."""
-
-    def __init__(self, target):
-        self.target = target
-        self.steps = 0
-
-    def reset(self):
-        self.steps = 0
-
-    def is_image_step(self):
-        return self.steps % 8 == 0
-
-    def step(self, q_rad, prev_action_rad, t_s, images=None):
-        assert (images is not None) == self.is_image_step()
-        self.steps += 1
-        return np.tile(self.target, (8, 1)) if images is not None else None
-
-
-def test_the_commander_starts_at_the_measured_pose_and_interpolates_clamped_steps():
-    q0 = np.clip(np.zeros(joints.NUM_JOINTS), joints.JOINT_LIMITS_RAD[:, 0], joints.JOINT_LIMITS_RAD[:, 1])
-    target = joints.JOINT_LIMITS_RAD[:, 1]
-    clamp = JointSpeedClamp(1.0, 4.0)
-    commander = PolicyCommander(_ConstantPolicy(target), clamp)
-    prev = q0
-    for _ in range(40):
-        images = np.zeros((3, 168, 224, 3), np.uint8) if commander.needs_images() else None
-        cmd = commander.tick(q0, images)
-        assert np.all(np.abs(cmd - prev) <= clamp.limits_rad_s() / 60.0 + 1e-9)
-        prev = cmd
-    assert commander.counts["policy_steps"] == 20 and commander.counts["image_steps"] == 3
-    moved = np.abs(prev - q0)
-    np.testing.assert_allclose(moved, np.minimum(clamp.limits_rad_s() * 20 / 30, np.abs(target - q0)))

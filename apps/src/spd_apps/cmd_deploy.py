@@ -36,13 +36,18 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def make_policy(args: argparse.Namespace):
+def check_policy_source(args: argparse.Namespace) -> None:
+    """Merge `--checkpoint` into the positional checkpoint; exactly one of checkpoint and --server."""
     if getattr(args, "checkpoint_opt", None) is not None:
         if args.checkpoint is not None and args.checkpoint != args.checkpoint_opt:
             raise ValueError("give the checkpoint once (positional or --checkpoint)")
         args.checkpoint = args.checkpoint_opt
     if (args.checkpoint is None) == (args.server is None):
         raise ValueError("give a checkpoint or --server ws://HOST:PORT (one of them)")
+
+
+def make_policy(args: argparse.Namespace):
+    check_policy_source(args)
     if args.server is not None:
         from spd_apps.policy_server import RemotePolicy
 
@@ -116,10 +121,7 @@ def run_real(args: argparse.Namespace) -> int:
     from spd_apps.real_deploy import POLICY_PROCESS, RealDeployConfig, start_real_deploy
     from spd_hw.teleop import report
 
-    if getattr(args, "checkpoint_opt", None) is not None:
-        args.checkpoint = args.checkpoint_opt
-    if (args.checkpoint is None) == (args.server is None):
-        raise ValueError("give a checkpoint or --server ws://HOST:PORT (one of them)")
+    check_policy_source(args)
     policy = PolicyNodeConfig(
         checkpoint=None if args.checkpoint is None else str(args.checkpoint),
         server=args.server,

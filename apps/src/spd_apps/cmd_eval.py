@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         if not sep or not name or not ckpt:
             raise ValueError(f"--policy expects NAME=CKPT, got {item!r}")
         policies[name] = PolicyRuntime.load(ckpt, device=args.device, norm_stats=args.norm_stats)
-    if args.checkpoint is not None or args.server is not None:
+    if args.checkpoint is not None or args.checkpoint_opt is not None or args.server is not None:
         policies["policy"] = make_policy(args)
     if not policies:
         raise ValueError("give a checkpoint, --server, or one or more --policy NAME=CKPT")

@@ -1,0 +1,57 @@
+"""The policy node's logic without sockets: `PolicyCommander` (30 Hz steps, 60 Hz interpolated, clamped
+commands) and the camera decoding."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from spd_apps.closed_loop import JointSpeedClamp
+from spd_apps.policy_node import PolicyCommander, decode_rgb
+from spd_sim import joints
+
+
+class _ConstantPolicy:
+    """Always asks for the same far-away target: the commander must clamp and interpolate towards it."""
+
+    def __init__(self, target):
+        self.target = target
+        self.steps = 0
+
+    def reset(self):
+        self.steps = 0
+
+    def is_image_step(self):
+        return self.steps % 8 == 0
+
+    def step(self, q_rad, prev_action_rad, t_s, images=None):
+        assert (images is not None) == self.is_image_step()
+        self.steps += 1
+        return np.tile(self.target, (8, 1)) if images is not None else None
+
+
+def test_the_commander_starts_at_the_measured_pose_and_interpolates_clamped_steps():
+    q0 = np.clip(np.zeros(joints.NUM_JOINTS), joints.JOINT_LIMITS_RAD[:, 0], joints.JOINT_LIMITS_RAD[:, 1])
+    target = joints.JOINT_LIMITS_RAD[:, 1]
+    clamp = JointSpeedClamp(1.0, 4.0)
+    commander = PolicyCommander(_ConstantPolicy(target), clamp)
+    prev = q0
+    for _ in range(40):
+        images = np.zeros((3, 168, 224, 3), np.uint8) if commander.needs_images() else None
+        cmd = commander.tick(q0, images)
+        assert np.all(np.abs(cmd - prev) <= clamp.limits_rad_s() / 60.0 + 1e-9)
+        prev = cmd
+    assert commander.counts["policy_steps"] == 20 and commander.counts["image_steps"] == 3
+    moved = np.abs(prev - q0)
+    np.testing.assert_allclose(moved, np.minimum(clamp.limits_rad_s() * 20 / 30, np.abs(target - q0)))
+
+
+def test_camera_jpegs_decode_to_rgb_at_the_policys_image_size():
+    import cv2
+
+    rgb = np.zeros((336, 448, 3), np.uint8)
+    rgb[..., 0] = 255  # red
+    ok, buf = cv2.imencode(".jpg", rgb[..., ::-1])
+    assert ok
+    out = decode_rgb(buf.reshape(-1))
+    assert out.shape == (168, 224, 3) and out.dtype == np.uint8
+    assert out[..., 0].mean() > 240 and out[..., 2].mean() < 15
