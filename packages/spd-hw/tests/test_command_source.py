@@ -128,3 +128,19 @@ def test_a_stalled_command_source_makes_the_arms_safe_within_the_bound(stalled_r
         assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
         # Latched: the source resumed publishing after SIGCONT, the arm stayed off.
         assert np.all(arm["safety"][off[0] :] == Safety.OFF)
+
+
+def test_the_robot_graph_takes_a_command_source_in_place_of_webxr_glove_and_leader(tmp_path):
+    from spd_hw.teleop import RobotTeleopConfig, build_robot_graph
+
+    cfg = RobotTeleopConfig(command_source=CommandSource(ENTRY, name="policy"))
+    graph = build_robot_graph(cfg, tmp_path / "eps", str(tmp_path))
+    names = {p.name for p in graph.processes}
+    assert not names & {"webxr", "glove", "leader"} and {"policy", "pedal"} <= names
+    for side in joints.SIDES:
+        assert graph.process(f"{side}_arm").params["leader"] == "policy"
+        assert graph.process(f"{side}_hand").params["leader"] == "policy"
+    assert graph.process("recorder").params["sources"]["command"] == "policy"
+    default = build_robot_graph(RobotTeleopConfig(), tmp_path / "eps", str(tmp_path))
+    assert default.process("left_hand").params["leader"] == "leader"
+    assert {"webxr", "glove", "leader"} <= {p.name for p in default.processes}
