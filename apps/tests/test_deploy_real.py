@@ -138,3 +138,36 @@ def test_killing_the_policy_process_makes_the_arms_safe_within_the_bound(checkpo
         assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
     exits = [w for _, n, w in launcher.events if n == POLICY_PROCESS and w.startswith("exited")]
     assert exits == ["exited rc=-9"]
+
+
+def test_the_policy_node_can_use_a_policy_server(checkpoint, tmp_path_factory):
+    """`spd deploy --real --sim --server ws://...`: the policy node steps a `spd serve` server instead."""
+    import threading
+
+    from spd_apps.policy_runtime import PolicyRuntime
+    from spd_apps.policy_server import PolicyServer
+    from spd_hw.teleop import read_stats
+
+    srv = PolicyServer(lambda: PolicyRuntime.load(checkpoint), "127.0.0.1", 0, token=None)
+    thread = threading.Thread(target=srv.serve_forever, daemon=True)
+    thread.start()
+    assert srv.ready.wait(30)
+    out = tmp_path_factory.mktemp("server_episodes")
+    policy = PolicyNodeConfig(server=f"ws://127.0.0.1:{srv.port}", arm_speed_rad_s=ARM_SPEED_RAD_S)
+    try:
+        launcher = start_real_deploy(RealDeployConfig(policy, sim=True, camera_fps=5.0), out)
+        try:
+            t_end = time.monotonic() + 30
+            while read_stats(launcher.run_dir).get(POLICY_PROCESS, {}).get("image_steps", 0) < 2:
+                assert time.monotonic() < t_end, "the policy node published nothing through the server"
+                launcher.poll()
+                time.sleep(0.05)
+        finally:
+            launcher.stop("test over")
+    finally:
+        srv.stop()
+        thread.join(10)
+    cmd = _stream(_episode(out), "command")["command"]
+    assert len(cmd) > 16
+    step = np.abs(np.diff(cmd, axis=0))
+    assert np.all(step <= JointSpeedClamp(ARM_SPEED_RAD_S, 6.0).limits_rad_s() / 60.0 * (1 + 1e-6) + 1e-9)
