@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spd_sim import joints
+from spd_sim import CAMERA_NAMES, joints
 
 GROUPS = {
     "left arm": joints.LEFT_ARM,
@@ -72,7 +72,7 @@ class EpisodeViewer:
         self.info = gui.add_markdown("")
         self.group = gui.add_dropdown("joints plotted", tuple(GROUPS), initial_value="right arm")
         blank = np.zeros((168, 224, 3), np.uint8)
-        self.images = [gui.add_image(blank, label=name) for name in ("top", "left_wrist", "right_wrist")]
+        self.images = [gui.add_image(blank, label=name) for name in CAMERA_NAMES]
         self.plot = gui.add_image(np.zeros((240, 400, 3), np.uint8), label="command (dashed) vs measured")
         events = ", ".join(f"{e.kind}@{e.tick}" for e in ep.events) or "none"
         gui.add_markdown(f"events: {events}")

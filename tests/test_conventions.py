@@ -1,0 +1,19 @@
+"""spd-policy cannot import spd-sim (it must install without MuJoCo), so it restates the few conventions it
+needs; these tests keep the copies equal to the definitions in spd-sim."""
+
+import spd_sim
+from spd_policy import batch
+from spd_sim import joints, rates
+
+
+def test_policy_joint_width_is_the_robot_joint_vector():
+    assert batch.JOINT_DIM == joints.NUM_JOINTS
+
+
+def test_policy_camera_order_is_spd_sims():
+    assert tuple(batch.CAMERA_NAMES) == tuple(spd_sim.CAMERA_NAMES)
+
+
+def test_policy_image_size_and_rate_match_the_renderer_and_training_grid():
+    assert (spd_sim.D405.height_px, spd_sim.D405.width_px) == batch.IMAGE_HW
+    assert batch.CONTROL_RATE_HZ == rates.TRAIN_HZ
