@@ -127,6 +127,21 @@ class RowTable:
             self._f.flush()
 
 
+def open_episode_file(path) -> h5py.File:
+    """Open an episode's HDF5 file for reading, or raise `EpisodeFormatError` naming the file and why."""
+    from pathlib import Path
+
+    from spd_data.errors import EpisodeFormatError
+
+    path = Path(path)
+    if not path.is_file():
+        raise EpisodeFormatError(path, "no such file")
+    try:
+        return open_for_read(str(path))[0]
+    except OSError as e:
+        raise EpisodeFormatError(path, f"not a readable HDF5 file (truncated or corrupt?): {e}") from e
+
+
 def open_for_read(path: str) -> tuple[h5py.File, bool]:
     """Open an HDF5 file for reading; returns (file, opened_via_swmr). A writer that is still running or was
     killed leaves the file flagged as open for writing: such a file is opened in SWMR read mode."""

@@ -28,7 +28,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from spd_data._rows_h5 import RowTable, open_for_read
+from spd_data._rows_h5 import RowTable, open_episode_file
 from spd_data.errors import EpisodeFormatError, IncompleteEpisodeError, InvalidConfigError, MissingStreamError
 from spd_data.schema import (
     COMPLETE_MARKER,
@@ -69,12 +69,7 @@ class RealEpisode:
 def read_real_stream(path: str | os.PathLike, *, expect_stream: str | None = None) -> RealStream:
     """Read and validate one `<stream>.h5` file."""
     path = Path(path)
-    if not path.is_file():
-        raise EpisodeFormatError(path, "no such file")
-    try:
-        f, _ = open_for_read(str(path))
-    except OSError as e:
-        raise EpisodeFormatError(path, f"not a readable HDF5 file (truncated or corrupt?): {e}") from e
+    f = open_episode_file(path)
     try:
         with f:
             raw = _read_stream_raw(f, path)

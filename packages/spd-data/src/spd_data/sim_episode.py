@@ -37,7 +37,7 @@ import h5py
 import mujoco
 import numpy as np
 
-from spd_data._rows_h5 import RowTable, open_for_read
+from spd_data._rows_h5 import RowTable, open_episode_file
 from spd_data.errors import (
     EpisodeFormatError,
     IncompleteEpisodeError,
@@ -356,12 +356,7 @@ def read_sim_episode(path: str | os.PathLike, *, allow_incomplete: bool = False)
     case the rows up to the last flush are returned.
     """
     path = Path(path)
-    if not path.is_file():
-        raise EpisodeFormatError(path, "no such file")
-    try:
-        f, _ = open_for_read(str(path))
-    except OSError as e:
-        raise EpisodeFormatError(path, f"not a readable HDF5 file (truncated or corrupt?): {e}") from e
+    f = open_episode_file(path)
     try:
         with f:
             raw = _read_raw(f, path)
