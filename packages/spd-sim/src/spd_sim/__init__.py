@@ -5,6 +5,7 @@ The package API is what this module re-exports; submodules starting with `_` are
 
 from spd_sim import joints as joints
 from spd_sim import rates as rates
+from spd_sim import tasks as tasks
 from spd_sim.contacts import ContactIndex as ContactIndex
 from spd_sim.contacts import contact_index as contact_index
 from spd_sim.contacts import hand_object_contacts as hand_object_contacts
@@ -36,5 +37,17 @@ from spd_sim.robot import robot_spec as robot_spec
 from spd_sim.rubrics import RUBRICS as RUBRICS
 from spd_sim.rubrics import Rubric as Rubric
 from spd_sim.rubrics import make_rubric as make_rubric
+from spd_sim.sampling import Sampler as Sampler
+from spd_sim.sampling import TaskSample as TaskSample
+from spd_sim.scene import Scene as Scene
+from spd_sim.scene import SceneConfig as SceneConfig
+from spd_sim.scene import SceneObject as SceneObject
+from spd_sim.scenes.registry import SCENES as SCENES
+from spd_sim.tasks import Task as Task
+from spd_sim.tasks import build_scene as build_scene
+from spd_sim.tasks import list_tasks as list_tasks
+from spd_sim.tasks import reconstruct as reconstruct
+from spd_sim.tasks import register as register
+from spd_sim.tasks import reset_task as reset_task
 
 __version__ = "0.1.0"
