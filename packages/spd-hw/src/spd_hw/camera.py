@@ -93,7 +93,10 @@ class SimCamera:
         self.model = _render_model()
         self.data = mujoco.MjData(self.model)
         self.scene_option = mujoco.MjvOption()
-        self.scene_option.geomgroup[:] = 1  # the robot's geoms are all in group 3
+        # Visual groups, plus collision geoms where a body has no visual geom (Menagerie's offline stand-ins).
+        from spd_sim.body_meshes import render_geom_groups
+
+        self.scene_option.geomgroup[:] = render_geom_groups(self.model)
         self.qpos_adr = spd_sim.joint_qpos_adr(self.model)
         self.set_robot_q(spd_sim.home_qpos())
         self.renderer = mujoco.Renderer(self.model, height_px, width_px)
