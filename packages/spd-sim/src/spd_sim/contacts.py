@@ -110,29 +110,28 @@ def hands_touching(scene: Scene, body: str, max_distance_m: float = 0.0) -> set[
     return {side for side, bodies in hand_object_contacts(scene, max_distance_m).items() if body in bodies}
 
 
-def touching_bodies(scene: Scene, body: str, max_distance_m: float = 0.0) -> set[str]:
-    """Names of the bodies in contact with body `body` (world-attached geoms, e.g. the table, give "world")."""
+def _partner_geoms(scene: Scene, body: str, max_distance_m: float) -> np.ndarray:
+    """Geom ids on the other side of every active contact that involves body `body`."""
     m = scene.model
     body_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
     if body_id < 0:
         raise UnknownNameError("body", body, [m.body(i).name for i in range(m.nbody)])
     pairs = active_contact_geoms(scene, max_distance_m)
     if len(pairs) == 0:
-        return set()
+        return np.zeros(0, dtype=np.int64)
     bodies = m.geom_bodyid[pairs]
-    other = np.concatenate([bodies[bodies[:, 0] == body_id, 1], bodies[bodies[:, 1] == body_id, 0]])
-    return {m.body(int(b)).name for b in np.unique(other)}
+    return np.unique(np.concatenate([pairs[bodies[:, 0] == body_id, 1], pairs[bodies[:, 1] == body_id, 0]]))
+
+
+def touching_bodies(scene: Scene, body: str, max_distance_m: float = 0.0) -> set[str]:
+    """Names of the bodies in contact with body `body` (world-attached geoms, e.g. the table, give "world")."""
+    m = scene.model
+    return {
+        m.body(int(b)).name for b in np.unique(m.geom_bodyid[_partner_geoms(scene, body, max_distance_m)])
+    }
 
 
 def touching_geoms(scene: Scene, body: str, max_distance_m: float = 0.0) -> set[str]:
     """Names of the geoms (of other bodies) in contact with body `body` now; unnamed geoms are left out."""
     m = scene.model
-    body_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
-    if body_id < 0:
-        raise UnknownNameError("body", body, [m.body(i).name for i in range(m.nbody)])
-    pairs = active_contact_geoms(scene, max_distance_m)
-    if len(pairs) == 0:
-        return set()
-    bodies = m.geom_bodyid[pairs]
-    other = np.concatenate([pairs[bodies[:, 0] == body_id, 1], pairs[bodies[:, 1] == body_id, 0]])
-    return {name for g in np.unique(other) if (name := m.geom(int(g)).name)}
+    return {name for g in _partner_geoms(scene, body, max_distance_m) if (name := m.geom(int(g)).name)}
