@@ -11,26 +11,17 @@ from spd_hw.launcher import GraphConfig, Launcher, ProcessSpec
 from spd_hw.nodes import entry
 
 
-def _wait_for(pred, timeout_s=20.0):
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return False
-
-
-def test_a_killed_process_is_restarted(tmp_path):
+def test_a_killed_process_is_restarted(tmp_path, wait_until):
     graph = GraphConfig(
         str(tmp_path), [ProcessSpec("hb", "heartbeat", {"rate_hz": 50})], restart_backoff_s=0.1
     )
     launcher = Launcher(graph)
     launcher.start()
     try:
-        assert _wait_for(lambda: (tmp_path / "hb.stats.json").exists())
+        assert wait_until(lambda: (tmp_path / "hb.stats.json").exists())
         pid = launcher.pid("hb")
         launcher.send_signal("hb", signal.SIGKILL)
-        assert _wait_for(lambda: (launcher.poll(), launcher.pid("hb"))[1] not in (None, pid))
+        assert wait_until(lambda: (launcher.poll(), launcher.pid("hb"))[1] not in (None, pid))
         assert launcher.children["hb"].restarts == 1
     finally:
         launcher.stop("test over")
@@ -74,7 +65,7 @@ def test_too_many_restarts_stop_the_graph(tmp_path):
     assert launcher.children["flaky"].restarts == 1
 
 
-def test_launcher_stops_the_graph_on_sigterm(tmp_path):
+def test_launcher_stops_the_graph_on_sigterm(tmp_path, wait_until):
     graph = GraphConfig(str(tmp_path), [ProcessSpec("hb", "heartbeat", {"rate_hz": 20})])
     (tmp_path / "g.json").write_text(graph.to_json())
     code = (
@@ -82,7 +73,7 @@ def test_launcher_stops_the_graph_on_sigterm(tmp_path):
         "g = GraphConfig.from_json(open(sys.argv[1]).read()); l = Launcher(g); l.run(); print(l.stop_reason)"
     )
     proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "g.json")], stdout=subprocess.PIPE)
-    assert _wait_for(lambda: (tmp_path / "hb.stats.json").exists())
+    assert wait_until(lambda: (tmp_path / "hb.stats.json").exists())
     proc.send_signal(signal.SIGTERM)
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 0 and b"SIGTERM" in out
@@ -126,7 +117,7 @@ def test_the_launcher_cli_runs_a_graph_file(tmp_path):
     assert json.loads((tmp_path / "hb.stats.json").read_text())["loop"]["ticks"] > 0
 
 
-def test_a_subscriber_keeps_receiving_from_a_restarted_publisher(tmp_path):
+def test_a_subscriber_keeps_receiving_from_a_restarted_publisher(tmp_path, wait_until):
     from spd_hw.node import Node
 
     graph = GraphConfig(
@@ -136,15 +127,15 @@ def test_a_subscriber_keeps_receiving_from_a_restarted_publisher(tmp_path):
     launcher.start()
     sub = Node("probe", tmp_path).subscribe("hb", ["heartbeat"], mode="all")
     try:
-        assert _wait_for(lambda: len(sub.poll(10)) > 0)
+        assert wait_until(lambda: len(sub.poll(10)) > 0)
         first_pid = launcher.pid("hb")
         t_kill = time.monotonic_ns()
         launcher.send_signal("hb", signal.SIGKILL)
-        assert _wait_for(lambda: (launcher.poll(), launcher.pid("hb"))[1] not in (None, first_pid))
+        assert wait_until(lambda: (launcher.poll(), launcher.pid("hb"))[1] not in (None, first_pid))
         sub.poll()
         # The restarted process binds the same IPC path; ZeroMQ reconnects the existing SUB socket.
         got = []
-        assert _wait_for(lambda: got.extend(sub.poll(10)) or any(m.t_ns > t_kill for m in got))
+        assert wait_until(lambda: got.extend(sub.poll(10)) or any(m.t_ns > t_kill for m in got))
     finally:
         launcher.stop("test over")
         sub.close()

@@ -10,16 +10,7 @@ from spd_hw.messages import JointCommand, PedalState
 from spd_hw.node import Node
 
 
-def _wait(pred, timeout_s=30.0):
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return False
-
-
-def test_the_pedal_starts_and_stops_episodes(tmp_path):
+def test_the_pedal_starts_and_stops_episodes(tmp_path, wait_until):
     run_dir, root = tmp_path / "run", tmp_path / "episodes"
     run_dir.mkdir()
     ctrl = Node("ctrl", run_dir)
@@ -52,7 +43,7 @@ def test_the_pedal_starts_and_stops_episodes(tmp_path):
             ctrl.publish_msg(JointCommand(np.zeros(56)))
             time.sleep(0.02)
         assert not root.exists() or not any(root.iterdir())
-        assert _wait(lambda: (pedal(1), root.exists() and any(root.iterdir()))[1])  # press: start
+        assert wait_until(lambda: (pedal(1), root.exists() and any(root.iterdir()))[1])  # press: start
         for i in range(60):
             pedal(0 if i > 5 else 1)
             ctrl.publish_msg(JointCommand(np.full(56, float(i))))
@@ -61,7 +52,7 @@ def test_the_pedal_starts_and_stops_episodes(tmp_path):
             pedal(1)  # press again: stop
             time.sleep(0.02)
         ep = next(root.iterdir())
-        assert _wait(lambda: (ep / "COMPLETE").exists())
+        assert wait_until(lambda: (ep / "COMPLETE").exists())
     finally:
         launcher.stop("test over")
         ctrl.close()
