@@ -19,10 +19,10 @@ def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):
     from spd_apps.policy_data import DatasetBatches, small_policy_config
     from spd_apps.policy_runtime import PolicyRuntime, load_norm
     from spd_apps.scenes_glue import scene_model_for
-    from spd_apps.scripted_operator import run_episode
     from spd_data.training_format import TrainingFormatConfig, build_training_dataset, render_dataset
     from spd_policy.batch import PolicyBatch
     from spd_policy.model import Policy
+    from spd_vr.scripted import run_episode
 
     # 2.5 s of the Jenga script: forming the pointing hand and the approach (no tower contact yet: fast).
     r = run_episode("jenga_tower_extract", 3, tmp_path / "episodes", max_duration_s=2.5)

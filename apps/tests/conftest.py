@@ -13,7 +13,7 @@ os.environ.setdefault("LP_NUM_THREADS", "1")  # see spd_apps.cli._environment_de
 @pytest.fixture(scope="session")
 def jenga_episode(tmp_path_factory):
     """(EpisodeResult, path) of the scripted operator's Jenga push, seed 0, recorded through SimEpisodeWriter."""
-    from spd_apps.scripted_operator import run_episode
+    from spd_vr.scripted import run_episode
 
     out = tmp_path_factory.mktemp("scripted")
     result = run_episode("jenga_tower_extract", 0, out)

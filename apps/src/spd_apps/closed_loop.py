@@ -76,17 +76,16 @@ def rollout(
     on_step: Callable[[int, int], None] | None = None,
 ) -> RolloutResult:
     """One closed-loop trial of `task` from the randomized reset `seed`; scored by the task's rubric."""
-    from spd_apps.task_scores import make_scorer
     from spd_data.render import CpuRenderer
     from spd_sim import tasks
     from spd_sim.contacts import hand_object_contacts
+    from spd_sim.scoring import task_scorer
 
     t0 = time.perf_counter()
     scene, sample = tasks.reset_task(task, seed=seed)
-    scorer = make_scorer(task, scene)
     for _ in range(round(SETTLE_S * CONTROL_HZ)):
         scene.step()
-    scorer.reset(scene)
+    scorer = task_scorer(task, scene)
     renderer = CpuRenderer(scene.model)
     writer = None
     if record_path is not None:
@@ -105,7 +104,7 @@ def rollout(
     n_steps = round(duration_s * TRAIN_HZ)
     prev = scene.qpos_robot
     queue: list[np.ndarray] = []
-    best, clamped, tick = 0, 0, 0
+    clamped, tick = 0, 0
     t_ns0 = time.monotonic_ns()
     try:
         for k in range(n_steps):
@@ -132,7 +131,7 @@ def rollout(
                     )
                 scene.step(safe)
                 tick += 1
-                best = max(best, scorer.update(scene))
+                scorer.update(scene)
             prev = safe
             if on_step is not None:
                 on_step(k + 1, n_steps)
@@ -147,8 +146,8 @@ def rollout(
         seed=seed,
         score=scorer.score,
         max_score=scorer.max_score,
-        stages_reached=best,
-        success=best >= scorer.success_score,
+        stages_reached=scorer.best,
+        success=scorer.reached_success,
         n_steps=n_steps,
         clamped_fraction=clamped / max(n_steps * joints.NUM_JOINTS, 1),
         wall_s=time.perf_counter() - t0,

@@ -70,8 +70,8 @@ class Stage:
 
 def run(args: argparse.Namespace) -> int:
     from spd_apps.scenes_glue import scene_model_for
-    from spd_apps.scripted_operator import run_episode
     from spd_data.training_format import TrainingFormatConfig, build_training_dataset, render_dataset
+    from spd_vr.scripted import run_episode
 
     if args.quick:
         args.episodes, args.steps, args.trials, args.trial_s = 1, 10, 1, 2.0

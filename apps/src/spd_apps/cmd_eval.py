@@ -59,7 +59,7 @@ def evaluate(
 ):
     from spd_apps.closed_loop import rollout
     from spd_apps.evaluation import plot_stages, summarize, write_table
-    from spd_apps.task_scores import STAGES, make_scorer
+    from spd_sim.scoring import task_scorer
 
     rows, raw = [], []
     total = len(policies) * len(tasks) * trials
@@ -81,8 +81,7 @@ def evaluate(
             from spd_sim import tasks as registry
 
             scene, _ = registry.reset_task(task, seed=seed)
-            stages = make_scorer(task, scene).stages
-            rows.append(summarize(name, task, results, stages or STAGES.get(task, ())))
+            rows.append(summarize(name, task, results, task_scorer(task, scene).stages))
     csv_path, md_path = write_table(rows, out)
     png = plot_stages(rows, out / "stages.png")
     (out / "trials.json").write_text(json.dumps(raw, indent=2))

@@ -33,7 +33,14 @@ def body_pose(scene: Scene, body: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_registry_names_every_evaluation_rubric():
-    assert sorted(RUBRICS) == ["bottles_in_bin", "cup_stacking", "jenga", "mug_hanging", "plate_racking"]
+    assert sorted(RUBRICS) == [
+        "bottles_in_bin",
+        "cup_stacking",
+        "jenga",
+        "mug_hanging",
+        "plate_racking",
+        "spelling_first_letter",
+    ]
     used = {get(t).rubric for t in list_tasks()} - {None}
     assert used == set(RUBRICS)
 
@@ -249,3 +256,37 @@ def test_mug_hook_check_needs_the_hook_inside_the_handle():
     pos, quat = body_pose(scene, "mug_0")
     place(scene, "mug_0", pos + [0.0, 0.0, 0.06], quat)  # lifted clear above the hook
     assert not rubric.hook_through_handle(scene, 0)
+
+
+def test_spelling_first_letter_needs_a_touch_before_it_counts_as_moved(monkeypatch):
+    scene, sample = reset_task("spelling_blocks_spelling", seed=2)
+    rubric = make_rubric("spelling_first_letter", scene)
+    mark = rubrics.SpellingFirstLetter.MARK_XY_M
+    p, q = body_pose(scene, rubric.body)
+    # Teleported onto the mark without a hand: neither stage (the move must happen under a hand).
+    place(scene, rubric.body, np.array([*mark, p[2]]), q)
+    assert rubric.update(scene) == 0
+    # Pushed there by a hand: moved (latched), then released on the mark: placed.
+    monkeypatch.setattr(rubrics, "hand_object_contacts", lambda s: {"left": {rubric.body}, "right": set()})
+    assert rubric.update(scene) == 1
+    monkeypatch.setattr(rubrics, "hand_object_contacts", lambda s: {"left": set(), "right": set()})
+    assert rubric.update(scene) == 2
+    place(scene, rubric.body, np.array([mark[0] + 0.1, mark[1], p[2]]), q)
+    assert rubric.update(scene) == 1, "placement is an end state, the move is latched"
+    assert rubric.stage_names() == ("first letter moved", "first letter on the mark")
+
+
+def test_task_scorer_success_is_the_tasks_success_stage_and_names_scorable_tasks():
+    from spd_sim.scoring import scorable_tasks, task_scorer
+
+    scene, _ = reset_task("jenga_tower_extract", seed=0)
+    scorer = task_scorer("jenga_tower_extract", scene)
+    assert scorer.success_score == 1 and scorer.max_score == 3
+    assert scorer.stages == ("pushed out", "pulled free", "on top")
+    assert scorer.update(scene) == 0 and not scorer.success and not scorer.reached_success
+    scorer.best = 1  # reached once, lost again: reached_success stays, success follows the score now
+    assert scorer.reached_success and not scorer.success
+    assert "spelling_blocks_spelling" in scorable_tasks()
+    scene, _ = reset_task("jenga_handover_r2l", seed=0)
+    with pytest.raises(LookupError, match="scorable tasks: .*jenga_tower_extract"):
+        task_scorer("jenga_handover_r2l", scene)

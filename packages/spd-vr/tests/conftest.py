@@ -113,3 +113,13 @@ def headset():
     for h in opened:
         with contextlib.suppress(Exception):
             h.close()
+
+
+@pytest.fixture(scope="session")
+def jenga_episode(tmp_path_factory):
+    """(EpisodeResult, path) of the scripted operator's Jenga push, seed 0, recorded through SimEpisodeWriter."""
+    from spd_vr.scripted import run_episode
+
+    out = tmp_path_factory.mktemp("scripted")
+    result = run_episode("jenga_tower_extract", 0, out)
+    return result, result.path

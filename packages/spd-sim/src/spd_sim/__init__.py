@@ -43,6 +43,9 @@ from spd_sim.scene import Scene as Scene
 from spd_sim.scene import SceneConfig as SceneConfig
 from spd_sim.scene import SceneObject as SceneObject
 from spd_sim.scenes.registry import SCENES as SCENES
+from spd_sim.scoring import TaskScorer as TaskScorer
+from spd_sim.scoring import scorable_tasks as scorable_tasks
+from spd_sim.scoring import task_scorer as task_scorer
 from spd_sim.tasks import Task as Task
 from spd_sim.tasks import build_scene as build_scene
 from spd_sim.tasks import list_tasks as list_tasks

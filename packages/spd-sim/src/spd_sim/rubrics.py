@@ -57,6 +57,8 @@ class Rubric(abc.ABC):
 
     name: str = ""
     max_score: int = 0
+    stages: tuple[str, ...] = ()
+    """Stage names in order (stage i is reached when the score is >= i); `stage_names()` pads them."""
 
     def __init__(self, scene: Scene):
         self.score = 0
@@ -69,11 +71,17 @@ class Rubric(abc.ABC):
     def progress(self) -> tuple[int, int]:
         return self.score, self.max_score
 
+    def stage_names(self) -> tuple[str, ...]:
+        """One name per score step 1..max_score (named `stages` first, then "stage i")."""
+        named = tuple(self.stages[: self.max_score])
+        return named + tuple(f"stage {i}" for i in range(len(named) + 1, self.max_score + 1))
+
 
 class BottlesInBin(Rubric):
     """+1 per bottle whose centre of mass is inside the bin (within its walls, below the rim); max 4."""
 
     name = "bottles_in_bin"
+    stages = ("1 bottle in bin", "2 bottles", "3 bottles", "4 bottles")
 
     def __init__(self, scene: Scene):
         super().__init__(scene)
@@ -216,6 +224,7 @@ class JengaExtract(Rubric):
 
     name = "jenga"
     max_score = 3
+    stages = ("pushed out", "pulled free", "on top")
     PUSH_M = 0.015
     COLLAPSE_M = 0.03
 
@@ -295,6 +304,7 @@ class MugHanging(Rubric):
 
     name = "mug_hanging"
     max_score = 3
+    stages = ("lifted", "handed over", "hung")
 
     def __init__(self, scene: Scene):
         super().__init__(scene)
@@ -358,12 +368,52 @@ class MugHanging(Rubric):
         return best
 
 
+class SpellingFirstLetter(Rubric):
+    """The first step of spelling the drawn word: slide its first letter onto the mark; max 2.
+
+    1. moved (latched): the block came 3 cm closer to the mark while a hand touched it;
+    2. placed (end state, after 1): its centre within `PLACE_TOL_M` of the mark, released (a cube rests on
+       any face).
+    The mark is `MARK_XY_M` (world frame), in front of the robot between the hands, where the word starts.
+    """
+
+    name = "spelling_first_letter"
+    max_score = 2
+    stages = ("first letter moved", "first letter on the mark")
+    MARK_XY_M = np.array([0.34, 0.0])
+    PLACE_TOL_M = 0.04
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        word = scene.sample.values.get("spelling/word") if scene.sample is not None else None
+        if word is None:
+            raise ValueError(
+                "the spelling_first_letter rubric needs a task that draws a word (spelling_blocks_spelling)"
+            )
+        self.word = str(word)
+        first = next(o for o in scene.objects if o.kind == f"block_{self.word[0]}")
+        self.body = first.body
+        self.id = _body_id(scene, first.body)
+        self.start_dist_m = float(np.linalg.norm(scene.data.xipos[self.id, :2] - self.MARK_XY_M))
+        self.moved = False
+
+    def update(self, scene: Scene) -> int:
+        held = set().union(*hand_object_contacts(scene).values())
+        dist = float(np.linalg.norm(scene.data.xipos[self.id, :2] - self.MARK_XY_M))
+        if not self.moved and self.body in held and dist < self.start_dist_m - 0.03:
+            self.moved = True
+        placed = self.moved and self.body not in held and dist < self.PLACE_TOL_M
+        self.score = int(self.moved) + int(placed)
+        return self.score
+
+
 RUBRICS: dict[str, type[Rubric]] = {
     "bottles_in_bin": BottlesInBin,
     "cup_stacking": CupStacking,
     "jenga": JengaExtract,
     "mug_hanging": MugHanging,
     "plate_racking": PlateRacking,
+    "spelling_first_letter": SpellingFirstLetter,
 }
 
 

@@ -14,6 +14,7 @@ register(
         60.0,
         {"layout": "tower"},
         rubric="jenga",
+        success_score=1,  # pushed out with the tower standing (what the scripted operator demonstrates)
     )
 )
 register(
@@ -81,6 +82,7 @@ register(
         _spelling_prompt,
         60.0,
         {"word": True, "n_distractors": 2},
+        rubric="spelling_first_letter",  # scores the first step only (the word's first letter on its mark)
     )
 )
 register(
@@ -183,5 +185,6 @@ register(
         60.0,
         {"n_bottles": 4},
         rubric="bottles_in_bin",
+        success_score=1,  # one bottle in the bin
     )
 )

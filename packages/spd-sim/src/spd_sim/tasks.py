@@ -37,6 +37,8 @@ class Task:
     """Task-level random values drawn before the scene (e.g. the word to spell); stored in the sample."""
     rubric: str | None = None
     """Name of the progress rubric in `spd_sim.rubrics.RUBRICS` (evaluation tasks only)."""
+    success_score: int | None = None
+    """Rubric score that counts as a success in evaluation and scripted collection; None: the maximum."""
 
     def prompt_for(self, values: dict[str, Any]) -> str:
         return self.prompt(values) if callable(self.prompt) else self.prompt

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from spd_apps.scripted_operator import Operator, hand_shape, interp_rot, rot_axis, scripted_tasks
+from spd_vr.scripted import scripted_tasks
+from spd_vr.scripted.operator import Operator, hand_shape, interp_rot, rot_axis
 
 
 def test_the_jenga_push_succeeds_by_the_rubric_and_records_a_complete_episode(jenga_episode):

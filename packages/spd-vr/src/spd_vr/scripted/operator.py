@@ -1,4 +1,4 @@
-"""A scripted operator: performs tasks in sim through the same path a human takes (belongs in spd-vr).
+"""The scripted operator: performs tasks in sim through the same path a human takes.
 
 A human in VR gives, per hand and per 60 Hz tick, a tracked wrist pose (WebXR frame, x-y-z-w) and the 25
 XRHand keypoints, plus the pedal (clutch); spd-retarget's `Retargeter` turns them into the 56-D command that
@@ -15,7 +15,7 @@ Like a human watching the scene, a script reads object poses from the sim and co
 sees (`servo`: the wrist target integrates the error of a point on the robot hand). Scripts are generators
 that yield once per tick; `Operator.move` interpolates a minimum-jerk path there.
 
-Task scripts live in `SCRIPTS` (a literal registry): task name -> script. Per-episode randomization comes
+Task scripts live in `spd_vr.scripted.SCRIPTS` (a literal registry): task name -> script. Per-episode randomization comes
 from the task registry (`spd_sim.tasks.reset_task(task, seed)`: object placements, sizes, masses, friction)
 plus the operator's own choices drawn from the same seed (which block, which hand, speeds).
 """
@@ -243,18 +243,18 @@ def run_episode(
     With `keep_failed=False` the episode file of an unsuccessful attempt is removed (a human operator would
     discard it too); the result still reports it.
     """
-    from spd_apps.task_scores import make_scorer
     from spd_sim import tasks
     from spd_sim.contacts import hand_object_contacts
+    from spd_sim.scoring import task_scorer
+    from spd_vr.scripted import script_for
 
     scene, sample = tasks.reset_task(task, seed=seed)
     script = script or script_for(task)
     rng = np.random.default_rng([seed, 7919])
-    scorer = make_scorer(task, scene)
     # Let the objects settle before the operator starts (a human takes the headset on meanwhile).
     for _ in range(round(0.3 * CONTROL_HZ)):
         scene.step()
-    scorer.reset(scene)
+    scorer = task_scorer(task, scene)
     op = Operator(scene, rng)
     retargeter = Retargeter(q_init_rad=scene.qpos_robot)
     writer = None
@@ -271,13 +271,12 @@ def run_episode(
             path,
             scene.model,
             json.loads(sample.to_json()),
-            versions={"operator": "spd_apps.scripted_operator"},
+            versions={"operator": "spd_vr.scripted"},
         )
     t0 = time.perf_counter()
     gen = script(op)
     limit = round((max_duration_s or scene.task.target_duration_s) * CONTROL_HZ)
     t_ns0 = time.monotonic_ns()
-    best = 0
     try:
         for tick in range(limit):
             try:
@@ -296,7 +295,7 @@ def run_episode(
                 )
             scene.step(command)
             op.tick += 1
-            best = max(best, scorer.update(scene))
+            scorer.update(scene)
             if on_tick is not None:
                 on_tick(op, command)
         if writer is not None:
@@ -313,28 +312,11 @@ def run_episode(
         score=scorer.score,
         max_score=scorer.max_score,
         success=scorer.success,
-        stages_reached=best,
+        stages_reached=scorer.best,
         n_ticks=op.tick,
         wall_s=time.perf_counter() - t0,
         path=None if path is None else str(path),
     )
-
-
-def script_for(task: str) -> Script:
-    from spd_apps.operator_scripts import SCRIPTS
-
-    try:
-        return SCRIPTS[task]
-    except KeyError:
-        raise LookupError(
-            f"no operator script for task {task!r}; scripted tasks: {', '.join(sorted(SCRIPTS))}"
-        ) from None
-
-
-def scripted_tasks() -> list[str]:
-    from spd_apps.operator_scripts import SCRIPTS
-
-    return sorted(SCRIPTS)
 
 
 def summarize(results: list[EpisodeResult]) -> dict[str, Any]:
