@@ -127,6 +127,30 @@ class PolicyConfig:
         kw.update(overrides)
         return cls(**kw)
 
+    @classmethod
+    def small(cls, **overrides) -> PolicyConfig:
+        """A CPU-sized configuration (0.54 M parameters) at the real camera resolution (168 x 224), for demos.
+
+        28 px patches give a 6 x 8 grid over the full frame (no crop); 64-step windows are 2.1 s at 30 Hz
+        (8 image steps). `tiny` uses 24 x 32 images, which the renderer does not produce.
+        """
+        kw = dict(
+            image_hw=(168, 224),
+            seq_steps=64,
+            attn_window_steps=16,
+            vision=VisionConfig(
+                patch_size=28, embed_dim=32, depth=2, n_heads=2, crop_hw=(168, 224), layerscale_init=1.0
+            ),
+            n_layer=4,
+            d_model=64,
+            n_head=4,
+            fourier_dim=32,
+            chunk_pos_dim=32,
+            n_euler_steps=5,
+        )
+        kw.update(overrides)
+        return cls(**kw)
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
