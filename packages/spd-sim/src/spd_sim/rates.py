@@ -14,6 +14,9 @@ SERVO_HZ = 250
 CAMERA_FPS = 30
 TRAIN_HZ = 30
 """Training grid."""
+TICKS_PER_POLICY_STEP = (
+    CONTROL_HZ // TRAIN_HZ
+)  # 2 control ticks per 30 Hz policy step (command held or interpolated)
 IMAGE_EVERY_STEPS = 8
 """Images enter the policy every 8th training step."""
 ACTION_CHUNK = 8
