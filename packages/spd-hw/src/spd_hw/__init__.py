@@ -38,6 +38,7 @@ from spd_hw.rate_loop import RateLoop as RateLoop
 from spd_hw.recorder import STREAMS as STREAMS
 from spd_hw.recorder import EpisodeRecorder as EpisodeRecorder
 from spd_hw.recorder import preflight as preflight
+from spd_hw.speed_clamp import JointSpeedClamp as JointSpeedClamp
 from spd_hw.teleop import SimTeleopConfig as SimTeleopConfig
 from spd_hw.teleop import TeleopReport as TeleopReport
 from spd_hw.teleop import run_sim_teleop as run_sim_teleop
@@ -64,6 +65,7 @@ __all__ = [
     "EpisodeRecorder",
     "FollowerConfig",
     "GraphConfig",
+    "JointSpeedClamp",
     "Launcher",
     "LoopStats",
     "MalformedMessage",
