@@ -51,9 +51,48 @@ def test_cpu_renderer_gives_224x168_rgb_and_masks_for_the_three_cameras(object_s
     assert rgb[0, 0][table].mean(0)[0] > rgb[0, 0][table].mean(0)[2]
 
 
-@pytest.mark.skipif(
+needs_warp = pytest.mark.skipif(
     importlib.util.find_spec("mujoco_warp") is None, reason="needs the render extra (mujoco-warp)"
 )
+
+
+@needs_warp
+def test_warp_pack_kernel_matches_the_host_conversion():
+    """The on-device conversion equals the numpy one it replaced (uint8 rounding, geom -> instance lut)."""
+    import warp as wp
+
+    from spd_data.render import InstanceMap, geom_ids_to_instances
+    from spd_data.warp_kernels import pack_camera
+
+    rng = np.random.default_rng(0)
+    n, h, w, ngeom = 2, 5, 7, 6
+    rgb_f = rng.uniform(-0.1, 1.1, (n, h, w, 3)).astype(np.float32)
+    rgb_f[0, 0, 0] = [0.5 / 255, 254.5 / 255, 1.0]  # rounding edges
+    seg = np.stack([rng.integers(-1, ngeom, (n, h, w)), rng.choice([5, 5, 1], (n, h, w))], -1).astype(
+        np.int32
+    )
+    instances = InstanceMap(rng.integers(1, 4, ngeom).astype(np.int16), (), ())
+    lut = np.concatenate([[0], instances.geom_instance]).astype(np.int16)
+    out_rgb = wp.zeros((n, h, w, 3), dtype=wp.uint8, device="cpu")
+    out_mask = wp.zeros((n, h, w), dtype=wp.int16, device="cpu")
+    wp.launch(
+        pack_camera,
+        dim=(n, h, w),
+        inputs=[
+            wp.array(rgb_f, dtype=wp.vec3f, device="cpu"),
+            wp.array(seg, dtype=wp.vec2i, device="cpu"),
+            wp.array(lut, dtype=wp.int16, device="cpu"),
+            5,
+        ],
+        outputs=[out_rgb, out_mask],
+        device="cpu",
+    )
+    np.testing.assert_array_equal(out_rgb.numpy(), np.clip(rgb_f * 255.0 + 0.5, 0, 255).astype(np.uint8))
+    geom = np.where(seg[..., 1] == 5, seg[..., 0], -1)
+    np.testing.assert_array_equal(out_mask.numpy(), geom_ids_to_instances(geom, instances))
+
+
+@needs_warp
 @pytest.mark.slow
 def test_warp_batch_renderer_agrees_with_the_cpu_renderer_on_masks(object_scene):
     from spd_data.render import WarpBatchRenderer

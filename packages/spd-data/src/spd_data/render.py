@@ -204,8 +204,11 @@ class WarpBatchRenderer:
         try:
             import mujoco_warp as mjw
             import warp as wp
+
+            from spd_data.warp_kernels import pack_camera
         except ImportError as e:
             raise MissingDependencyError("mujoco_warp", "render", "the Warp batch renderer") from e
+        self._pack_camera = pack_camera
         self._mjw, self._wp = mjw, wp
         self.config = config
         self.nworld = int(nworld)
@@ -230,6 +233,11 @@ class WarpBatchRenderer:
             shape = (self.nworld, config.height_px, config.width_px)
             self._rgb_out = wp.zeros(shape, dtype=wp.vec3f)
             self._seg_out = wp.zeros(shape, dtype=wp.vec2i)
+            lut = np.concatenate([[0], self.instances.geom_instance]).astype(np.int16)
+            self._lut = wp.array(lut, dtype=wp.int16)
+            k = len(self._cam_ids)
+            self._rgb_u8 = [wp.zeros((*shape, 3), dtype=wp.uint8) for _ in range(k)]
+            self._mask16 = [wp.zeros(shape, dtype=wp.int16) for _ in range(k)]
         self._host = mujoco.MjData(self.model)
         self._qpos = np.zeros((self.nworld, self.model.nq), np.float32)
         self._mocap_pos = np.zeros((self.nworld, max(self.model.nmocap, 1), 3), np.float32)
@@ -263,14 +271,19 @@ class WarpBatchRenderer:
             mjw.camlight(self._m, self._d)
             mjw.refit_bvh(self._m, self._d, self._rc)
             mjw.render(self._m, self._d, self._rc)
+            # Unpack and convert on the device; only uint8 RGB + int16 masks of the b used worlds come back.
             for k in range(len(self._cam_ids)):
                 mjw.get_rgb(self._rc, k, self._rgb_out)
                 mjw.get_segmentation(self._rc, k, self._seg_out)
-                rgb_f = self._rgb_out.numpy()[:b]
-                rgb[:, k] = np.clip(rgb_f * 255.0 + 0.5, 0, 255).astype(np.uint8)
-                seg = self._seg_out.numpy()[:b]
-                geom = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
-                masks[:, k] = geom_ids_to_instances(geom, self.instances)
+                wp.launch(
+                    self._pack_camera,
+                    dim=(b, c.height_px, c.width_px),
+                    inputs=[self._rgb_out, self._seg_out, self._lut, int(mujoco.mjtObj.mjOBJ_GEOM)],
+                    outputs=[self._rgb_u8[k], self._mask16[k]],
+                )
+            for k in range(len(self._cam_ids)):
+                rgb[:, k] = self._rgb_u8[k][:b].numpy()
+                masks[:, k] = self._mask16[k][:b].numpy()
         return rgb, masks
 
 
