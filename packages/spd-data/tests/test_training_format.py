@@ -120,3 +120,44 @@ def test_raw_image_codec_holds_the_same_pixels_as_gzip(tmp_path, make_real_episo
     with h5py.File(tmp_path / "gz/episodes/r_s0.h5") as a, h5py.File(tmp_path / "raw/episodes/r_s0.h5") as b:
         assert b["images"].compression is None and a["images"].compression == "gzip"
         np.testing.assert_array_equal(a["images"][:], b["images"][:])
+
+
+def test_render_packs_episodes_of_one_scene_into_shared_batches_and_shards_agree(tmp_path, record_sim_episode):
+    """Two episodes of the same scene (6 image steps each) fill batches of 4 across the episode boundary;
+    rendering in two shards (one per GPU in a run) gives the same pixels as one unsharded render."""
+    import shutil
+
+    from spd_data.render import CpuRenderer
+
+    record_sim_episode(tmp_path / "src" / "sim0.h5", n_ticks=96)
+    record_sim_episode(tmp_path / "src" / "sim1.h5", n_ticks=96, revert_at=None)
+    ds = tmp_path / "ds"
+    build_training_dataset(tmp_path / "src", ds, TrainingFormatConfig(image_stride=8))
+    sharded = tmp_path / "ds_sharded"
+    shutil.copytree(ds, sharded)
+
+    batch_sizes = []
+    render_batch = CpuRenderer.render_batch
+
+    def counting(self, states, *a, **kw):  # the real renderer, observed
+        batch_sizes.append(len(states))
+        return render_batch(self, states, *a, **kw)
+
+    CpuRenderer.render_batch = counting
+    try:
+        assert render_dataset(ds, build_robot_scene, nworld=4, progress=False) == 12
+    finally:
+        CpuRenderer.render_batch = render_batch
+    assert batch_sizes == [4, 4, 4], "6 + 6 image steps in batches of 4 (one batch spans both episodes)"
+
+    with pytest.raises(ValueError, match="shard must be"):
+        render_dataset(sharded, build_robot_scene, shard=(2, 2))
+    assert render_dataset(sharded, build_robot_scene, nworld=4, progress=False, shard=(0, 2)) == 6
+    assert render_dataset(sharded, build_robot_scene, nworld=4, progress=False, shard=(1, 2)) == 6
+    assert render_dataset(sharded, build_robot_scene, nworld=4, progress=False) == 0
+    for name in ("sim0_s0.h5", "sim1_s0.h5"):
+        with h5py.File(ds / "episodes" / name) as a, h5py.File(sharded / "episodes" / name) as b:
+            assert a["rendered"][:].all() and b["rendered"][:].all()
+            np.testing.assert_array_equal(a["masks"][:], b["masks"][:])
+            np.testing.assert_array_equal(a["images"][:], b["images"][:])
+    assert all(e.rendered for e in read_index(sharded)[0])

@@ -70,6 +70,7 @@ from spd_data.training_format import build_training_dataset as build_training_da
 from spd_data.training_format import read_index as read_index
 from spd_data.training_format import rebuild_index as rebuild_index
 from spd_data.training_format import render_dataset as render_dataset
+from spd_data.training_format import render_dataset_sharded as render_dataset_sharded
 from spd_data.validate import EpisodeSummary as EpisodeSummary
 from spd_data.validate import InvalidEpisode as InvalidEpisode
 from spd_data.validate import find_episodes as find_episodes
@@ -133,6 +134,7 @@ __all__ = [
     "read_sim_episode",
     "rebuild_index",
     "render_dataset",
+    "render_dataset_sharded",
     "render_model",
     "replay_sim_episode",
     "resample",

@@ -382,22 +382,36 @@ def read_index(dataset: str | os.PathLike) -> tuple[list[EpisodeEntry], dict[str
     return [EpisodeEntry(**e) for e in index["episodes"]], index
 
 
+def task_scene_model(task_sample: dict[str, Any]):
+    """The compiled scene MjModel of a logged task sample, rebuilt by spd-sim's task registry
+    (`tasks.reconstruct`): `render_dataset`'s default `build_model` (states come from the episode rows)."""
+    from spd_sim import tasks
+
+    return tasks.reconstruct(task_sample).model
+
+
 def render_dataset(
     dataset: str | os.PathLike,
-    build_model: Callable[[dict[str, Any]], Any],
+    build_model: Callable[[dict[str, Any]], Any] = task_scene_model,
     *,
     backend: str = "cpu",
     nworld: int = 64,
     device: str | None = None,
     progress: bool = True,
     max_frames: int | None = None,
+    shard: tuple[int, int] = (0, 1),
 ) -> int:
     """Render images and masks of every sim episode in `dataset` not rendered yet; returns frames rendered.
 
-    Image steps of episodes that share a scene model are rendered together, `nworld` per batch (one per
-    Warp world; the CPU backend renders them in turn). After each batch the images, masks and `rendered`
-    flags are flushed, so a stopped render resumes at the first unrendered image step. `build_model` maps
-    the task sample to the scene MjModel (or (model, state)). `max_frames` stops early (tests, benches).
+    Episodes that share a scene model (hash of the compiled model) are rendered together: their unrendered
+    image steps are packed `nworld` per batch, one per Warp world, across episode boundaries (the CPU
+    backend renders them in turn). After each batch the images, masks and `rendered` flags are flushed, so
+    a stopped render resumes at the first unrendered image step. `build_model` maps the task sample to the
+    scene MjModel (or (model, state)); the default rebuilds it from spd-sim's task registry
+    (`task_scene_model`). `max_frames` stops early (tests, benches).
+
+    `shard=(k, n)`: render only the episodes whose position among the unrendered sim episodes is k mod n
+    (one process per GPU, see `render_dataset_sharded`); only the unsharded call rebuilds the index.
     """
     import hashlib
 
@@ -406,10 +420,13 @@ def render_dataset(
     from spd_data.render import Progress, instance_map, make_renderer
     from spd_data.sim_episode import read_sim_episode
 
+    k_shard, n_shard = shard
+    if not (n_shard >= 1 and 0 <= k_shard < n_shard):
+        raise ValueError(f"shard must be (k, n) with 0 <= k < n, got {shard}")
     root = Path(dataset)
     entries, _ = read_index(root)
-    todo = [e for e in entries if e.source_kind == "sim" and not e.rendered]
-    # group by scene model (hash of the compiled model) so that one renderer serves many episodes
+    todo = [e for e in entries if e.source_kind == "sim" and not e.rendered][k_shard::n_shard]
+    # group by scene model so that one renderer (one set of Warp worlds) serves many episodes
     groups: dict[str, tuple[Any, list[tuple[EpisodeEntry, Any]]]] = {}
     total = 0
     for e in todo:
@@ -422,34 +439,75 @@ def render_dataset(
         groups.setdefault(key, (model, []))[1].append((e, src))
         with h5py.File(root / e.file, "r") as f:
             total += int((~f["rendered"][:]).sum())
-    bar = Progress(total if max_frames is None else min(total, max_frames), "render", progress)
+    label = "render" if n_shard == 1 else f"render shard {k_shard}/{n_shard}"
+    bar = Progress(total if max_frames is None else min(total, max_frames), label, progress)
     done = 0
     for model, items in groups.values():
         renderer = make_renderer(model, backend, nworld=nworld, device=device)
         inst_json = json.dumps(instance_map(model).to_json())
+        files = [h5py.File(root / e.file, "r+") for e, _ in items]
         try:
-            for e, src in items:
-                with h5py.File(root / e.file, "r+") as f:
-                    f.attrs["instances_json"] = inst_json
-                    rendered = f["rendered"][:]
-                    stride = int(f.attrs["image_stride"])
-                    ticks = f["source_index/tick"][:]
-                    todo_i = np.flatnonzero(~rendered)
-                    for b0 in range(0, todo_i.size, nworld):
-                        if max_frames is not None and done >= max_frames:
-                            return done
-                        batch = todo_i[b0 : b0 + nworld]
-                        rgb, masks = renderer.render_batch(src.state[ticks[batch * stride]])
-                        for j, i in enumerate(batch):
-                            write_images(f, i, rgb[j])
-                            f["masks"][i] = masks[j]
-                        rendered[batch] = True
-                        f["rendered"][:] = rendered
-                        f.flush()
-                        done += len(batch)
-                        bar.update(len(batch), e.episode_id)
+            work = []  # (item, image step) of every unrendered image step of the group
+            for n, f in enumerate(files):
+                f.attrs["instances_json"] = inst_json
+                work += [(n, int(i)) for i in np.flatnonzero(~f["rendered"][:])]
+            for b0 in range(0, len(work), nworld):
+                if max_frames is not None and done >= max_frames:
+                    return done
+                batch = work[b0 : b0 + nworld]
+                states = []
+                for n, i in batch:
+                    f, src = files[n], items[n][1]
+                    tick = int(f["source_index/tick"][i * int(f.attrs["image_stride"])])
+                    states.append(src.state[tick])
+                rgb, masks = renderer.render_batch(np.stack(states))
+                touched = sorted({n for n, _ in batch})
+                for j, (n, i) in enumerate(batch):
+                    write_images(files[n], i, rgb[j])
+                    files[n]["masks"][i] = masks[j]
+                for n in touched:
+                    idx = [i for m, i in batch if m == n]
+                    rendered = files[n]["rendered"][:]
+                    rendered[idx] = True
+                    files[n]["rendered"][:] = rendered
+                    files[n].flush()
+                done += len(batch)
+                bar.update(len(batch), ",".join(items[n][0].episode_id for n in touched)[:40])
         finally:
+            for f in files:
+                f.close()
             renderer.close()
     bar.close()
-    rebuild_index(root)
+    if n_shard == 1:
+        rebuild_index(root)
     return done
+
+
+def _render_shard(args: tuple) -> int:
+    dataset, build_model, backend, nworld, device, k, n = args
+    return render_dataset(
+        dataset, build_model, backend=backend, nworld=nworld, device=device, shard=(k, n), progress=k == 0
+    )
+
+
+def render_dataset_sharded(
+    dataset: str | os.PathLike,
+    devices: list[str],
+    build_model: Callable[[dict[str, Any]], Any] = task_scene_model,
+    *,
+    backend: str = "warp",
+    nworld: int = 64,
+) -> int:
+    """`render_dataset` split over several devices ("cuda:0", "cuda:1", ...): one process per device,
+    each rendering the episodes of its shard (shard 0 shows progress), then one index rebuild.
+    Returns the frames rendered in all."""
+    import multiprocessing as mp
+
+    if not devices:
+        raise ValueError("render_dataset_sharded needs at least one device")
+    n = len(devices)
+    jobs = [(str(dataset), build_model, backend, nworld, d, k, n) for k, d in enumerate(devices)]
+    with mp.get_context("spawn").Pool(n) as pool:
+        frames = sum(pool.map(_render_shard, jobs))
+    rebuild_index(dataset)
+    return frames
