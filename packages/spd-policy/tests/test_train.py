@@ -167,3 +167,15 @@ def test_the_same_entry_point_trains_under_torchrun_ddp(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     folder = latest_checkpoint(tmp_path)
     assert folder is not None and folder.name == "step_00000002"
+
+
+def test_small_is_the_cpu_config_at_the_camera_resolution_and_dataset_needs_a_source(tmp_path):
+    args = train_mod.build_parser().parse_args(["--small", "--window", "1", "--dataset", str(tmp_path)])
+    cfg = train_mod.config_from_args(args)
+    assert cfg.model == PolicyConfig.small(attn_window_steps=1) and cfg.model.image_hw == (168, 224)
+    assert cfg.batch_size == 4 and cfg.dataset == str(tmp_path)
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(SpdPolicyError, match=r"spd_data\.loader:policy_source"):
+        train_mod.main(["--dataset", str(tmp_path), "--run-dir", str(tmp_path / "run")])
+    with pytest.raises(SpdPolicyError, match="--tiny or --small"):
+        train_mod.config_from_args(train_mod.build_parser().parse_args(["--tiny", "--small"]))

@@ -1,6 +1,7 @@
 """spd_policy: the causal flow-matching transformer, its training and its rolling-KV-cache inference.
 
-See this package's README.md for the batch layout, the model and the benchmark notes.
+See this package's README.md for the batch layout, the model and the benchmark notes. The policy server
+(`spd_policy.serving`, the `serve` extra) is not imported here.
 """
 
 from spd_policy.batch import CAMERA_NAMES as CAMERA_NAMES
@@ -10,6 +11,7 @@ from spd_policy.batch import IMAGE_HW as IMAGE_HW
 from spd_policy.batch import JOINT_DIM as JOINT_DIM
 from spd_policy.batch import PolicyBatch as PolicyBatch
 from spd_policy.checkpoint import load_model_weights as load_model_weights
+from spd_policy.checkpoint import load_normalization as load_normalization
 from spd_policy.checkpoint import load_policy as load_policy
 from spd_policy.checkpoint import resolve_checkpoint as resolve_checkpoint
 from spd_policy.ema import Ema as Ema
@@ -23,9 +25,11 @@ from spd_policy.inference import InferenceEngine as InferenceEngine
 from spd_policy.model import Policy as Policy
 from spd_policy.model import PolicyConfig as PolicyConfig
 from spd_policy.model import count_parameters as count_parameters
+from spd_policy.normalization import Normalization as Normalization
 from spd_policy.optim import OptimConfig as OptimConfig
 from spd_policy.optim import build_optimizers as build_optimizers
 from spd_policy.optim import split_parameters as split_parameters
+from spd_policy.runtime import PolicyRuntime as PolicyRuntime
 from spd_policy.synthetic import SyntheticTask as SyntheticTask
 from spd_policy.vision import VisionConfig as VisionConfig
 from spd_policy.vision import build_encoder as build_encoder
@@ -53,11 +57,13 @@ __all__ = [
     "CheckpointError",
     "Ema",
     "InferenceEngine",
+    "Normalization",
     "OptimConfig",
     "Policy",
     "PolicyBatch",
     "PolicyBatchError",
     "PolicyConfig",
+    "PolicyRuntime",
     "SpdPolicyError",
     "SyntheticTask",
     "TrainConfig",
@@ -72,6 +78,7 @@ __all__ = [
     "ema_decay",
     "load_dinov3_weights",
     "load_model_weights",
+    "load_normalization",
     "load_policy",
     "resolve_checkpoint",
     "split_parameters",

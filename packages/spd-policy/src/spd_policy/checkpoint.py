@@ -6,6 +6,8 @@ run_dir/checkpoints/step_00001000/
     ema.safetensors      EMA of the trainable weights (use these for inference)
     train_state.pt       optimiser states, step, loss-log position
     config.json          TrainConfig and PolicyConfig as JSON
+    norm_stats.json      the data's per-joint normalisation (`spd_policy.normalization`), when the data
+                         source gave one (`norm_stats`); the synthetic task has none
 run_dir/checkpoints/latest   text: the name of the newest complete folder
 """
 
@@ -20,6 +22,7 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 from spd_policy.errors import CheckpointError
+from spd_policy.normalization import NORM_STATS_JSON, Normalization
 
 
 def _model_tensors(model: nn.Module, include_encoder: bool) -> dict[str, torch.Tensor]:
@@ -40,8 +43,9 @@ def save_checkpoint(
     config: dict,
     extra: dict | None = None,
     include_encoder: bool = True,
+    norm_stats: Normalization | None = None,
 ) -> Path:
-    """Write one checkpoint folder, then point `latest` at it. Returns the folder."""
+    """Write one checkpoint folder (with `norm_stats.json` when given), then point `latest` at it."""
     root = Path(run_dir) / "checkpoints"
     folder = root / f"step_{step:08d}"
     folder.mkdir(parents=True, exist_ok=True)
@@ -52,6 +56,8 @@ def save_checkpoint(
         folder / "train_state.pt",
     )
     (folder / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    if norm_stats is not None:
+        norm_stats.write(folder / NORM_STATS_JSON)
     tmp = root / "latest.tmp"
     tmp.write_text(folder.name)
     os.replace(tmp, root / "latest")
@@ -107,6 +113,18 @@ def load_policy(path: str | Path, which: str = "ema", device: str | torch.device
         model = Policy(cfg)
     load_model_weights(model, folder, which=which)
     return model.eval()
+
+
+def load_normalization(path: str | Path) -> Normalization:
+    """The normalisation a checkpoint (run folder or step folder) was trained with (`norm_stats.json`)."""
+    folder = resolve_checkpoint(path)
+    file = folder / NORM_STATS_JSON
+    if not file.is_file():
+        raise CheckpointError(
+            f"{folder} has no {NORM_STATS_JSON}: it was trained on data without normalisation statistics "
+            "(the synthetic task) or before checkpoints carried them; give the statistics explicitly"
+        )
+    return Normalization.read(file)
 
 
 def load_train_state(folder: str | Path) -> dict:

@@ -7,8 +7,11 @@
 
 Data: `--synthetic` uses :class:`spd_policy.synthetic.SyntheticTask`; `--data MODULE:FUNCTION` calls
 `FUNCTION(train_config, rank, world_size)`, which returns an object with `batch(step)` (resumable,
-bit-exact) or an iterable of mappings in the layout of :mod:`spd_policy.batch` (spd-data's loader).
-Python callers pass `data=` to :func:`train` directly.
+bit-exact) or an iterable of mappings in the layout of :mod:`spd_policy.batch` (spd-data's loader:
+`--data spd_data.loader:policy_source --dataset DIR`, DIR in `train_config.dataset`).
+Python callers pass `data=` to :func:`train` directly. A source with a `norm_stats` attribute (a
+:class:`spd_policy.normalization.Normalization` or its JSON mapping) has it written into every checkpoint
+(`norm_stats.json`), so the checkpoint alone runs the policy in joint units.
 
 Exact resume: every step seeds torch from (seed, step, rank), data come from `batch(step)`, and the
 checkpoint holds the optimiser states and the EMA, so a run resumed from step k repeats the same
@@ -38,6 +41,7 @@ from spd_policy.checkpoint import latest_checkpoint, load_model_weights, load_tr
 from spd_policy.ema import Ema
 from spd_policy.errors import SpdPolicyError, UnknownChoiceError
 from spd_policy.model import Policy, PolicyConfig, count_parameters, format_parameter_counts
+from spd_policy.normalization import Normalization
 from spd_policy.optim import OptimConfig, build_optimizers
 from spd_policy.synthetic import SyntheticTask
 from spd_policy.training_log import TrainingLog
@@ -72,6 +76,7 @@ class TrainConfig:
     resume: bool = True  # continue from run_dir's latest checkpoint if there is one
     device: str = "auto"
     quiet: bool = False
+    dataset: str | None = None  # dataset folder for the `--data` source (spd_data.loader:policy_source)
     model: PolicyConfig = dataclasses.field(default_factory=PolicyConfig)
 
     @property
@@ -171,6 +176,14 @@ def _load_data(spec: str, cfg: TrainConfig, dist_info: Distributed) -> Any:
     return getattr(importlib.import_module(mod), fn)(cfg, dist_info.rank, dist_info.world_size)
 
 
+def data_normalization(data: Any) -> Normalization | None:
+    """The data source's `norm_stats` (a Normalization or its JSON mapping), or None if it has none."""
+    stats = getattr(data, "norm_stats", None)
+    if stats is None or isinstance(stats, Normalization):
+        return stats
+    return Normalization.from_json(stats)
+
+
 def seed_step(seed: int, step: int, rank: int) -> None:
     torch.manual_seed((seed * 1_000_003 + step) * 64 + rank)
 
@@ -202,6 +215,11 @@ class Trainer:
         per_rank = max(1, cfg.batch_size // self.dist.world_size)
         if data is None:
             data = SyntheticTask(cfg.model, per_rank, seed=cfg.seed, rank=self.dist.rank, device=self.device)
+        self.norm_stats = data_normalization(data)
+        if self.norm_stats is not None and self.norm_stats.dim != cfg.model.action_dim:
+            raise SpdPolicyError(
+                f"the data's normalisation has {self.norm_stats.dim} joints, the model {cfg.model.action_dim}"
+            )
         self.source: BatchSource | FeaturePool = BatchSource(data, self.device)
         if cfg.encoder_mode == "cached":
             self.source = FeaturePool(self.source, self.model, cfg.feature_pool_size)
@@ -277,6 +295,7 @@ class Trainer:
             self.optimizers,
             {"train": cfg.to_dict()},
             include_encoder=cfg.model.vision.checkpoint_path is None,
+            norm_stats=self.norm_stats,
         )
 
     def run(self) -> dict:
@@ -340,10 +359,16 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
     )
     p.add_argument("--data", default=None, metavar="MODULE:FUNCTION")
     p.add_argument(
+        "--dataset", default=None, metavar="DIR", help="dataset folder for --data (train_config.dataset)"
+    )
+    p.add_argument(
         "--from", dest="init_from", default=None, metavar="CKPT", help="fine-tune from a checkpoint"
     )
     p.add_argument("--init-weights", choices=("ema", "model"), default="ema")
     p.add_argument("--tiny", action="store_true", help="tiny model (tests, CPU smoke runs)")
+    p.add_argument(
+        "--small", action="store_true", help="small CPU model at the real 168x224 resolution (demos)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log-every", type=int, default=10)
     p.add_argument("--ckpt-every", type=int, default=1000)
@@ -360,7 +385,14 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         model_kw["attn_window_steps"] = args.window
     if args.chunk is not None:
         model_kw["chunk_size"] = args.chunk
-    model = PolicyConfig.tiny(**model_kw) if args.tiny else PolicyConfig(**model_kw)
+    if args.tiny and args.small:
+        raise SpdPolicyError("give --tiny or --small, not both")
+    if args.tiny:
+        model = PolicyConfig.tiny(**model_kw)
+    elif args.small:
+        model = PolicyConfig.small(**model_kw)
+    else:
+        model = PolicyConfig(**model_kw)
     model.vision.checkpoint_path = args.vision_checkpoint
     model.vision.provider = args.vision_provider
     task_steps = {}
@@ -385,6 +417,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         resume=not args.no_resume,
         device=args.device,
         quiet=args.quiet,
+        dataset=args.dataset,
         model=model,
     )
     if args.steps is not None:
@@ -393,6 +426,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         cfg.batch_size = args.batch_size
     elif args.tiny:
         cfg.batch_size = 8
+    elif args.small:
+        cfg.batch_size = 4
     if args.lr is not None:
         cfg.optim.lr = args.lr
     return cfg
@@ -402,6 +437,11 @@ def main(argv: list[str] | None = None, data: Any = None) -> dict:
     """`spd train` / `spd-policy-train`. Returns the run summary (also printed as JSON unless --quiet)."""
     args = build_parser().parse_args(argv)
     cfg = config_from_args(args)
+    if args.dataset is not None and args.data is None and data is None:
+        raise SpdPolicyError(
+            "--dataset DIR is read by a --data source: give --data MODULE:FUNCTION too "
+            "(spd-data's window loader: --data spd_data.loader:policy_source)"
+        )
     if args.print_config:
         print(json.dumps(cfg.to_dict(), indent=2, default=str))
         return cfg.to_dict()
