@@ -71,6 +71,7 @@ from spd_data.training_format import read_index as read_index
 from spd_data.training_format import rebuild_index as rebuild_index
 from spd_data.training_format import render_dataset as render_dataset
 from spd_data.training_format import render_dataset_sharded as render_dataset_sharded
+from spd_data.training_format import task_scene_model as task_scene_model
 from spd_data.validate import EpisodeSummary as EpisodeSummary
 from spd_data.validate import InvalidEpisode as InvalidEpisode
 from spd_data.validate import find_episodes as find_episodes
@@ -141,6 +142,7 @@ __all__ = [
     "scan_episodes",
     "software_versions",
     "split_episode",
+    "task_scene_model",
     "training_grid",
     "validate_episode",
 ]
