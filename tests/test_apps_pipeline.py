@@ -1,6 +1,6 @@
 """Cross-package: a scripted sim episode (spd-retarget -> spd-sim -> spd-data writer) becomes a training dataset
 (spd-data build + render) whose loader batches are valid spd-policy batches, trains a step, and drives the
-rolling-KV-cache engine in the closed loop (apps glue)."""
+rolling-KV-cache engine in spd-vr's closed-loop rollout through spd-hw's speed clamp."""
 
 from __future__ import annotations
 
@@ -15,13 +15,13 @@ os.environ.setdefault("LP_NUM_THREADS", "1")  # see spd_apps.cli._environment_de
 def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):
     import torch
 
-    from spd_apps.closed_loop import rollout
     from spd_apps.policy_data import DatasetBatches, small_policy_config
     from spd_apps.policy_runtime import PolicyRuntime, load_norm
-    from spd_apps.scenes_glue import scene_model_for
     from spd_data.training_format import TrainingFormatConfig, build_training_dataset, render_dataset
+    from spd_hw import JointSpeedClamp
     from spd_policy.batch import PolicyBatch
     from spd_policy.model import Policy
+    from spd_vr.policy_rollout import rollout
     from spd_vr.scripted import run_episode
 
     # 2.5 s of the Jenga script: forming the pointing hand and the approach (no tower contact yet: fast).
@@ -31,7 +31,7 @@ def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):
         tmp_path / "episodes", tmp_path / "data", TrainingFormatConfig(image_stride=8)
     )
     assert report.invalid == [] and len(report.written) == 1  # 2.5 s is < the 10 s contact-free cut limit
-    assert render_dataset(tmp_path / "data", scene_model_for, progress=False) == 10  # 75 grid steps / 8
+    assert render_dataset(tmp_path / "data", progress=False) == 10  # 75 grid steps / 8
 
     cfg = small_policy_config(seq_steps=32)
     raw = next(iter(DatasetBatches(str(tmp_path / "data"), cfg.seq_steps, batch_size=2)))
@@ -46,7 +46,14 @@ def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):
     assert torch.isfinite(loss)
 
     runtime = PolicyRuntime(model, load_norm(tmp_path / "data" / "stats.json"))
-    result = rollout(runtime, "jenga_tower_extract", 5, duration_s=0.6, record_path=tmp_path / "rollout.h5")
+    result = rollout(
+        runtime,
+        "jenga_tower_extract",
+        5,
+        clamp=JointSpeedClamp(arm_rad_s=2.0, hand_rad_s=6.0),
+        duration_s=0.6,
+        record_path=tmp_path / "rollout.h5",
+    )
     assert result.n_steps == 18 and result.max_score == 3
     from spd_data import read_sim_episode
 

@@ -69,7 +69,6 @@ class Stage:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spd_apps.scenes_glue import scene_model_for
     from spd_data.training_format import TrainingFormatConfig, build_training_dataset, render_dataset
     from spd_vr.scripted import run_episode
 
@@ -114,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     stage.begin("render", "rendering 3 cameras at 224x168 (CPU)")
-    n = render_dataset(dataset, scene_model_for, backend="cpu", progress=True)
+    n = render_dataset(dataset, backend="cpu", progress=True)
     print(f"      {n} image steps rendered", flush=True)
 
     stage.begin("train", f"training the small policy for {args.steps} steps")

@@ -11,8 +11,6 @@ Trial i uses seed `--seed + i` of the task registry, the same for every policy.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
 import sys
 from pathlib import Path
 
@@ -57,35 +55,21 @@ def evaluate(
     record: bool,
     quiet: bool,
 ):
-    from spd_apps.closed_loop import rollout
-    from spd_apps.evaluation import plot_stages, summarize, write_table
-    from spd_sim.scoring import task_scorer
+    """spd-vr's `evaluate` with the default joint-speed clamp, printing a line per trial unless `quiet`."""
+    from spd_hw import JointSpeedClamp
+    from spd_vr.evaluation import EvalConfig
+    from spd_vr.evaluation import evaluate as run_trials
 
-    rows, raw = [], []
-    total = len(policies) * len(tasks) * trials
-    done = 0
-    for name, policy in policies.items():
-        for task in tasks:
-            results = []
-            for i in range(trials):
-                rec = out / "rollouts" / f"{name}_{task}_seed{seed + i:04d}.h5" if record else None
-                r = rollout(policy, task, seed + i, duration_s=duration_s, record_path=rec)
-                results.append(r)
-                raw.append({"policy": name, **dataclasses.asdict(r)})
-                done += 1
-                if not quiet:
-                    print(
-                        f"[{done}/{total}] {name} {task} seed {r.seed}: best {r.stages_reached}/{r.max_score} ({r.wall_s:.1f} s)",
-                        flush=True,
-                    )
-            from spd_sim import tasks as registry
+    def progress(done: int, total: int, name: str, r) -> None:
+        if not quiet:
+            print(
+                f"[{done}/{total}] {name} {r.task} seed {r.seed}: best {r.stages_reached}/{r.max_score} ({r.wall_s:.1f} s)",
+                flush=True,
+            )
 
-            scene, _ = registry.reset_task(task, seed=seed)
-            rows.append(summarize(name, task, results, task_scorer(task, scene).stages))
-    csv_path, md_path = write_table(rows, out)
-    png = plot_stages(rows, out / "stages.png")
-    (out / "trials.json").write_text(json.dumps(raw, indent=2))
-    return rows, csv_path, md_path, png
+    config = EvalConfig(trials=trials, seed=seed, duration_s=duration_s, record=record)
+    report = run_trials(policies, tasks, config, clamp=JointSpeedClamp(), out_dir=out, on_trial=progress)
+    return report.rows, report.csv_path, report.md_path, report.png_path
 
 
 def run(args: argparse.Namespace) -> int:

@@ -3,7 +3,7 @@
     spd render runs/demo/dataset                 CPU OpenGL renderer (MUJOCO_GL=egl for headless)
     spd render runs/demo/dataset --backend warp  MuJoCo Warp batch renderer (GPU)
 
-Resumes where a stopped render left off (spd-data's `render_dataset`).
+Resumes where a stopped render left off (spd-data's `render_dataset`, scenes rebuilt from the task registry).
 """
 
 from __future__ import annotations
@@ -21,12 +21,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spd_apps.scenes_glue import scene_model_for
     from spd_data.training_format import render_dataset
 
     n = render_dataset(
         args.dataset,
-        scene_model_for,
         backend=args.backend,
         nworld=args.nworld,
         device=args.device,

@@ -1,16 +1,19 @@
-"""A policy in a closed loop in sim: spd-sim scene, rendered cameras, 30 Hz control, joint-speed clamp.
+"""A policy in a closed loop in sim: spd-sim scene, rendered cameras, 30 Hz control, a command safety filter.
+
+    from spd_hw import JointSpeedClamp
+    result = rollout(policy, "jenga_tower_extract", seed=1000, clamp=JointSpeedClamp(), record_path="r.h5")
 
 Per 30 Hz policy step k (two 60 Hz sim ticks, the command held over both, as on the training grid):
 
     q = measured robot joints (56,) [rad];  images = the three cameras (224x168) on image steps (every 8th)
     actions = policy.step(q, prev_action, t = k / 30 s, images)   -> the next 8 actions on image steps
-    a = next queued action (held when the queue runs dry), clamped to the joint-speed limit, then
-    scene.step(a) twice; the rubric scores every tick; optionally every tick is recorded with
+    a = next queued action (held when the queue runs dry), through `clamp.safe_command` (joint limits, joint
+    speed), then scene.step(a) twice; the rubric scores every tick; optionally every tick is recorded with
     spd-data's SimEpisodeWriter, so `spd view episode` shows a rollout like a demonstration.
 
-`policy` is anything with `reset()`, `is_image_step()`, `step(q_rad, prev_action_rad, t_s, images)`:
-`PolicyRuntime` (local, spd-policy's rolling-KV-cache engine) or `RemotePolicy` (`spd serve`).
-The speed clamp belongs in spd-hw's safety layer (its follower has one for the real arms).
+`policy` is anything with the `RolloutPolicy` interface (spd-policy's runtime, a `spd serve` client, a
+scripted test policy): spd-vr imports no policy code. `clamp` is anything with `CommandFilter`'s
+`safe_command`; spd-hw's `JointSpeedClamp` is the one the real robot's policy node uses.
 """
 
 from __future__ import annotations
@@ -20,33 +23,38 @@ import json
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
 from spd_sim import joints
-from spd_sim.rates import CONTROL_DT_S, CONTROL_HZ, TRAIN_HZ
+from spd_sim.rates import CONTROL_DT_S, CONTROL_HZ, TICKS_PER_POLICY_STEP, TRAIN_HZ
 
-TICKS_PER_POLICY_STEP = CONTROL_HZ // TRAIN_HZ  # 2
 SETTLE_S = 0.3
-"""Objects settle this long before the first step (as in scripted collection, so starts match the data)."""
+"""Objects settle this long [s] before the first step (as in scripted collection, so starts match the data)."""
 
 
-@dataclasses.dataclass(frozen=True)
-class JointSpeedClamp:
-    """|a[t] - a[t-1]| <= limit * dt per joint; arm and hand limits in [rad/s]."""
+class RolloutPolicy(Protocol):
+    """The 30 Hz policy step interface the rollout drives."""
 
-    arm_rad_s: float = 2.0
-    hand_rad_s: float = 6.0
+    def reset(self) -> None:
+        """Start a new episode (clears the policy's history)."""
 
-    def limits_rad_s(self) -> np.ndarray:
-        v = np.full(joints.NUM_JOINTS, self.hand_rad_s)
-        for side in joints.SIDES:
-            v[joints.arm_slice(side)] = self.arm_rad_s
-        return v
+    def is_image_step(self) -> bool:
+        """Whether the next `step` needs the camera images."""
 
-    def apply(self, a_rad: np.ndarray, prev_rad: np.ndarray, dt_s: float) -> np.ndarray:
-        step = self.limits_rad_s() * dt_s
-        return prev_rad + np.clip(np.asarray(a_rad) - prev_rad, -step, step)
+    def step(
+        self, q_rad: np.ndarray, prev_action_rad: np.ndarray, t_s: float, images: np.ndarray | None
+    ) -> np.ndarray | None:
+        """Measured joints (56,) [rad], previous command (56,) [rad], time [s], images (K, 168, 224, 3) uint8
+        on image steps (else None) -> (n, 56) next actions [rad], or None to keep the queued ones."""
+
+
+class CommandFilter(Protocol):
+    """The safety filter between policy and robot (spd-hw's `JointSpeedClamp`)."""
+
+    def safe_command(self, a_rad: np.ndarray, prev_rad: np.ndarray, dt_s: float) -> tuple[np.ndarray, int]:
+        """(command (56,) [rad], joints changed by the speed limit)."""
 
 
 @dataclasses.dataclass
@@ -58,29 +66,38 @@ class RolloutResult:
     stages_reached: int
     """Highest rubric score reached at any tick."""
     success: bool
+    """The task's success stage was reached at some tick."""
     n_steps: int
+    """30 Hz policy steps."""
     clamped_fraction: float
-    """Fraction of joint commands (steps x 56 joints) that the speed clamp changed."""
+    """Fraction of joint commands (steps x 56 joints) that the speed limit changed."""
     wall_s: float
     path: str | None
+    """The recorded episode, or None."""
+    stage_names: tuple[str, ...] = ()
+    """The rubric's stage names 1..max_score."""
 
 
 def rollout(
-    policy,
+    policy: RolloutPolicy,
     task: str,
     seed: int,
     *,
+    clamp: CommandFilter,
     duration_s: float = 8.0,
-    clamp: JointSpeedClamp = JointSpeedClamp(),
     record_path: str | Path | None = None,
     on_step: Callable[[int, int], None] | None = None,
 ) -> RolloutResult:
-    """One closed-loop trial of `task` from the randomized reset `seed`; scored by the task's rubric."""
+    """One closed-loop trial of `task` from the randomized reset `seed` for `duration_s` [s], every command
+    through `clamp`; scored by the task's rubric. `on_step(k, n)` after each of the n policy steps."""
+    from spd_data import SimEpisodeWriter
     from spd_data.render import CpuRenderer
     from spd_sim import tasks
     from spd_sim.contacts import hand_object_contacts
     from spd_sim.scoring import task_scorer
 
+    if not duration_s > 0:
+        raise ValueError(f"duration_s must be positive, got {duration_s!r}")
     t0 = time.perf_counter()
     scene, sample = tasks.reset_task(task, seed=seed)
     for _ in range(round(SETTLE_S * CONTROL_HZ)):
@@ -89,8 +106,6 @@ def rollout(
     renderer = CpuRenderer(scene.model)
     writer = None
     if record_path is not None:
-        from spd_data import SimEpisodeWriter
-
         record_path = Path(record_path)
         if record_path.exists():
             record_path.unlink()
@@ -98,7 +113,7 @@ def rollout(
             record_path,
             scene.model,
             json.loads(sample.to_json()),
-            versions={"operator": "spd deploy (policy)"},
+            versions={"operator": "spd_vr.policy_rollout"},
         )
     policy.reset()
     n_steps = round(duration_s * TRAIN_HZ)
@@ -117,9 +132,8 @@ def rollout(
             if actions is not None:
                 queue = [a for a in np.asarray(actions)]
             a = queue.pop(0) if queue else prev
-            a = joints.clip_to_limits(np.asarray(a, np.float64))
-            safe = clamp.apply(a, prev, 1.0 / TRAIN_HZ)
-            clamped += int(np.count_nonzero(np.abs(safe - a) > 1e-9))
+            safe, n_clamped = clamp.safe_command(a, prev, 1.0 / TRAIN_HZ)
+            clamped += n_clamped
             for _ in range(TICKS_PER_POLICY_STEP):
                 if writer is not None:
                     touching = hand_object_contacts(scene)
@@ -152,4 +166,5 @@ def rollout(
         clamped_fraction=clamped / max(n_steps * joints.NUM_JOINTS, 1),
         wall_s=time.perf_counter() - t0,
         path=None if record_path is None else str(record_path),
+        stage_names=tuple(scorer.stages),
     )
