@@ -83,7 +83,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spd_apps.closed_loop import JointSpeedClamp, rollout
+    from spd_hw import JointSpeedClamp
+    from spd_vr.policy_rollout import rollout
 
     if args.real:
         return run_real(args)
