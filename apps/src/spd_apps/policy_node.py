@@ -29,9 +29,9 @@ import time
 
 import numpy as np
 
-from spd_apps.closed_loop import TICKS_PER_POLICY_STEP, JointSpeedClamp
+from spd_hw.speed_clamp import JointSpeedClamp
 from spd_sim import CAMERA_NAMES, joints
-from spd_sim.rates import CONTROL_HZ, TRAIN_HZ
+from spd_sim.rates import CONTROL_HZ, TICKS_PER_POLICY_STEP, TRAIN_HZ
 
 _log = logging.getLogger(__name__)
 
