@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from spd_apps.closed_loop import JointSpeedClamp
 from spd_apps.policy_node import PolicyCommander, decode_rgb
+from spd_hw import JointSpeedClamp
 from spd_sim import joints
 
 
