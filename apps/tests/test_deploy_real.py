@@ -15,9 +15,9 @@ import h5py
 import numpy as np
 import pytest
 
-from spd_apps.closed_loop import JointSpeedClamp
 from spd_apps.policy_node import PolicyNodeConfig
 from spd_apps.real_deploy import POLICY_PROCESS, RealDeployConfig, start_real_deploy
+from spd_hw import JointSpeedClamp
 from spd_sim import joints
 
 ARM_SPEED_RAD_S = 1.0
