@@ -23,6 +23,11 @@ Sampling is deterministic: `WindowSampler(seed, epoch)` draws (episode, start) u
 window start (starts at multiples of the dataset's image stride, so image steps exist), from a numpy
 generator seeded with (seed, epoch); the result does not depend on the number of workers. Workers open the
 HDF5 files lazily, after the fork. Batches are pinned when a CUDA device is present (`pin_memory=None`).
+
+spd-policy's trainer: `policy_source(train_config, rank, world_size)` is a `--data MODULE:FUNCTION` source
+(`spd-policy-train --data spd_data.loader:policy_source --dataset DIR`): `PolicyBatches`, an endless stream
+of these batches epoch after epoch, whose `norm_stats` (the statistics it normalised with) the trainer writes
+into every checkpoint.
 """
 
 from __future__ import annotations
@@ -90,9 +95,7 @@ class WindowDataset(Dataset):
                     f"{self.root / e.file}: images stored every {e.image_stride} steps cannot serve every "
                     f"{config.image_every_steps}"
                 )
-        stats_path = self.root / STATS_JSON
-        stats = NormStats.from_json(json.loads(stats_path.read_text()))
-        self.stats = stats.symmetrized() if config.symmetric_stats else stats
+        self.stats = loader_norm_stats(self.root, symmetric=config.symmetric_stats)
         self._files: dict[int, h5py.File] = {}
         self._pid = os.getpid()
 
@@ -220,4 +223,90 @@ def make_loader(dataset: str | os.PathLike, config: LoaderConfig = LoaderConfig(
         persistent_workers=config.num_workers > 0,
         prefetch_factor=config.prefetch_factor if config.num_workers > 0 else None,
         multiprocessing_context="fork" if config.num_workers > 0 else None,
+    )
+
+
+def loader_norm_stats(path: str | os.PathLike, symmetric: bool = True) -> NormStats:
+    """The statistics the loader normalises with: a dataset folder's (or a `stats.json` file's) `NormStats`,
+    symmetrised under the mirror map unless `symmetric=False`."""
+    path = Path(path)
+    file = path / STATS_JSON if path.is_dir() else path
+    if not file.is_file():
+        raise DatasetError(
+            f"{path} is not a training dataset (no {STATS_JSON}); build one with "
+            "spd_data.training_format.build_training_dataset (`spd data build`)"
+        )
+    stats = NormStats.from_json(json.loads(file.read_text()))
+    return stats.symmetrized() if symmetric else stats
+
+
+@dataclasses.dataclass
+class PolicyBatches:
+    """Batch mappings of `dataset` forever, epoch after epoch (`sampler.set_epoch`): spd-policy's training data.
+
+    `norm_stats` (JSON mapping, `NormStats.to_json`) is what the batches were normalised with; spd-policy's
+    trainer stores it in its checkpoints.
+    """
+
+    dataset: str
+    window_steps: int
+    batch_size: int
+    seed: int = 0
+    num_workers: int = 0
+    image_every_steps: int = IMAGE_EVERY_STEPS
+    load_masks: bool = False
+    """Instance masks for pixel-space augmentations (spd-policy's trainer does not read them)."""
+
+    def __post_init__(self) -> None:
+        self._stats = loader_norm_stats(self.dataset)  # fails early on a folder that is not a dataset
+
+    @property
+    def norm_stats(self) -> dict[str, Any]:
+        return self._stats.to_json()
+
+    def loader_config(self) -> LoaderConfig:
+        return LoaderConfig(
+            window_steps=self.window_steps,
+            image_every_steps=self.image_every_steps,
+            batch_size=self.batch_size,
+            num_workers=self.num_workers,
+            seed=self.seed,
+            load_masks=self.load_masks,
+        )
+
+    def __iter__(self):
+        loader = make_loader(self.dataset, self.loader_config())
+        epoch = 0
+        while True:
+            loader.sampler.set_epoch(epoch)
+            yield from loader
+            epoch += 1
+
+
+RANK_SEED_STRIDE = 1_000_003
+"""Rank r of a distributed run samples with seed `seed + r * RANK_SEED_STRIDE` (rank 0: the run's seed)."""
+
+
+def policy_source(
+    train_config: Any, rank: int = 0, world_size: int = 1, *, num_workers: int = 2
+) -> PolicyBatches:
+    """spd-policy's `--data` hook: windows of `train_config.dataset` as long as the model's `seq_steps`.
+
+    Reads `train_config.dataset`, `.batch_size` (global: each of `world_size` ranks gets its share), `.seed`
+    and `.model.seq_steps` / `.model.image_every_steps` (spd-policy's `TrainConfig`, not imported here).
+    """
+    dataset = getattr(train_config, "dataset", None)
+    if not dataset:
+        raise InvalidConfigError(
+            "spd_data.loader:policy_source reads the dataset folder from the training config: give --dataset DIR"
+        )
+    if not 0 <= rank < world_size:
+        raise InvalidConfigError(f"rank {rank} is not in 0..{world_size - 1}")
+    return PolicyBatches(
+        str(dataset),
+        window_steps=train_config.model.seq_steps,
+        batch_size=max(1, train_config.batch_size // world_size),
+        seed=train_config.seed + rank * RANK_SEED_STRIDE,
+        num_workers=num_workers,
+        image_every_steps=train_config.model.image_every_steps,
     )
