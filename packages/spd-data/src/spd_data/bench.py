@@ -181,6 +181,74 @@ def build_bench_dataset(
     return ds
 
 
+def bench_render_dataset(
+    root: Path,
+    scene,
+    sample,
+    episodes: int,
+    seconds: float,
+    backend: str,
+    nworld: int,
+    device_sets: list[list[str]],
+    quiet: bool,
+) -> dict[str, Any]:
+    """`render_dataset_sharded` end to end (model rebuild from the task sample, batches across episodes,
+    HDF5 writes, one process per device) on `episodes` recorded episodes of `seconds` each, images every
+    8th step; once per device set, each on a fresh copy of the unrendered dataset."""
+    import json
+    import shutil
+
+    import mujoco
+
+    from spd_data.sim_episode import SimEpisodeWriter
+    from spd_data.training_format import TrainingFormatConfig, build_training_dataset, render_dataset_sharded
+    from spd_sim import home_qpos
+
+    model, data = scene.model, scene.data
+    adr = scene.qpos_adr
+    q0 = data.qpos.copy()
+    src = root / "src"
+    n_ticks = int(seconds * 60)
+    home = home_qpos()
+    for e in range(episodes):
+        rng = np.random.default_rng(e)
+        data.qpos[:] = q0
+        with SimEpisodeWriter(src / f"ep{e:03d}.h5", model, json.loads(sample.to_json())) as w:
+            phase = rng.uniform(0, 2 * np.pi, 56)
+            for i in range(n_ticks):
+                cmd = home + 0.15 * np.sin(2 * np.pi * 0.2 * i / 60 + phase)
+                w.append(10**9 + i * 16_666_667, cmd, data, (True, False))
+                data.qpos[adr] = cmd
+                data.time += 1 / 60
+                mujoco.mj_kinematics(model, data)
+    clean = root / "ds_clean"
+    build_training_dataset(src, clean, TrainingFormatConfig(image_stride=8))
+    out: dict[str, Any] = {"episodes": episodes, "seconds_per_episode": seconds, "backend": backend}
+    for devices in device_sets:
+        ds = root / f"ds_{len(devices)}"
+        shutil.copytree(clean, ds)
+        t0 = time.perf_counter()
+        frames = render_dataset_sharded(ds, devices, backend=backend, nworld=nworld) * 3
+        wall = time.perf_counter() - t0
+        out[f"devices_{len(devices)}"] = {
+            "devices": devices,
+            "frames": frames,
+            "wall_s": wall,
+            "frames_per_s": frames / wall,
+            "includes": "process start, scene rebuild, Warp setup (kernels cached), render, HDF5 writes",
+        }
+        _log(
+            quiet,
+            f"render_dataset on {devices}: {frames / wall:.1f} frames/s ({frames} frames, {wall:.1f} s)",
+        )
+        shutil.rmtree(ds)
+    if len(device_sets) > 1:
+        one, many = out[f"devices_{len(device_sets[0])}"], out[f"devices_{len(device_sets[-1])}"]
+        n = len(device_sets[-1]) / len(device_sets[0])
+        out["scaling_efficiency"] = many["frames_per_s"] / (n * one["frames_per_s"])
+    return out
+
+
 def bench_storage(ds: Path) -> dict[str, Any]:
     import h5py
 
@@ -309,6 +377,19 @@ def _run(argv: list[str]) -> dict[str, Any]:
     p.add_argument("--codecs", default="gzip,jpeg", help="image codecs of the storage/loader parts")
     p.add_argument("--workers", default="0,2", help="loader worker counts timed (the first is the baseline)")
     p.add_argument("--workdir", default=None)
+    p.add_argument(
+        "--dataset-episodes",
+        type=int,
+        default=0,
+        help="render_dataset end to end on this many episodes (0: skip)",
+    )
+    p.add_argument("--dataset-seconds", type=float, default=30.0, help="length of each of those episodes [s]")
+    p.add_argument(
+        "--dataset-devices",
+        default=None,
+        help="comma-separated devices for render_dataset (default: the --warp-device, or cpu); with several, "
+        "it runs on the first alone and then on all (scaling efficiency)",
+    )
     a = p.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     result: dict[str, Any] = {
@@ -337,6 +418,22 @@ def _run(argv: list[str]) -> dict[str, Any]:
                 )
         except ImportError as e:
             result["render_warp"] = {"skipped": str(e)}
+    if a.dataset_episodes > 0:
+        backend = "cpu" if a.render_backend == "cpu" else "warp"
+        devices = (a.dataset_devices or a.warp_device or "cpu").split(",")
+        sets = [devices[:1], devices] if len(devices) > 1 else [devices]
+        with tempfile.TemporaryDirectory(dir=a.workdir) as tmp:
+            result["render_dataset"] = bench_render_dataset(
+                Path(tmp),
+                scene,
+                sample,
+                a.dataset_episodes,
+                a.dataset_seconds,
+                backend,
+                a.nworld,
+                sets,
+                a.quiet,
+            )
     if not a.skip_loader:
         for codec in a.codecs.split(","):
             with tempfile.TemporaryDirectory(dir=a.workdir) as tmp:

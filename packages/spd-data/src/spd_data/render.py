@@ -209,6 +209,7 @@ class WarpBatchRenderer:
         except ImportError as e:
             raise MissingDependencyError("mujoco_warp", "render", "the Warp batch renderer") from e
         self._pack_camera = pack_camera
+        wp.config.quiet = True  # Warp's per-module load lines go to stdout; `Progress` reports on stderr
         self._mjw, self._wp = mjw, wp
         self.config = config
         self.nworld = int(nworld)
