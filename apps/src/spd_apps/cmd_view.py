@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.what == "episode":
-        from spd_apps.episode_view import serve_episode
+        from spd_vr.episode_view import serve_episode
 
         if args.path is None:
             raise ValueError("spd view episode needs the episode file: spd view episode PATH")

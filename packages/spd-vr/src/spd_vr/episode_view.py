@@ -1,5 +1,7 @@
-"""`spd view episode PATH`: the browser debugger for a recorded episode or rollout (belongs in spd-sim's
-viser_view / spd-vr, built on `spd_sim.viser_view.SceneView`).
+"""The browser debugger for a recorded sim episode or rollout (`spd view episode PATH`), built on spd-sim's
+`viser_view.SceneView` and spd-data's episode reader.
+
+    serve_episode("runs/demo/report/rollouts/demo-policy_jenga_tower_extract_seed1000.h5", port=8080)
 
 Rebuilds the episode's scene from its task sample (`spd_sim.tasks.reconstruct`), then, for the tick under
 the timeline scrubber, restores the recorded state (`mj_setState`) and shows:
@@ -11,7 +13,8 @@ the timeline scrubber, restores the recorded state (`mj_setState`) and shows:
 * the tick, time, per-hand contact flags and operator events.
 
 Play/pause steps the scrubber at the recording rate. Works the same for a demonstration (spd-vr, `spd script`)
-and a policy rollout (`spd deploy --record`), because both are sim episodes of spd-data's schema.
+and a policy rollout (`spd_vr.policy_rollout`, `spd deploy --record`), because both are sim episodes of
+spd-data's schema. The joint plot needs the `plot` extra (matplotlib).
 """
 
 from __future__ import annotations
@@ -129,11 +132,9 @@ class EpisodeViewer:
     def _plot(self, tick: int) -> None:
         if tick < 0:
             return
-        import matplotlib
+        from spd_vr._plot import pyplot
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = pyplot()
         sl = GROUPS[self.group.value]
         fig, ax = plt.subplots(figsize=(4.0, 2.4), dpi=100)
         for j in range(sl.start, sl.stop):
