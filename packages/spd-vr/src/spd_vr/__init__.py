@@ -4,7 +4,9 @@
     server = SimServer(SimLoop(collection), ServerConfig(port=8765))
     server.start(); print(server.url)     # open it in the headset (see README.md)
 
-The package API is what this module re-exports; `spd collect` runs `spd_vr.collect.main(argv)`.
+The package API is what this module re-exports; `spd collect` runs `spd_vr.collect.main(argv)`. Besides the
+headset: the scripted operator (`spd_vr.scripted`), a policy's closed loop in sim (`rollout`, `evaluate`) and
+the episode debugger (`spd_vr.episode_view`).
 """
 
 __version__ = "0.1.0"
@@ -15,11 +17,16 @@ from spd_vr.collection import Outcome as Outcome
 from spd_vr.errors import InvalidConfigError as InvalidConfigError
 from spd_vr.errors import MessageRejected as MessageRejected
 from spd_vr.errors import SpdVrError as SpdVrError
+from spd_vr.evaluation import EvalConfig as EvalConfig
+from spd_vr.evaluation import EvalReport as EvalReport
+from spd_vr.evaluation import evaluate as evaluate
 from spd_vr.frames import WorldPlacement as WorldPlacement
 from spd_vr.messages import HandsMessage as HandsMessage
 from spd_vr.messages import MeshMessage as MeshMessage
 from spd_vr.messages import PosesMessage as PosesMessage
 from spd_vr.pedal import PedalKeys as PedalKeys
+from spd_vr.policy_rollout import RolloutResult as RolloutResult
+from spd_vr.policy_rollout import rollout as rollout
 from spd_vr.server import ServerConfig as ServerConfig
 from spd_vr.server import SimServer as SimServer
 from spd_vr.sim_loop import SimLoop as SimLoop
@@ -28,6 +35,8 @@ from spd_vr.sim_loop import SimLoopConfig as SimLoopConfig
 __all__ = [
     "Collection",
     "CollectionConfig",
+    "EvalConfig",
+    "EvalReport",
     "HandsMessage",
     "InvalidConfigError",
     "MeshMessage",
@@ -35,6 +44,7 @@ __all__ = [
     "Outcome",
     "PedalKeys",
     "PosesMessage",
+    "RolloutResult",
     "ServerConfig",
     "SimLoop",
     "SimLoopConfig",
@@ -42,4 +52,6 @@ __all__ = [
     "SpdVrError",
     "WorldPlacement",
     "__version__",
+    "evaluate",
+    "rollout",
 ]
