@@ -1,4 +1,5 @@
-"""`spd doctor` runs every check on this machine and passes when the essentials work."""
+"""`spd doctor` runs its software checks and spd-hw's station checks on this machine; passes when the essentials
+work (the station checks themselves are tested in packages/spd-hw/tests/test_station_check.py)."""
 
 from __future__ import annotations
 

@@ -5,15 +5,16 @@
 
 Essentials (needed by every SPD job on this machine): Python >= 3.11, the six libraries import, MuJoCo
 renders offscreen with at least one backend (EGL or OSMesa), the Menagerie robot models resolve.
-Station checks (reported, never fatal): GPU/CUDA, CAN interfaces and motor traffic, cameras, the headset
-over adb. Nothing here sends on a network; on a CAN interface the doctor only listens.
+Reported, never fatal: GPU/CUDA, and spd-hw's station checks (`spd_hw.station_check`: CAN interfaces and
+motor traffic, cameras, the headset over adb), which this command only prints. Nothing sends on a network;
+on a CAN interface the doctor only listens. The software checks live here, not in a library, so that they
+still run when a library does not import.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import glob
 import importlib
 import importlib.metadata
 import json
@@ -62,6 +63,8 @@ print(int(img.sum() > 0))
 
 @dataclasses.dataclass
 class Check:
+    """A software check; the same fields as spd-hw's `station_check.CheckResult`."""
+
     name: str
     status: Status
     detail: str
@@ -197,138 +200,20 @@ def check_gpu() -> Check:
     return Check("gpu / cuda", "info", detail, fix)
 
 
-def can_interfaces() -> tuple[list[dict], str]:
-    """CAN links from `ip -details -json link` (kind can / vcan), and how they were found."""
-    ip = shutil.which("ip")
-    if ip is None:
-        return [], "`ip` not found (iproute2)"
-    rc, text = _run([ip, "-details", "-json", "link"])
-    if rc != 0:
-        return [], f"ip link failed: {text[:120]}"
+def run_checks(listen_s: float = 0.3) -> list:
+    """The software checks here, then spd-hw's station checks (`spd_hw.station_check`); if spd-hw itself
+    does not import, one FAIL line says so instead of a traceback."""
+    checks: list = [check_python(), *check_packages(), check_rendering(), check_menagerie(), check_gpu()]
     try:
-        links = json.loads(text)
-    except json.JSONDecodeError:
-        return [], "ip -json output unreadable"
-    out = []
-    for link in links:
-        kind = (link.get("linkinfo") or {}).get("info_kind") or ""
-        if link.get("link_type") == "can" or kind in ("can", "vcan"):
-            out.append({"name": link["ifname"], "kind": kind or "can", "state": link.get("operstate", "?")})
-    return out, f"{len(links)} links"
-
-
-def check_can(listen_s: float) -> list[Check]:
-    links, how = can_interfaces()
-    detected = ""
-    try:
-        import can
-
-        configs = can.detect_available_configs(interfaces=["socketcan"])
-        detected = f"; python-can socketcan: {[c.get('channel') for c in configs]}"
-    except Exception as e:  # python-can missing or no socketcan support on this OS
-        detected = f"; python-can detect: {type(e).__name__}"
-    if not links:
-        return [
+        from spd_hw.station_check import station_checks
+    except Exception as e:  # the doctor reports a broken install, it does not crash on it
+        checks.append(
             Check(
-                "can interfaces",
-                "info",
-                f"none ({how}){detected}",
-                "on a robot station: plug in the USB-CAN adapters and `ip link set can0 up type can bitrate 1000000`",
+                "station checks", "fail", f"spd_hw does not import: {type(e).__name__}: {e}", "run `uv sync`"
             )
-        ]
-    checks = [
-        Check(
-            "can interfaces",
-            "ok" if all(x["state"] in ("UP", "UNKNOWN") for x in links) else "warn",
-            ", ".join(f"{x['name']} ({x['kind']}, {x['state']})" for x in links) + detected,
-            "bring the interface up: `ip link set <if> up type can bitrate 1000000`"
-            if any(x["state"] == "DOWN" for x in links)
-            else "",
         )
-    ]
-    # Motor traffic: listen only. DM motors answer commands; an idle bus stays quiet, which is not an error.
-    for x in links:
-        if x["state"] == "DOWN":
-            continue
-        try:
-            import can
-
-            with can.Bus(interface="socketcan", channel=x["name"], receive_own_messages=False) as bus:
-                ids = set()
-                import time
-
-                end = time.monotonic() + listen_s
-                while time.monotonic() < end:
-                    msg = bus.recv(timeout=0.05)
-                    if msg is not None:
-                        ids.add(msg.arbitration_id)
-            checks.append(
-                Check(
-                    f"motor traffic on {x['name']}",
-                    "ok" if ids else "info",
-                    f"{len(ids)} CAN ids heard in {listen_s:.1f} s: {sorted(ids)[:16]}"
-                    if ids
-                    else f"no frames in {listen_s:.1f} s (DM motors reply only when commanded)",
-                    "" if ids else "run `spd teleop` with the arms powered to see motor replies",
-                )
-            )
-        except Exception as e:
-            checks.append(Check(f"motor traffic on {x['name']}", "warn", f"{type(e).__name__}: {e}"))
-    return checks
-
-
-def check_cameras() -> Check:
-    devices = sorted(glob.glob("/dev/video*"))
-    try:
-        import pyrealsense2 as rs  # optional vendor SDK
-
-        n = len(rs.context().query_devices())
-        rs_detail = f"pyrealsense2 {getattr(rs, '__version__', '?')}: {n} RealSense device(s)"
-    except ImportError:
-        rs_detail = "pyrealsense2 not installed"
-        n = 0
-    except Exception as e:
-        rs_detail = f"pyrealsense2 error: {e}"
-        n = 0
-    status: Status = "ok" if (devices or n) else "info"
-    return Check(
-        "cameras",
-        status,
-        f"{len(devices)} video device(s) {devices[:6]}; {rs_detail}",
-        ""
-        if status == "ok"
-        else "on a robot station: connect the three D405s (and `pip install pyrealsense2`)",
-    )
-
-
-def check_headset() -> Check:
-    adb = shutil.which("adb")
-    if adb is None:
-        return Check(
-            "headset (adb)",
-            "info",
-            "adb not installed",
-            "on a collection station: apt-get install adb, enable developer mode on the headset",
-        )
-    _rc, text = _run([adb, "devices"], timeout_s=15)
-    lines = [ln for ln in text.splitlines()[1:] if ln.strip() and not ln.startswith("*")]
-    ready = [ln.split()[0] for ln in lines if ln.split()[-1] == "device"]
-    unauthorized = [ln.split()[0] for ln in lines if ln.split()[-1] == "unauthorized"]
-    if ready:
-        return Check("headset (adb)", "ok", f"reachable: {ready}")
-    return Check(
-        "headset (adb)",
-        "info" if not unauthorized else "warn",
-        f"no device ready ({len(lines)} listed{', unauthorized: ' + str(unauthorized) if unauthorized else ''})",
-        "accept the USB debugging prompt in the headset" if unauthorized else "connect the headset over USB",
-    )
-
-
-def run_checks(listen_s: float = 0.3) -> list[Check]:
-    checks = [check_python(), *check_packages(), check_rendering(), check_menagerie(), check_gpu()]
-    checks += check_can(listen_s)
-    checks += [check_cameras(), check_headset()]
-    return checks
+        return checks
+    return checks + station_checks(listen_s)
 
 
 MARK = {"ok": "ok  ", "warn": "WARN", "fail": "FAIL", "info": "--  "}

@@ -39,6 +39,8 @@ from spd_hw.recorder import STREAMS as STREAMS
 from spd_hw.recorder import EpisodeRecorder as EpisodeRecorder
 from spd_hw.recorder import preflight as preflight
 from spd_hw.speed_clamp import JointSpeedClamp as JointSpeedClamp
+from spd_hw.station_check import CheckResult as CheckResult
+from spd_hw.station_check import station_checks as station_checks
 from spd_hw.teleop import SimTeleopConfig as SimTeleopConfig
 from spd_hw.teleop import TeleopReport as TeleopReport
 from spd_hw.teleop import run_sim_teleop as run_sim_teleop
@@ -56,6 +58,7 @@ __all__ = [
     "ArmFollower",
     "BackendUnavailable",
     "CanBusError",
+    "CheckResult",
     "CommandSource",
     "ConfigError",
     "DmArmDriver",
@@ -89,5 +92,6 @@ __all__ = [
     "preflight",
     "run_sim_teleop",
     "start_sim_teleop",
+    "station_checks",
     "wire",
 ]
