@@ -74,14 +74,14 @@ def evaluate(
 
 def run(args: argparse.Namespace) -> int:
     from spd_apps.cmd_deploy import make_policy
-    from spd_apps.policy_runtime import PolicyRuntime
+    from spd_apps.policy_node import load_local_policy
 
     policies: dict[str, object] = {}
     for item in args.policy:
         name, sep, ckpt = item.partition("=")
         if not sep or not name or not ckpt:
             raise ValueError(f"--policy expects NAME=CKPT, got {item!r}")
-        policies[name] = PolicyRuntime.load(ckpt, device=args.device, norm_stats=args.norm_stats)
+        policies[name] = load_local_policy(ckpt, device=args.device, norm_stats=args.norm_stats)
     if args.checkpoint is not None or args.checkpoint_opt is not None or args.server is not None:
         policies["policy"] = make_policy(args)
     if not policies:
