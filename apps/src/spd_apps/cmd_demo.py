@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
 
     stage.begin("eval", f"closed-loop evaluation: {args.trials} trial(s) of {args.trial_s:.0f} s in sim")
     from spd_apps.cmd_eval import evaluate
-    from spd_apps.policy_runtime import PolicyRuntime
+    from spd_policy.runtime import PolicyRuntime
 
     policy = PolicyRuntime.load(run_dir)
     rows, csv_path, md_path, stage_png = evaluate(
