@@ -15,12 +15,13 @@ os.environ.setdefault("LP_NUM_THREADS", "1")  # see spd_apps.cli._environment_de
 def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):
     import torch
 
-    from spd_apps.policy_data import DatasetBatches, small_policy_config
-    from spd_apps.policy_runtime import PolicyRuntime, load_norm
+    from spd_data.loader import PolicyBatches
     from spd_data.training_format import TrainingFormatConfig, build_training_dataset, render_dataset
     from spd_hw import JointSpeedClamp
     from spd_policy.batch import PolicyBatch
-    from spd_policy.model import Policy
+    from spd_policy.model import Policy, PolicyConfig
+    from spd_policy.normalization import Normalization
+    from spd_policy.runtime import PolicyRuntime
     from spd_vr.policy_rollout import rollout
     from spd_vr.scripted import run_episode
 
@@ -33,8 +34,9 @@ def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):
     assert report.invalid == [] and len(report.written) == 1  # 2.5 s is < the 10 s contact-free cut limit
     assert render_dataset(tmp_path / "data", progress=False) == 10  # 75 grid steps / 8
 
-    cfg = small_policy_config(seq_steps=32)
-    raw = next(iter(DatasetBatches(str(tmp_path / "data"), cfg.seq_steps, batch_size=2)))
+    cfg = PolicyConfig.small(seq_steps=32)
+    source = PolicyBatches(str(tmp_path / "data"), cfg.seq_steps, batch_size=2)
+    raw = next(iter(source))
     batch = PolicyBatch.from_mapping(raw).validate(
         joint_dim=cfg.action_dim, n_cameras=cfg.n_cameras, image_hw=cfg.image_hw, n_steps=cfg.seq_steps
     )
@@ -45,7 +47,7 @@ def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):
     loss.backward()
     assert torch.isfinite(loss)
 
-    runtime = PolicyRuntime(model, load_norm(tmp_path / "data" / "stats.json"))
+    runtime = PolicyRuntime(model, Normalization.from_json(source.norm_stats))
     result = rollout(
         runtime,
         "jenga_tower_extract",
