@@ -7,7 +7,7 @@ mid-run. The policy is an untrained small policy saved as a checkpoint (its comm
 
 from __future__ import annotations
 
-import json
+import re
 import signal
 import time
 
@@ -28,21 +28,19 @@ MARGIN_S = 0.5
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    """A run folder with an untrained small policy checkpoint and identity normalisation statistics."""
+    """A run folder with an untrained small policy checkpoint carrying identity normalisation statistics."""
     import torch
 
-    from spd_apps.cmd_train import NORM_STATS_JSON
-    from spd_apps.policy_data import small_policy_config
-    from spd_data.stats import NormStats
     from spd_policy.checkpoint import save_checkpoint
-    from spd_policy.model import Policy
+    from spd_policy.model import Policy, PolicyConfig
+    from spd_policy.normalization import Normalization
 
     run = tmp_path_factory.mktemp("policy_run")
     torch.manual_seed(0)
-    model = Policy(small_policy_config())
-    save_checkpoint(run, 0, model, dict(model.state_dict()), [], {"train": {"model": model.cfg.to_dict()}})
-    z, o = np.zeros(joints.NUM_JOINTS), np.ones(joints.NUM_JOINTS)
-    (run / NORM_STATS_JSON).write_text(json.dumps(NormStats(z, o, z, o, 1).to_json()))
+    model = Policy(PolicyConfig.small())
+    config = {"train": {"model": model.cfg.to_dict()}}
+    norm = Normalization.identity(joints.NUM_JOINTS)
+    save_checkpoint(run, 0, model, dict(model.state_dict()), [], config, norm_stats=norm)
     return run
 
 
@@ -144,11 +142,11 @@ def test_the_policy_node_can_use_a_policy_server(checkpoint, tmp_path_factory):
     """`spd deploy --real --sim --server ws://...`: the policy node steps a `spd serve` server instead."""
     import threading
 
-    from spd_apps.policy_runtime import PolicyRuntime
-    from spd_apps.policy_server import PolicyServer
     from spd_hw.teleop import read_stats
+    from spd_policy.runtime import PolicyRuntime
+    from spd_policy.serving import PolicyServer
 
-    srv = PolicyServer(lambda: PolicyRuntime.load(checkpoint), "127.0.0.1", 0, token=None)
+    srv = PolicyServer(PolicyRuntime.load(checkpoint).new_session, "127.0.0.1", 0, token=None)
     thread = threading.Thread(target=srv.serve_forever, daemon=True)
     thread.start()
     assert srv.ready.wait(30)
@@ -171,3 +169,85 @@ def test_the_policy_node_can_use_a_policy_server(checkpoint, tmp_path_factory):
     assert len(cmd) > 16
     step = np.abs(np.diff(cmd, axis=0))
     assert np.all(step <= JointSpeedClamp(ARM_SPEED_RAD_S, 6.0).limits_rad_s() / 60.0 * (1 + 1e-6) + 1e-9)
+
+
+def _deploy_args(*flags: str):
+    """`spd deploy --real --checkpoint runs/ckpt FLAGS` parsed by the command's own parser."""
+    import argparse
+
+    from spd_apps import cmd_deploy
+
+    parser = argparse.ArgumentParser(prog="spd deploy")
+    cmd_deploy.add_arguments(parser)
+    return parser.parse_args(["--real", "--checkpoint", "runs/ckpt", *flags])
+
+
+def test_station_flags_fill_the_robot_graph_without_hardware(tmp_path):
+    """`spd deploy --real` without --sim: the flags reach the arm, hand, camera and pedal processes."""
+    from spd_apps.cmd_deploy import real_deploy_config
+    from spd_apps.real_deploy import robot_graph
+
+    args = _deploy_args(
+        "--left-can", "can2", "--right-can", "can3", "--can-interface", "pcan",
+        "--left-hand-ip", "10.0.0.11", "--right-hand-ip", "10.0.0.12",
+        "--camera", "top=123456789012", "--camera", "left_wrist=218622270001",
+        "--pedal-hid", "05f3:00ff", "--task", "jenga_tower_extract",
+    )  # fmt: skip
+    config = real_deploy_config(args)
+    assert config.sim is False
+    graph = robot_graph(config, tmp_path / "episodes", str(tmp_path / "run"))
+    params = {p.name: p.params for p in graph.processes}
+    assert (params["left_arm"]["can_channel"], params["right_arm"]["can_channel"]) == ("can2", "can3")
+    assert params["left_arm"]["can_interface"] == "pcan" and params["left_arm"]["leader"] == POLICY_PROCESS
+    assert params["left_hand"]["backend_args"] == {"ip": "10.0.0.11"}
+    assert params["right_hand"]["backend_args"] == {"ip": "10.0.0.12"}
+    assert params["cam_top"]["backend"] == "realsense"
+    assert params["cam_top"]["backend_args"] == {"serial": "123456789012"}
+    assert params["cam_left_wrist"]["backend_args"] == {"serial": "218622270001"}
+    assert params["cam_right_wrist"]["backend_args"] == {}  # any connected RealSense
+    assert params["pedal"]["backend_args"] == {"vendor_id": 0x05F3, "product_id": 0x00FF}
+    assert params[POLICY_PROCESS]["checkpoint"] == "runs/ckpt"
+    assert params["recorder"]["metadata"]["task"] == "jenga_tower_extract"
+    assert "leader" not in params and "webxr" not in params
+
+
+def test_station_defaults_and_opencv_devices():
+    from spd_apps.cmd_deploy import real_deploy_config
+    from spd_hw.teleop import RobotTeleopConfig
+
+    robot = real_deploy_config(_deploy_args("--pedal-backend", "keyboard")).robot
+    base = RobotTeleopConfig()
+    assert robot.can_channels == base.can_channels and robot.hand_args == base.hand_args
+    assert robot.pedal_backend == "keyboard" and robot.pedal_args == {}
+    robot = real_deploy_config(
+        _deploy_args("--camera-backend", "opencv", "--camera", "top=4", "--camera", "left_wrist=/dev/video6",
+                     "--pedal-hid", "1:2")
+    ).robot  # fmt: skip
+    assert robot.camera_args["top"] == {"device": 4} and robot.camera_args["left_wrist"] == {
+        "device": "/dev/video6"
+    }
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (("--sim", "--left-can", "can2"), "--left-can: station hardware flags are for --real without --sim"),
+        ((), "--pedal-hid VID:PID"),
+        (("--pedal-hid", "05f3"), "expects VID:PID"),
+        (("--pedal-hid", "1:2", "--camera", "front=1"), "cameras: top, left_wrist, right_wrist"),
+        (("--pedal-hid", "1:2", "--camera", "top=1", "--camera", "top=2"), "given twice"),
+        (("--pedal-hid", "1:2", "--camera-fps", "5"), "--camera-fps"),
+    ],
+)
+def test_bad_station_flags_are_refused_with_the_valid_choices(flags, message):
+    from spd_apps.cmd_deploy import real_deploy_config
+
+    with pytest.raises(ValueError, match=re.escape(message)):
+        real_deploy_config(_deploy_args(*flags))
+
+
+def test_sim_deploy_still_builds_the_hardware_in_the_loop_config():
+    from spd_apps.cmd_deploy import real_deploy_config
+
+    config = real_deploy_config(_deploy_args("--sim", "--camera-fps", "5"))
+    assert config.sim is True and config.camera_fps == 5.0

@@ -4,7 +4,7 @@
     spd serve runs/demo/policy --host 0.0.0.0        LAN: prints a token clients must send
     spd deploy --server ws://127.0.0.1:8000 --task jenga_tower_extract     a client in sim
 
-The protocol (metadata frame on connect, observation in, action chunk out) is in `spd_apps.policy_server`.
+The protocol (metadata frame on connect, observation in, action chunk out) is in `spd_policy.serving`.
 """
 
 from __future__ import annotations
@@ -19,35 +19,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--token", default=None, help="token clients must send (required off localhost)")
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
     parser.add_argument(
-        "--norm-stats", default=None, help="stats.json if the run folder has no norm_stats.json"
+        "--norm-stats", default=None, help="a dataset's stats.json if the checkpoint carries no statistics"
     )
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
 
 
 def run(args: argparse.Namespace) -> int:
-    from spd_apps.policy_runtime import PolicyRuntime
-    from spd_apps.policy_server import PolicyServer, needs_token, new_token
+    from spd_apps.policy_node import load_local_policy
+    from spd_policy.serving import serve
 
-    first = PolicyRuntime.load(args.checkpoint, device=args.device, norm_stats=args.norm_stats)
-    model, norm = first.model, first.norm
-    token = args.token
-    if token is None and needs_token(args.host):
-        token = new_token()
-        print(f"spd serve: bound off localhost: clients must send 'Authorization: Bearer {token}'")
-
-    def make_session():
-        return PolicyRuntime(model, norm, checkpoint=first.checkpoint, device=args.device)
-
-    server = PolicyServer(make_session, args.host, args.port, token)
-    import threading
-
-    def announce():
-        server.ready.wait()
-        print(
-            f"spd serve: {first.checkpoint} at ws://{args.host}:{server.port} (GET /healthz; Ctrl-C stops)",
-            flush=True,
-        )
-
-    threading.Thread(target=announce, daemon=True).start()
-    server.serve_forever(args.duration)
+    runtime = load_local_policy(args.checkpoint, device=args.device, norm_stats=args.norm_stats)
+    serve(
+        runtime,
+        args.host,
+        args.port,
+        args.token,
+        args.duration,
+        announce=lambda line: print(f"spd serve: {line}", flush=True),
+    )
     return 0

@@ -17,7 +17,8 @@ JPEG streams (`params["inputs"]`, topic -> publisher, given by spd-hw) and, at 6
                      one over the two 60 Hz ticks (so each 60 Hz step is within the speed clamp, too)
 
 The first policy step starts from the measured pose (prev_action = q), so commands never jump. The policy
-is a local checkpoint (`PolicyRuntime`, spd-policy's rolling-KV-cache engine) or a `spd serve` server.
+is a local checkpoint (`spd_policy.runtime.PolicyRuntime`, the rolling-KV-cache engine) or a `spd serve`
+server (`spd_policy.serving.RemotePolicy`); `open_policy` picks one, for `spd deploy`/`eval`/`serve` too.
 Stats (`<run_dir>/<name>.stats.json`): commands, policy steps, image steps, stale ticks, clamped fraction.
 """
 
@@ -75,16 +76,52 @@ def decode_rgb(jpeg: np.ndarray, image_hw: tuple[int, int] = IMAGE_HW) -> np.nda
     return np.ascontiguousarray(bgr[..., ::-1])
 
 
+def load_local_policy(checkpoint, *, device: str = "cpu", norm_stats=None):
+    """spd-policy's `PolicyRuntime` of a checkpoint, normalising with the statistics the checkpoint carries.
+
+    `norm_stats`: a training dataset's `stats.json` (or its folder) to use instead, symmetrised as spd-data's
+    loader does. Runs trained before checkpoints carried their statistics read the run folder's
+    `norm_stats.json` (the dataset's `stats.json`, which `spd train` used to copy there) the same way.
+    """
+    from spd_data.loader import loader_norm_stats
+    from spd_policy.checkpoint import resolve_checkpoint
+    from spd_policy.normalization import NORM_STATS_JSON, Normalization
+    from spd_policy.runtime import PolicyRuntime
+
+    folder = resolve_checkpoint(checkpoint)
+    if norm_stats is None and not (folder / NORM_STATS_JSON).is_file():
+        run_dir = folder.parent.parent if folder.parent.name == "checkpoints" else folder
+        norm_stats = run_dir / NORM_STATS_JSON
+        if not norm_stats.is_file():
+            raise FileNotFoundError(
+                f"{folder}: no normalisation statistics for this policy (train it with `spd train --dataset`, "
+                "whose checkpoints carry them, or pass --norm-stats DATASET/stats.json)"
+            )
+    norm = None if norm_stats is None else Normalization.from_json(loader_norm_stats(norm_stats).to_json())
+    return PolicyRuntime.load(folder, device=device, norm=norm)
+
+
+def open_policy(
+    checkpoint=None, server: str | None = None, *, token=None, device: str = "cpu", norm_stats=None
+):
+    """A local checkpoint (`load_local_policy`) or a `spd serve` client: exactly one of the two."""
+    if (checkpoint is None) == (server is None):
+        raise ValueError("give a checkpoint or a server ws://HOST:PORT (one of them)")
+    if server is not None:
+        from spd_policy.serving import RemotePolicy
+
+        return RemotePolicy(server, token=token)
+    return load_local_policy(checkpoint, device=device, norm_stats=norm_stats)
+
+
 def load_policy(config: PolicyNodeConfig):
-    if (config.checkpoint is None) == (config.server is None):
-        raise ValueError("the policy node needs a checkpoint or a server (one of them)")
-    if config.server is not None:
-        from spd_apps.policy_server import RemotePolicy
-
-        return RemotePolicy(config.server, token=config.token)
-    from spd_apps.policy_runtime import PolicyRuntime
-
-    return PolicyRuntime.load(config.checkpoint, device=config.device, norm_stats=config.norm_stats)
+    return open_policy(
+        config.checkpoint,
+        config.server,
+        token=config.token,
+        device=config.device,
+        norm_stats=config.norm_stats,
+    )
 
 
 class PolicyCommander:

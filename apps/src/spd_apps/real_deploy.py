@@ -5,7 +5,8 @@ the leader's place: arms (DM driver, follower with its reference-speed limit, wa
 recorder are unchanged, so the fail-safe is spd-hw's (a dead or stalled policy process trips the arms'
 stale-command watchdog like a dead leader). `sim=True` runs the hardware-in-the-loop graph (emulated DM
 motors on a virtual CAN bus, sim hands, rendered cameras); otherwise the station's hardware graph
-(`spd_hw.teleop.RobotTeleopConfig` defaults: socketcan can0/can1, Sharpa hands, RealSense cameras).
+(`robot`: a `spd_hw.teleop.RobotTeleopConfig`, by default socketcan can0/can1, Sharpa hands, RealSense
+cameras; `spd deploy --real` fills it from its station flags).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import os
 import tempfile
 
 from spd_apps.policy_node import ENTRY, PolicyNodeConfig
+from spd_hw.teleop import RobotTeleopConfig
 
 POLICY_PROCESS = "policy"
 """The policy node's process (and publisher) name in the graph."""
@@ -30,6 +32,9 @@ class RealDeployConfig:
     record: bool = True
     task: str = "policy_deploy"
     run_dir: str | None = None
+    robot: RobotTeleopConfig = dataclasses.field(default_factory=RobotTeleopConfig)
+    """The station's hardware (`sim=False`): CAN channels per arm, hand and camera backends and their args,
+    the pedal; its `metadata` and `command_source` are set here (the policy node)."""
 
 
 def command_source(policy: PolicyNodeConfig):
@@ -58,8 +63,19 @@ def start_real_deploy(config: RealDeployConfig, out_dir: str | os.PathLike):
     from spd_hw.recorder import preflight
 
     preflight(out_dir)
-    robot = teleop.RobotTeleopConfig(metadata=metadata, command_source=command_source(config.policy))
     run_dir = config.run_dir or tempfile.mkdtemp(prefix="spd-hw-")
-    launcher = Launcher(teleop.build_robot_graph(robot, out_dir, run_dir))  # the pedal records
+    launcher = Launcher(robot_graph(config, out_dir, run_dir))  # the pedal records
     launcher.start()
     return launcher
+
+
+def robot_graph(config: RealDeployConfig, out_dir: str | os.PathLike, run_dir: str):
+    """The station's process graph (`spd_hw.launcher.GraphConfig`) with the policy node as command source."""
+    from spd_hw import teleop
+
+    robot = dataclasses.replace(
+        config.robot,
+        metadata={**config.robot.metadata, "operator": "policy", "task": config.task},
+        command_source=command_source(config.policy),
+    )
+    return teleop.build_robot_graph(robot, out_dir, run_dir)
