@@ -55,3 +55,42 @@ def test_camera_jpegs_decode_to_rgb_at_the_policys_image_size():
     out = decode_rgb(buf.reshape(-1))
     assert out.shape == (168, 224, 3) and out.dtype == np.uint8
     assert out[..., 0].mean() > 240 and out[..., 2].mean() < 15
+
+
+def _untrained_run(run):
+    from spd_policy.checkpoint import save_checkpoint
+    from spd_policy.model import Policy, PolicyConfig
+
+    model = Policy(PolicyConfig.tiny())
+    save_checkpoint(run, 0, model, dict(model.state_dict()), [], {"train": {"model": model.cfg.to_dict()}})
+    return run
+
+
+def test_runs_from_before_checkpoints_carried_statistics_read_the_run_folders_copy(tmp_path):
+    """`spd train` used to copy the dataset's raw stats.json to <run>/norm_stats.json: symmetrised on load."""
+    import json
+
+    from spd_apps.policy_node import load_local_policy
+    from spd_data.stats import NormStats
+
+    run = _untrained_run(tmp_path / "run")
+    rng = np.random.default_rng(0)
+    n = joints.NUM_JOINTS
+    raw = NormStats(
+        rng.normal(0, 1, n), rng.uniform(0.5, 2, n), rng.normal(0, 1, n), rng.uniform(0.5, 2, n), 9
+    )
+    (run / "norm_stats.json").write_text(json.dumps(raw.to_json()))
+    runtime = load_local_policy(run)
+    expect = raw.symmetrized()
+    np.testing.assert_allclose(runtime.norm.actions_std, expect.actions_std, rtol=0, atol=0)
+    np.testing.assert_allclose(runtime.norm.proprio_mean, expect.proprio_mean, rtol=0, atol=0)
+    assert not np.allclose(runtime.norm.proprio_mean, raw.proprio_mean)  # the mirror average changed it
+
+
+def test_a_checkpoint_without_any_statistics_names_norm_stats(tmp_path):
+    import pytest
+
+    from spd_apps.policy_node import load_local_policy
+
+    with pytest.raises(FileNotFoundError, match="--norm-stats"):
+        load_local_policy(_untrained_run(tmp_path / "run"))
