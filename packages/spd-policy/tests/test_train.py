@@ -161,12 +161,15 @@ def test_the_same_entry_point_trains_under_torchrun_ddp(tmp_path):
 
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port", "29531",
-           "-m", "spd_policy.train", "--tiny", "--steps", "2", "--batch-size", "4", "--device", "cpu",
+           "-m", "spd_policy.train", "--tiny", "--steps", "2", "--batch-size", "4", "--device", "cpu", "--log-every", "1",
            "--run-dir", str(tmp_path), "--quiet"]  # fmt: skip
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     folder = latest_checkpoint(tmp_path)
     assert folder is not None and folder.name == "step_00000002"
+    # one writer: rank 0 logs the mean loss over the ranks once per logged step
+    rows = (tmp_path / "loss.csv").read_text().splitlines()[1:]
+    assert [r.split(",")[0] for r in rows] == ["1", "2"]
 
 
 def test_small_is_the_cpu_config_at_the_camera_resolution_and_dataset_needs_a_source(tmp_path):

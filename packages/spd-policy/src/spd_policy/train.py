@@ -283,6 +283,14 @@ class Trainer:
         self.step += 1
         return float(loss.detach())
 
+    def _mean_over_ranks(self, value: float) -> float:
+        """The mean of a per-rank scalar over all DDP ranks (the loss of the global batch)."""
+        if self.dist.world_size == 1:
+            return value
+        t = torch.tensor([value], dtype=torch.float64, device=self.device)
+        torch.distributed.all_reduce(t)
+        return float(t) / self.dist.world_size
+
     def save(self) -> Path | None:
         if not self.dist.is_main:
             return None
@@ -306,7 +314,9 @@ class Trainer:
         while self.step < total:
             loss = self.train_step()
             if self.step % cfg.log_every == 0 or self.step == total:
-                self.log.log(self.step, loss, cfg.optim.lr)
+                loss = self._mean_over_ranks(loss)
+                if self.dist.is_main:  # one writer of loss.csv: the global-batch loss
+                    self.log.log(self.step, loss, cfg.optim.lr)
             if self.step % cfg.ckpt_every == 0 and self.step < total:
                 self.save()
                 if self.dist.is_main:
