@@ -7,11 +7,48 @@ moves its hands; only wrist poses and hand keypoints leave it, through the retar
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 
 import numpy as np
 
-from spd_vr.scripted.operator import Operator, hand_shape
+from spd_vr.scripted.operator import Operator, hand_shape, rot_axis
+
+
+@dataclasses.dataclass(frozen=True)
+class BottleGrasp:
+    """Side power grasp of a standing bottle, in the wrist frame (x volar, z along the fingers) [m]."""
+
+    knuckle_z_m: float = 0.082
+    """Along the fingers, where the body's far side should lie: just short of the knuckles (~0.09)."""
+    min_axis_z_m: float = 0.035
+    """The bottle's axis no nearer the wrist than this (wide bottles would press on the thumb's base)."""
+    thumb_closure: float = 0.7
+    close_s: float = 1.0
+    """Time to curl the fingers from open to the grip [s] (scaled by the operator's speed)."""
+    palm_gap_m: float = 0.022
+    """Bottle axis offset beyond its radius along the palm normal (the palm surface is ~2 cm volar)."""
+    grasp_z_m: float = 0.08
+    """Height of the grasp point on the bottle's axis (lower on short bodies)."""
+    pitch_rad: float = 0.35
+    """Fingers pitched down from horizontal in the palm plane: the arm cannot hold the hand level so low."""
+    approach_m: float = 0.07
+    """Side-on approach: start this far out from the grasp pose along the palm normal."""
+    palm_centre_z_m: float = 0.05
+    """Clamp: the palm's centre along the fingers from the wrist site."""
+    below_top_m: float = 0.03
+    """Clamp: palm centres this far below the top of the bottle's body."""
+    clamp_tilt_rad: dict[str, float] = dataclasses.field(default_factory=lambda: {"left": 0.5, "right": 1.2})
+    """Clamp: fingers this far below horizontal per hand; different, so the wrist housings above the palms
+    do not meet (with equal tilts they collide before the palms reach the bottle)."""
+    carry_untilt_rad: float = 0.75
+    """Clamp: both hands' fingers come up this much together while lifting."""
+    clamp_curl: float = 0.5
+    """Clamp: finger closure (0 flat, 1 fist), enough for the fingertips to clear the table."""
+    squeeze_m: float = 0.015
+    """The palm's target this far inside the bottle's surface (it stays in contact while the fingers curl)."""
+    bin_short_m: float = 0.03
+    """Carry the bottle's axis to this far short of the bin's centre (x), where the arms still reach."""
 
 
 def _bottle_params(op: Operator, i: int) -> tuple[float, float]:
@@ -20,48 +57,95 @@ def _bottle_params(op: Operator, i: int) -> tuple[float, float]:
     return float(v[f"bottle_{i}/radius_m"]), float(v[f"bottle_{i}/body_height_m"])
 
 
-def bottles_toss(op: Operator) -> Iterator[None]:
-    """Pick the outermost bottle by its neck from above, lift it over the bin and let go (1 bottle in bin).
+def side_grasp_rotation(side: str, pitch_rad: float = 0.0) -> np.ndarray:
+    """Wrist orientation of the side grasp: fingers forward (+x), palm facing the robot's midline, thumb up.
 
-    The hand on that bottle's side comes down palm first over the cap, fingers pointing away from the
-    robot, and closes into a fist around the neck: the shoulder, wider than the neck, rests on the curled
-    fingers, so the bottle hangs in the hand. Lift above the bin's rim, move over the bin centre, open.
+    Right hand: volar +y, wrist y (towards the thumb) up. Left hand (mirror image, thumb at wrist -y): volar
+    -y, wrist y down.
+    """
+    if side == "right":
+        x, y = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    else:
+        x, y = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, -1.0])
+    z = np.cross(x, y)
+    R = np.stack([x, y, z], axis=1)
+    return rot_axis(x, -pitch_rad if side == "left" else pitch_rad) @ R
+
+
+def choose_bottle(op: Operator, clearance_m: float = 0.11) -> str:
+    """The bottle both hands can get at: nearest the midline, with room beside it for the hands.
+
+    A neighbour within `clearance_m` sideways (y) and 0.12 m along x of a bottle blocks a hand's way in.
+    """
+    names = [o.body for o in op.scene.objects if o.body.startswith("bottle_")]
+    pos = np.array([op.body_pose(n)[0][:2] for n in names])
+    cost = []
+    for k in range(len(names)):
+        d = pos - pos[k]
+        blocked = (np.abs(d[:, 1]) < clearance_m) & (np.abs(d[:, 0]) < 0.12)
+        blocked[k] = False
+        cost.append(abs(pos[k, 1]) + 0.3 * blocked.sum() + 0.3 * max(0.0, pos[k, 0] - 0.36))
+    return names[int(np.argmin(cost))]
+
+
+def clamp_rotation(side: str, fingers_down_rad: float) -> np.ndarray:
+    """Wrist orientation of the two-palm clamp: palm facing the robot's midline, fingers forward and tilted
+    `fingers_down_rad` below horizontal (pi/2: straight down, thumb forward)."""
+    return side_grasp_rotation(side, fingers_down_rad)
+
+
+def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[None]:
+    """Clamp a bottle's body between both palms from above, lift it over the bin and let go.
+
+    Both hands come down beside the bottle, palms facing it, fingers pointing down and curled a little (they
+    must clear the table), thumbs forward; they close in until both palms press on the body's upper part,
+    lift it above the bin's rim together, carry it over the bin and open outwards.
     """
     from spd_sim.assets import bottles
 
     rng = op.rng
-    names = [o.body for o in op.scene.objects if o.body.startswith("bottle_")]
-    pos = np.array([op.body_pose(n)[0] for n in names])
-    k = int(np.argmin(pos[:, 1])) if rng.random() < 0.5 else int(np.argmax(pos[:, 1]))
-    side = "right" if pos[k, 1] <= np.median(pos[:, 1]) else "left"
-    i = int(names[k].split("_")[1])
+    name = choose_bottle(op)
+    i = int(name.split("_")[1])
     v = op.scene.sample.values
     radius, height = _bottle_params(op, i)
-    neck_r, neck_h = float(v[f"bottle_{i}/neck_radius_m"]), float(v[f"bottle_{i}/neck_height_m"])
-    shoulder = (
-        0.0
-        if v[f"bottle_{i}/shape"] == "slim"
-        else radius * (0.6 if v[f"bottle_{i}/shape"] != "square" else 0.3)
-    )
-    z_neck = height + shoulder + 0.5 * neck_h
-    R = op.home[side].R_world
-    op.set_point(side, np.array([neck_r + 0.03, 0.0, 0.07]))  # neck axis in the wrist frame
-    op.servo[side] = True
-    xy = pos[k, :2]
-    open_hand = hand_shape(side, rest=0.0, thumb=0.3)
-    grip = hand_shape(side, rest=1.0, thumb=1.0)
+    p_bottle = op.body_pose(name)[0]
     speed = float(rng.uniform(0.9, 1.2))
-    yield from op.move(side, 1.4 * speed, p_world_m=[*xy, z_neck + 0.08], R_world=R, shape=open_hand)
-    yield from op.move(side, 0.9 * speed, p_world_m=[*xy, z_neck])
-    yield from op.move(side, 0.7 * speed, shape=grip)
+    sides = ("left", "right")
+    normal = {"left": np.array([0.0, -1.0, 0.0]), "right": np.array([0.0, 1.0, 0.0])}  # palm normals
+    R = {s: clamp_rotation(s, grasp.clamp_tilt_rad[s]) for s in sides}
+    cup = {s: hand_shape(s, rest=grasp.clamp_curl, thumb=0.3) for s in sides}
+    yield from op.move_both({s: (None, None, cup[s]) for s in sides}, 0.4 * speed)
+    for s in sides:
+        op.set_point(s, np.array([radius + grasp.palm_gap_m, 0.0, grasp.palm_centre_z_m]))
+        op.servo[s] = True
+    z = height - grasp.below_top_m
+    axis = np.array([*p_bottle[:2], z])
+    out = {s: axis - grasp.approach_m * normal[s] for s in sides}
+    yield from op.move_both({s: (out[s] + [0.0, 0.0, 0.1], R[s], None) for s in sides}, 1.4 * speed)
+    yield from op.move_both({s: (out[s], None, None) for s in sides}, 0.8 * speed)
+    for s in sides:
+        op.servo[s] = False
+    yield from op.move_both({s: (axis + grasp.squeeze_m * normal[s], None, None) for s in sides}, 0.8 * speed)
     yield from op.wait(0.3)
     bin_p, _ = op.body_pose(bottles.BIN_NAME)
     rim = float(v["bin/wall_height_m"])
-    z_carry = rim + z_neck + 0.05
-    yield from op.move(side, 1.0 * speed, p_world_m=[*xy, z_carry])
-    yield from op.move(side, 1.2 * speed, p_world_m=[bin_p[0], bin_p[1], z_carry])
-    yield from op.move(side, 0.4 * speed, shape=open_hand)
+    lift = rim + 0.06  # the bottle's underside clears the rim
+    hold = {s: op.target[s].p_world_m.copy() for s in sides}
+    # Lift, and turn the clamp as one about the palms' common normal: the fingers come up towards level,
+    # where the arms reach further forward (the bottle tilts with the hands, its top towards the robot).
+    R_carry = {s: clamp_rotation(s, grasp.clamp_tilt_rad[s] - grasp.carry_untilt_rad) for s in sides}
+    yield from op.move_both({s: (hold[s] + [0.0, 0.0, lift], R_carry[s], None) for s in sides}, 1.2 * speed)
+    over = np.array([bin_p[0] - grasp.bin_short_m - axis[0], bin_p[1] - axis[1], lift])
+    for s in sides:
+        op.correction[s] = np.zeros(3)
+        op.servo[s] = True  # watch the hands: the arms sag far out
+    yield from op.move_both({s: (hold[s] + over, None, None) for s in sides}, 1.6 * speed)
+    yield from op.wait(0.4)
+    yield from op.move_both(
+        {s: (op.target[s].p_world_m - 0.05 * normal[s], None, None) for s in sides}, 0.5 * speed
+    )
     yield from op.wait(0.6)
-    yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + np.array([-0.1, 0.0, 0.05]))
-    op.servo[side] = False
+    yield from op.move_both(
+        {s: (op.target[s].p_world_m + np.array([-0.05, 0.0, 0.08]), None, None) for s in sides}, 0.8 * speed
+    )
     yield from op.wait(0.4)
