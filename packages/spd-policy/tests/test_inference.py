@@ -98,3 +98,83 @@ def test_ticks_faster_than_the_grid_are_refused(tiny_model):
     with pytest.raises(SpdPolicyError, match="half a step"):
         engine.observe(p, p, 10.0 + 0.2 / 30)
     engine.observe(p, p, 10.0 + 1 / 30)  # the next grid tick is fine
+
+
+def _stream(cfg, seed=4):
+    batch = SyntheticTask(cfg, 1, seed=seed).batch(0)
+    noise = torch.randn(
+        1, cfg.n_image_steps, cfg.chunk_size, cfg.action_dim, generator=torch.Generator().manual_seed(0)
+    )
+    return batch, noise
+
+
+def _rel_error(a, ref):
+    return float((a.float() - ref.float()).norm() / ref.float().norm())
+
+
+def test_bf16_engine_matches_the_float32_full_forward_within_bf16_rounding():
+    cfg = PolicyConfig.tiny()
+    model = make_policy(cfg)
+    batch, noise = _stream(cfg)
+    full = model.sample_actions(batch, noise)[:, :, : cfg.execute_steps]  # float32
+    engine = InferenceEngine(model, autocast_dtype=torch.bfloat16)  # CPU autocast, weights cast once
+    assert engine.cast_weights and engine.model is not model
+    err = _rel_error(_run_engine(engine, batch, noise), full)
+    assert err < 3e-2  # bf16 keeps 8 bits of mantissa: ~4e-3 per rounding
+    assert err > 1e-6  # it did run in bf16
+
+
+def test_casting_the_weights_once_gives_what_autocast_computes_in_every_call():
+    cfg = PolicyConfig.tiny()
+    model = make_policy(cfg)
+    batch, noise = _stream(cfg)
+    per_call = InferenceEngine(model, autocast_dtype=torch.bfloat16, cast_weights=False)
+    once = InferenceEngine(model, autocast_dtype=torch.bfloat16, cast_weights=True)
+    assert per_call.model is model and once.model is not model
+    assert once.model.blocks[0].act.qkv.weight.dtype == torch.bfloat16
+    assert once.model.blocks[0].act.norm1.weight.dtype == torch.float32  # norms stay float32
+    assert once.model.flow_embed.fourier_freqs.dtype == torch.float32  # and buffers
+    torch.testing.assert_close(
+        _run_engine(once, batch, noise), _run_engine(per_call, batch, noise), rtol=0, atol=0
+    )
+
+
+def test_the_engine_copy_leaves_the_callers_model_alone_and_refresh_weights_follows_it():
+    cfg = PolicyConfig.tiny()
+    model = make_policy(cfg)
+    batch, noise = _stream(cfg)
+    engine = InferenceEngine(model, autocast_dtype=torch.bfloat16)
+    assert all(p.dtype == torch.float32 for p in model.parameters())
+    before = _run_engine(engine, batch, noise)
+    with torch.no_grad():
+        model.action_out.weight.mul_(-1.0)
+    engine.reset()
+    torch.testing.assert_close(_run_engine(engine, batch, noise), before, rtol=0, atol=0)  # a snapshot
+    engine.refresh_weights()
+    engine.reset()
+    fresh = InferenceEngine(model, autocast_dtype=torch.bfloat16)
+    torch.testing.assert_close(
+        _run_engine(engine, batch, noise), _run_engine(fresh, batch, noise), rtol=0, atol=0
+    )
+
+
+def test_cast_weights_without_an_autocast_dtype_is_refused(tiny_model):
+    with pytest.raises(ValueError, match="autocast_dtype"):
+        InferenceEngine(tiny_model, autocast_dtype=None, cast_weights=True)
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_default_cuda_engine_compiled_bf16_graphs_matches_the_float32_full_forward(monkeypatch):
+    monkeypatch.setattr(torch.backends.cuda.matmul, "allow_tf32", False)
+    cfg = PolicyConfig.tiny()
+    model = make_policy(cfg).cuda()
+    batch = SyntheticTask(cfg, 1, seed=4, device="cuda").batch(0)
+    noise = torch.randn(1, cfg.n_image_steps, cfg.chunk_size, cfg.action_dim, device="cuda")
+    full = model.sample_actions(batch, noise, backend="sdpa")[:, :, : cfg.execute_steps]
+    engine = InferenceEngine(model)  # defaults on CUDA: bf16 weight copy, compiled regions, CUDA graphs
+    assert engine.compile and engine.compile_error is None and engine._graphs and engine.cast_weights
+    inc = _run_engine(engine, batch, noise)
+    assert _rel_error(inc, full) < 3e-2
+    eager = InferenceEngine(model, compile=False)  # the same bf16 numerics without compiled regions
+    assert _rel_error(inc, _run_engine(eager, batch, noise)) < 1e-2

@@ -166,3 +166,32 @@ def test_token_meta_marks_observation_and_chunk_tokens(tiny_model, tiny_batch):
     n_obs = cfg.seq_steps * 2 + cfg.n_image_steps * cfg.image_tokens_per_step
     assert int(meta.is_obs.sum()) == n_obs
     assert (meta.group[:n_obs] == -1).all() and (meta.group[n_obs:] >= 0).all()
+
+
+def test_compiled_regions_trace_without_graph_breaks_and_change_nothing(tiny_cfg, tiny_batch):
+    """Regional compilation through dynamo (backend "eager": the traced graphs run as traced): the loss and
+    every gradient equal the eager model's; identical blocks share their compiled code."""
+    from torch._dynamo.utils import counters
+
+    from spd_policy.model import compile_regions, strip_compiled
+
+    ref_model, model = make_policy(tiny_cfg).train(), make_policy(tiny_cfg).train()
+    counters.clear()
+    names = compile_regions(model, backend="eager")
+    assert "blocks.0" in names and "pool" in names and "xattn.0.0" in names and "encoder.blocks.0" in names
+    torch.manual_seed(0)
+    ref = ref_model.loss(tiny_batch)["loss"]
+    ref.backward()
+    torch.manual_seed(0)
+    out = model.loss(tiny_batch)["loss"]
+    out.backward()
+    torch.testing.assert_close(out, ref, rtol=1e-6, atol=1e-6)
+    grads = dict(ref_model.named_parameters())
+    for n, p in model.named_parameters():
+        if p.grad is not None:
+            torch.testing.assert_close(p.grad, grads[n].grad, rtol=1e-5, atol=1e-6, msg=n)
+    assert dict(counters["graph_break"]) == {}
+    # 4 trunk blocks (3 + the last), pooling + perceiver shapes, 2 encoder blocks: a few graphs, not one each
+    assert counters["stats"]["unique_graphs"] <= 6
+    strip_compiled(model)
+    assert all(m._compiled_call_impl is None for m in model.modules())

@@ -182,3 +182,22 @@ def test_small_is_the_cpu_config_at_the_camera_resolution_and_dataset_needs_a_so
         train_mod.main(["--dataset", str(tmp_path), "--run-dir", str(tmp_path / "run")])
     with pytest.raises(SpdPolicyError, match="--tiny or --small"):
         train_mod.config_from_args(train_mod.build_parser().parse_args(["--tiny", "--small"]))
+
+
+def test_compile_blocks_is_a_flag_and_a_config_field(tmp_path):
+    cfg = train_mod.config_from_args(train_mod.build_parser().parse_args(["--tiny", "--compile-blocks"]))
+    assert cfg.compile_blocks and not cfg.compile_encoder
+    assert TrainConfig.from_dict(cfg.to_dict()).compile_blocks
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_compiled_blocks_train_like_the_eager_model_on_gpu(tmp_path):
+    losses = {}
+    for compile_blocks in (False, True):
+        cfg = _cfg(
+            tmp_path / str(compile_blocks), 3, compile_blocks=compile_blocks, device="cuda", resume=False
+        )
+        trainer = Trainer(cfg)
+        losses[compile_blocks] = torch.tensor([trainer.train_step() for _ in range(3)])
+    torch.testing.assert_close(losses[True], losses[False], rtol=2e-2, atol=2e-2)  # bf16 autocast both

@@ -2,6 +2,7 @@ import importlib.util
 
 import pytest
 import torch
+import torch.nn.functional as F
 from safetensors.torch import save_file
 
 from spd_policy.errors import WeightLoadingError
@@ -139,3 +140,51 @@ def test_encoder_output_is_one_feature_per_patch():
 def test_timm_provider_without_timm_says_how_to_install_it():
     with pytest.raises(ImportError, match=r"spd-policy\[timm\]"):
         build_encoder(VisionConfig(provider="timm"))
+
+
+def test_patch_embedding_is_the_strided_convolution():
+    from spd_policy.vision import PatchEmbed
+
+    torch.manual_seed(0)
+    pe = PatchEmbed(8, 32)
+    x = torch.randn(3, 3, 20, 33)  # not multiples of the patch: the remainder is dropped, as by the conv
+    ref = pe.proj(x).flatten(2).transpose(1, 2)
+    out = pe(x)
+    assert out.shape == (3, 2 * 4, 32)
+    torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_preprocess_crops_and_normalises_and_returns_the_asked_dtype():
+    cfg = _tiny()
+    enc = _randomised(cfg)
+    u8 = torch.randint(0, 256, (2, 3, 24, 32), dtype=torch.uint8)
+    x = u8[..., 4:20, :].float() / 255.0
+    ref = (x - enc.pixel_mean) / enc.pixel_std
+    torch.testing.assert_close(enc.preprocess(u8), ref, rtol=1e-6, atol=1e-6)
+    assert enc.preprocess(u8, torch.bfloat16).dtype == torch.bfloat16
+
+
+def test_rope_leaves_the_class_and_register_tokens_unrotated():
+    """The rotation runs over all tokens with sin 0, cos 1 on the prefix: the same as rotating only patches."""
+    from spd_policy.vision import _rotate_half
+
+    cfg = _tiny()
+    enc = _randomised(cfg)
+    attn = enc.blocks[0].attn
+    h, w = cfg.grid_hw
+    n_prefix = 1 + cfg.n_registers
+    x = torch.randn(2, n_prefix + h * w, cfg.embed_dim)
+    sin, cos = enc.rope_embed(h, w)
+    padded = (F.pad(sin, (0, 0, n_prefix, 0), value=0.0), F.pad(cos, (0, 0, n_prefix, 0), value=1.0))
+    out = attn(x, padded)
+    # reference: rotate the patch tokens only
+    B, N, C = x.shape
+    q, k, v = attn.qkv(x).view(B, N, 3, attn.n_heads, C // attn.n_heads).permute(2, 0, 3, 1, 4).unbind(0)
+
+    def rot(t):
+        p = t[:, :, n_prefix:]
+        return torch.cat((t[:, :, :n_prefix], p * cos + _rotate_half(p) * sin), dim=2)
+
+    y = F.scaled_dot_product_attention(rot(q), rot(k), v)
+    ref = attn.proj(y.transpose(1, 2).reshape(B, N, C))
+    torch.testing.assert_close(out, ref, rtol=1e-6, atol=1e-6)

@@ -112,25 +112,106 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def bench_inference(model: Policy, n_chunks: int, warmup_chunks: int = 2) -> dict[str, Any]:
+ENGINE_VARIANTS: dict[str, dict[str, Any]] = {
+    "default": {},  # CUDA: bf16 weight copy + compiled regions + CUDA graphs
+    "graphs": {"cast_weights": False, "compile": False},  # autocast casts the weights in every call
+    "graphs+cast": {"compile": False},  # bf16 weight copy, eager programs in CUDA graphs
+}
+"""Engine options the bench can compare on GPU (`--engine-variants`); "graphs" is the engine before
+the bf16 weight copy and the compiled regions."""
+
+
+def _engine(model: Policy, **kwargs) -> tuple[InferenceEngine, dict[str, Any]]:
+    info: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    try:
+        engine = InferenceEngine(model, batch_size=1, **kwargs)
+    except Exception as e:  # graph capture failed: measure eager and say so
+        info["cuda_graph_error"] = f"{type(e).__name__}: {e}"
+        engine = InferenceEngine(
+            model, batch_size=1, **{**kwargs, "use_cuda_graphs": False, "compile": False}
+        )
+    info["build_s"] = time.perf_counter() - t0
+    info["cuda_graphs"] = bool(engine._graphs)
+    info["compiled"] = engine.compile
+    info["cast_weights"] = engine.cast_weights
+    if engine.compile_error:
+        info["compile_error"] = engine.compile_error
+    return engine, info
+
+
+def _stream_inputs(cfg: PolicyConfig, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    images = torch.randint(0, 255, (1, cfg.n_cameras, 3, *cfg.image_hw), dtype=torch.uint8, generator=g)
+    proprio = torch.randn(1, cfg.proprio_dim, generator=g)
+    return images, proprio
+
+
+def engine_agreement(
+    model: Policy, engines: dict[str, InferenceEngine], n_chunks: int = 4
+) -> dict[str, float]:
+    """Relative error ||a - ref|| / ||ref|| of each engine's actions against a float32 engine (same model,
+    inputs and noise, no casts, no compile) over `n_chunks` chunks; engines are reset afterwards."""
+    cfg = model.cfg
+    device = next(model.parameters()).device
+    ref_engine = InferenceEngine(model, batch_size=1, autocast_dtype=None, cast_weights=False, compile=False)
+    g = torch.Generator().manual_seed(1)
+    frames = torch.randint(
+        0, 255, (n_chunks, 1, cfg.n_cameras, 3, *cfg.image_hw), dtype=torch.uint8, generator=g
+    )
+    proprio = torch.randn(n_chunks * cfg.image_every_steps, 1, cfg.proprio_dim, generator=g)
+    noise = torch.randn(n_chunks, 1, cfg.chunk_size, cfg.action_dim, generator=g, device="cpu").to(device)
+
+    def run(engine: InferenceEngine) -> torch.Tensor:
+        engine.reset()
+        out = []
+        for step in range(n_chunks * cfg.image_every_steps):
+            chunk, i = divmod(step, cfg.image_every_steps)
+            a = engine.step(
+                proprio[step],
+                proprio[step] * 0.5,
+                step / cfg.rate_hz,
+                images=frames[chunk] if i == 0 else None,
+                noise=noise[chunk] if i == 0 else None,
+            )
+            if a is not None:
+                out.append(a.float().cpu())
+        engine.reset()
+        return torch.stack(out)
+
+    ref = run(ref_engine)
+    del ref_engine
+    return {name: float((run(e) - ref).norm() / ref.norm()) for name, e in engines.items()}
+
+
+def bench_inference(
+    model: Policy,
+    n_chunks: int,
+    warmup_chunks: int = 2,
+    engine: InferenceEngine | None = None,
+    profile_path: str | Path | None = None,
+) -> dict[str, Any]:
     """Latency of the engine at batch 1 over a 30 Hz stream: 7 plain ticks + 1 image tick per chunk."""
     cfg = model.cfg
     device = next(model.parameters()).device
     out: dict[str, Any] = {"device": _device_name(device)}
-    try:
-        engine = InferenceEngine(model, batch_size=1)
-        out["cuda_graphs"] = bool(engine._graphs)
-    except Exception as e:  # graph capture failed: measure eager and say so
-        out["cuda_graphs"] = False
-        out["cuda_graph_error"] = f"{type(e).__name__}: {e}"
-        engine = InferenceEngine(model, batch_size=1, use_cuda_graphs=False)
-    g = torch.Generator().manual_seed(0)
-    A, K = cfg.action_dim, cfg.n_cameras
-    images = torch.randint(0, 255, (1, K, 3, *cfg.image_hw), dtype=torch.uint8, generator=g)
-    proprio = torch.randn(1, cfg.proprio_dim, generator=g)
+    if engine is None:
+        engine, info = _engine(model)
+        out.update(info)
+    else:
+        out.update(
+            {
+                "cuda_graphs": bool(engine._graphs),
+                "compiled": engine.compile,
+                "cast_weights": engine.cast_weights,
+            }
+        )
+    images, proprio = _stream_inputs(cfg)
+    A = cfg.action_dim
     prev = torch.zeros(1, A)
     tick_ms, chunk_ms = [], []
     step = 0
+    engine.reset()
     for chunk in range(warmup_chunks + n_chunks):
         for i in range(cfg.image_every_steps):
             ts = step / cfg.rate_hz
@@ -149,7 +230,50 @@ def bench_inference(model: Policy, n_chunks: int, warmup_chunks: int = 2) -> dic
     out["infer_tick_ms"] = _stats(tick_ms)
     out["infer_chunk_ms"] = _stats(chunk_ms)
     out["threads"] = torch.get_num_threads() if device.type == "cpu" else None
+    if profile_path is not None:
+
+        def two_chunks() -> None:
+            nonlocal step
+            for _ in range(2 * cfg.image_every_steps):
+                image_tick = step % cfg.image_every_steps == 0
+                engine.step(proprio, prev, step / cfg.rate_hz, images=images if image_tick else None)
+                step += 1
+            _sync(device)
+
+        write_profile(two_chunks, profile_path, f"inference, 2 chunks (16 ticks), {out['device']}")
     return out
+
+
+def write_profile(fn, path: str | Path, title: str, row_limit: int = 25) -> None:
+    """Run fn() under torch.profiler; write the op table (by self device time) and the top kernels to path."""
+    from torch.profiler import ProfilerActivity, profile
+
+    acts = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if torch.cuda.is_available() else [])
+    with profile(activities=acts) as prof:
+        fn()
+    ev = prof.key_averages()
+    key = (
+        "self_device_time_total"
+        if hasattr(next(iter(ev)), "self_device_time_total")
+        else "self_cuda_time_total"
+    )
+    lines = [title, ""]
+    try:
+        lines.append(ev.table(sort_by=key, row_limit=row_limit, max_name_column_width=90))
+    except Exception as e:  # pragma: no cover - profiler API differences
+        lines.append(f"(table failed: {e})")
+    kernels = [e for e in prof.events() if getattr(e, "device_type", None) == torch.autograd.DeviceType.CUDA]
+    by_name: dict[str, list[float]] = {}
+    for e in kernels:
+        by_name.setdefault(e.name, []).append(e.device_time if hasattr(e, "device_time") else e.cuda_time)
+    total = sum(sum(v) for v in by_name.values())
+    lines += [
+        "",
+        f"device kernels: {len(kernels)} launches, {total / 1e3:.3f} ms in total; top {row_limit} by time:",
+    ]
+    for name, ts in sorted(by_name.items(), key=lambda kv: -sum(kv[1]))[:row_limit]:
+        lines.append(f"{sum(ts) / 1e3:10.3f} ms {len(ts):6d} x  {name[:150]}")
+    Path(path).write_text("\n".join(lines) + "\n")
 
 
 class _StaticData:
@@ -169,6 +293,8 @@ def bench_training(
     encoder_mode: str,
     compile_model: bool,
     compile_encoder: bool = False,
+    compile_blocks: bool = False,
+    profile_path: str | Path | None = None,
 ) -> dict[str, Any]:
     from spd_policy.train import TrainConfig, Trainer
 
@@ -184,6 +310,7 @@ def bench_training(
             feature_pool_size=1,
             compile=compile_model,
             compile_encoder=compile_encoder,
+            compile_blocks=compile_blocks,
             device=str(device),
             model=cfg,
         )
@@ -200,6 +327,13 @@ def bench_training(
                 first_ms = (time.perf_counter() - t_first) * 1e3
             if i >= warmup:
                 times_ms.append((time.perf_counter() - t0) * 1e3)
+        if profile_path is not None:
+
+            def one_step() -> None:
+                trainer.train_step()
+                _sync(device)
+
+            write_profile(one_step, profile_path, f"training step, {_device_name(device)}, {encoder_mode}")
     flops = count_flops(cfg, batch_size)
     step_s = _stats(times_ms)["p50"] / 1e3
     peak = peak_flops(_device_name(device))
@@ -212,6 +346,7 @@ def bench_training(
         "encoder_mode": encoder_mode,
         "compile": compile_model,
         "compile_encoder": compile_encoder,
+        "compile_blocks": compile_blocks,
         "attention": cfg.attention_backend,
         "batch_size": batch_size,
         "train_step_ms": _stats(times_ms),
@@ -249,8 +384,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--variants",
         default="online,online+compile_encoder,cached",
         help="training variants, comma-separated: online or cached, each with optional +compile_encoder, "
-        "+compile_model, +sdpa (dense-mask SDPA instead of FlexAttention)",
+        "+compile_blocks, +compile_model, +sdpa (dense-mask SDPA instead of FlexAttention)",
     )
+    p.add_argument(
+        "--engine-variants",
+        default="default,graphs",
+        help=f"GPU inference engines to time, comma-separated, from {sorted(ENGINE_VARIANTS)}; the first is "
+        "the headline",
+    )
+    p.add_argument("--profile", default=None, metavar="DIR", help="write torch.profiler tables to DIR")
     p.add_argument("--infer-chunks", type=int, default=50, help="timed chunks on GPU (8 ticks each)")
     p.add_argument("--cpu-infer-chunks", type=int, default=5, help="timed chunks on CPU")
     p.add_argument("--no-train", action="store_true")
@@ -286,6 +428,9 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
 
     result["infer"] = {}
     targets = ([gpu] if gpu else []) + ([] if args.no_cpu else [torch.device("cpu")])
+    prof_dir = Path(args.profile) if args.profile else None
+    if prof_dir:
+        prof_dir.mkdir(parents=True, exist_ok=True)
     for dev in targets:
         say(f"[bench] inference on {dev} ...")
         try:
@@ -293,12 +438,15 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
                 torch.manual_seed(0)
                 with torch.device(dev):
                     model = Policy(cfg_fn()).eval()
-                n = args.infer_chunks if dev.type == "cuda" else args.cpu_infer_chunks
-                r = bench_inference(model, n_chunks=n, warmup_chunks=2 if dev.type == "cuda" else 1)
-            result["infer"][dev.type] = r
-            say(
-                f"[bench]   tick p50 {r['infer_tick_ms']['p50']:.2f} ms, chunk p50 {r['infer_chunk_ms']['p50']:.2f} ms"
-            )
+                if dev.type == "cuda":
+                    _bench_gpu_engines(model, args, result, say, prof_dir)
+                else:
+                    r = bench_inference(model, n_chunks=args.cpu_infer_chunks, warmup_chunks=1)
+                    result["infer"]["cpu"] = r
+                    say(
+                        f"[bench]   tick p50 {r['infer_tick_ms']['p50']:.2f} ms, "
+                        f"chunk p50 {r['infer_chunk_ms']['p50']:.2f} ms"
+                    )
             del model
         except Exception as e:
             result["errors"][f"infer_{dev.type}"] = f"{type(e).__name__}: {e}"
@@ -310,6 +458,7 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
             mode = "cached" if variant.startswith("cached") else "online"
             compile_encoder = "compile_encoder" in variant
             compile_model = "compile_model" in variant
+            compile_blocks = "compile_blocks" in variant
             say(f"[bench] training {variant} on {result['device']} ...")
             try:
                 train_cfg = cfg_fn(attention_backend="sdpa" if "sdpa" in variant else "auto")
@@ -322,7 +471,12 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
                     mode,
                     compile_model,
                     compile_encoder,
+                    compile_blocks,
+                    profile_path=prof_dir / f"profile_train_{variant.replace('+', '_')}.txt"
+                    if prof_dir
+                    else None,
                 )
+                r["dynamo"] = _dynamo_counters()
                 result["train"][variant] = r
                 say(f"[bench]   {r['train_step_ms']['p50']:.1f} ms/step, mfu {r['mfu']}")
             except Exception as e:
@@ -334,7 +488,8 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
         if online:  # the fastest online variant is the headline
             main = min((result["train"][v] for v in online), key=lambda r: r["train_step_ms"]["p50"])
             result["train_variant"] = (
-                f"{main['encoder_mode']} (compile_encoder={main['compile_encoder']}, attention={main['attention']})"
+                f"{main['encoder_mode']} (compile_encoder={main['compile_encoder']}, "
+                f"compile_blocks={main['compile_blocks']}, attention={main['attention']})"
             )
             result.update({k: main[k] for k in ("train_step_ms", "tokens_per_s", "mfu")})
     first = result["infer"].get("cuda") or result["infer"].get("cpu")
@@ -345,6 +500,54 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
     if args.json and not args.quiet:
         print(json.dumps(result, indent=2))
     return result
+
+
+def _bench_gpu_engines(model: Policy, args, result: dict, say, prof_dir: Path | None) -> None:
+    """Time each of --engine-variants on the GPU, check their actions against a float32 engine."""
+    names = [v for v in args.engine_variants.split(",") if v]
+    unknown = [n for n in names if n not in ENGINE_VARIANTS]
+    if unknown:
+        from spd_policy.errors import UnknownChoiceError
+
+        raise UnknownChoiceError("engine variant", unknown[0], tuple(ENGINE_VARIANTS))
+    engines, infos = {}, {}
+    for name in names:
+        say(f"[bench]   building engine {name} ...")
+        engines[name], infos[name] = _engine(model, **ENGINE_VARIANTS[name])
+    say("[bench]   checking the engines against a float32 engine ...")
+    agreement = engine_agreement(model, engines)
+    variants = {}
+    for i, name in enumerate(names):
+        prof = prof_dir / "profile_infer.txt" if (prof_dir and i == 0) else None
+        r = bench_inference(
+            model, n_chunks=args.infer_chunks, warmup_chunks=2, engine=engines[name], profile_path=prof
+        )
+        r.update(infos[name])
+        r["rel_error_vs_float32"] = agreement[name]
+        variants[name] = r
+        say(
+            f"[bench]   {name}: tick p50 {r['infer_tick_ms']['p50']:.3f} ms, chunk p50 "
+            f"{r['infer_chunk_ms']['p50']:.3f} ms, rel. error vs float32 {agreement[name]:.2e}"
+        )
+    result["infer"]["cuda"] = variants[names[0]]
+    result["infer"]["cuda_variants"] = variants
+    if "graphs" in variants and names[0] != "graphs":
+        base, head = variants["graphs"], variants[names[0]]
+        result["infer"]["speedup_vs_graphs"] = {
+            k: base[k]["p50"] / head[k]["p50"] for k in ("infer_tick_ms", "infer_chunk_ms")
+        }
+    del engines
+
+
+def _dynamo_counters() -> dict[str, Any]:
+    try:
+        from torch._dynamo.utils import counters
+    except Exception:  # pragma: no cover
+        return {}
+    out = {k: dict(counters[k]) for k in ("stats", "graph_break", "recompiles") if k in counters}
+    out["graph_break"] = {k[:200]: v for k, v in list(out.get("graph_break", {}).items())[:10]}
+    counters.clear()
+    return out
 
 
 @contextlib.contextmanager

@@ -9,8 +9,12 @@ same rule the training mask uses, so the engine reproduces a full forward pass o
 `n_euler_steps` Euler steps, the chunk tokens attending to the cache and to each other, and emits the
 first `execute_steps` actions.
 
-On CUDA the three static-shape programs (tick, image tick, denoise) are captured as CUDA graphs and
-replayed; on CPU they run eagerly.
+On CUDA (defaults) the engine runs a private copy of the policy whose matrix weights are stored in
+bf16 once (autocast would cast the float32 weights again in every call; the values are the same), the
+repeated pieces (each trunk layer's observation step, the Euler step of the action expert, the
+encoder blocks, the cross-attentions) are torch.compile'd so that norms, RoPE, casts, residuals and
+GELU fuse, and the three static-shape programs (tick, image tick, denoise) are captured as CUDA graphs
+and replayed. On CPU the programs run eagerly in float32 on the caller's model.
 
     engine = InferenceEngine(policy)            # policy: a trained Policy (EMA weights), eval mode
     engine.reset()
@@ -23,19 +27,80 @@ replayed; on CPU they run eagerly.
 from __future__ import annotations
 
 import contextlib
+import copy
 import math
 
 import torch
 import torch.nn.functional as F
+from torch import nn
 
 from spd_policy.errors import SpdPolicyError
-from spd_policy.model import Policy, rope_cos_sin
+from spd_policy.model import Policy, StreamLayer, compile_regions, rope_cos_sin, strip_compiled
 
 _EMPTY_POS = -1.0e9  # position of an empty cache slot: outside every window
 
 
+def _obs_layer(
+    layer: StreamLayer,
+    h: torch.Tensor,
+    cos: torch.Tensor,
+    sin: torch.Tensor,
+    k_cache: torch.Tensor,
+    v_cache: torch.Tensor,
+    slots: torch.Tensor,
+    mask: torch.Tensor,
+) -> torch.Tensor:
+    """One trunk layer's observation stream for n new tokens h (B, n, D): write their keys and values
+    into the layer's ring (B, nh, C, hs) at `slots`, attend to the ring, return the layer's output
+    (h itself for the last layer, which only makes keys and values)."""
+    q, k, v = layer.qkv_heads(h, cos, sin)  # (B, nh, n, hs)
+    k_cache.index_copy_(2, slots, k.to(k_cache.dtype))
+    v_cache.index_copy_(2, slots, v.to(v_cache.dtype))
+    if not layer.has_output:
+        return h
+    y = F.scaled_dot_product_attention(q, k_cache.to(q.dtype), v_cache.to(q.dtype), attn_mask=mask)
+    return layer.finish(h, y)
+
+
+def _euler_step(
+    model: Policy,
+    x: torch.Tensor,
+    t: torch.Tensor,
+    dt: float,
+    cos: torch.Tensor,
+    sin: torch.Tensor,
+    k_caches: list[torch.Tensor],
+    v_caches: list[torch.Tensor],
+    mask: torch.Tensor,
+) -> torch.Tensor:
+    """One Euler step of the flow ODE for a chunk x (B, c, A) at flow time t (B, 1): the chunk tokens
+    attend to every layer's ring and to each other; -> x + dt * v (float32)."""
+    B, c, _ = x.shape
+    h = (model.action_in(x[:, None]) + model.flow_embed(t)).reshape(B, c, -1)  # (B, c, D)
+    for i, block in enumerate(model.blocks):
+        q, k, v = block.act.qkv_heads(h, cos, sin)
+        kk = torch.cat((k_caches[i].to(q.dtype), k), dim=2)
+        vv = torch.cat((v_caches[i].to(q.dtype), v), dim=2)
+        h = block.act.finish(h, F.scaled_dot_product_attention(q, kk, vv, attn_mask=mask))
+    return x + dt * model.action_out(model.action_norm(h)).float()
+
+
 class InferenceEngine:
-    """Rolling-KV-cache policy inference for `batch_size` robots sharing one clock."""
+    """Rolling-KV-cache policy inference for `batch_size` robots sharing one clock.
+
+    Options (None = the default for the model's device):
+    - `use_cuda_graphs`: capture the three programs as CUDA graphs (default: on CUDA).
+    - `autocast_dtype`: "auto" = bf16 on CUDA, float32 (None) on CPU; or a dtype.
+    - `cast_weights`: run a private copy of the policy whose Linear weights and biases (the patch
+      embedding's too) are stored in `autocast_dtype`, exactly the values autocast computes with, cast
+      once instead of in every call (default: whenever autocast is on). Norms, buffers and the other
+      parameters stay float32. The copy is taken at construction: after changing the caller's weights,
+      call `refresh_weights()`.
+    - `compile`: torch.compile the repeated pieces of the programs (default: on CUDA with CUDA graphs);
+      the first construction compiles for a while (tens of seconds for the published model). If
+      compiling or capturing fails, the engine falls back to eager programs and says why in
+      `compile_error`.
+    """
 
     def __init__(
         self,
@@ -44,9 +109,10 @@ class InferenceEngine:
         *,
         use_cuda_graphs: bool | None = None,
         autocast_dtype: torch.dtype | str | None = "auto",
+        cast_weights: bool | None = None,
+        compile: bool | None = None,
     ) -> None:
         cfg = model.cfg
-        self.model = model.eval()
         self.cfg = cfg
         self.device = next(model.parameters()).device
         on_cuda = self.device.type == "cuda"
@@ -54,6 +120,13 @@ class InferenceEngine:
         if autocast_dtype == "auto":  # bf16 on CUDA, float32 on CPU
             autocast_dtype = torch.bfloat16 if on_cuda else None
         self.autocast_dtype = autocast_dtype
+        self.cast_weights = (autocast_dtype is not None) if cast_weights is None else cast_weights
+        if self.cast_weights and autocast_dtype is None:
+            raise ValueError("cast_weights=True needs an autocast_dtype (e.g. torch.bfloat16)")
+        self.compile = (on_cuda and self.use_cuda_graphs) if compile is None else compile
+        self.compile_error: str | None = None
+        self.source_model = model.eval()
+        self.model = self._private_model(model) if (self.cast_weights or self.compile) else model.eval()
         B, L, H = batch_size, cfg.n_layer, cfg.n_head
         hs = cfg.d_model // H
         W = cfg.attn_window_steps
@@ -61,8 +134,9 @@ class InferenceEngine:
         self.capacity = 2 * W + math.ceil(W / cfg.image_every_steps) * cfg.image_tokens_per_step
         dt = self.autocast_dtype or torch.float32
         dev = self.device
-        self.k_cache = torch.zeros(L, B, H, self.capacity, hs, device=dev, dtype=dt)  # (L, B, nh, C, hs)
-        self.v_cache = torch.zeros_like(self.k_cache)
+        # one ring per layer (separate tensors: compiled steps update them in place)
+        self.k_cache = [torch.zeros(B, H, self.capacity, hs, device=dev, dtype=dt) for _ in range(L)]
+        self.v_cache = [torch.zeros_like(k) for k in self.k_cache]
         self.slot_pos = torch.full((self.capacity,), _EMPTY_POS, device=dev)  # (C,) steps
         self.ptr = torch.zeros((), dtype=torch.long, device=dev)
         self.origin_s: float | None = None
@@ -76,21 +150,46 @@ class InferenceEngine:
         self._images = torch.zeros(B, K, 3, h, w, dtype=torch.uint8, device=dev)
         self._noise = torch.zeros(B, cfg.chunk_size, A, device=dev)
         self._actions = torch.zeros(B, cfg.execute_steps, A, device=dev)
+        n_steps = cfg.n_euler_steps
+        flow_t = [i * (1.0 / n_steps) for i in range(n_steps)]  # the flow times of Policy.sample_actions
+        self._flow_t = torch.tensor(flow_t, device=dev).view(n_steps, 1, 1)
         self._graphs: dict[str, torch.cuda.CUDAGraph] = {}
+        self._obs_layer, self._euler_step = _obs_layer, _euler_step
+        if self.compile:
+            self._compile()
         if self.use_cuda_graphs:
-            self._capture()
+            try:
+                self._capture()
+            except Exception as e:
+                if not self.compile:
+                    raise
+                self._fall_back_to_eager(e)
+                self._capture()
         self.reset()
 
     # --- public API
 
     def reset(self) -> None:
         """Forget the history (new episode)."""
-        self.k_cache.zero_()
-        self.v_cache.zero_()
+        for k, v in zip(self.k_cache, self.v_cache, strict=True):
+            k.zero_()
+            v.zero_()
         self.slot_pos.fill_(_EMPTY_POS)
         self.ptr.zero_()
         self.origin_s = None
         self._last_pos = None
+
+    @torch.no_grad()
+    def refresh_weights(self) -> None:
+        """Copy the caller's current weights into the engine's private copy (in place: graphs stay valid)."""
+        if self.model is self.source_model:
+            return
+        own = dict(self.model.named_parameters())
+        for name, p in self.source_model.named_parameters():
+            own[name].copy_(p)
+        own_buffers = dict(self.model.named_buffers())
+        for name, b in self.source_model.named_buffers():
+            own_buffers[name].copy_(b)
 
     @torch.no_grad()
     def observe(
@@ -142,6 +241,30 @@ class InferenceEngine:
         self.observe(proprio, prev_action, timestamp_s, images)
         return self.act(noise) if images is not None else None
 
+    # --- the engine's model: a private bf16 copy, compiled regions
+
+    def _private_model(self, model: Policy) -> Policy:
+        m = strip_compiled(copy.deepcopy(model)).eval()
+        m.requires_grad_(False)
+        if self.cast_weights:
+            for mod in m.modules():
+                if isinstance(mod, (nn.Linear, nn.Conv2d)):
+                    for p in list(mod.parameters(recurse=False)):
+                        p.data = p.data.to(self.autocast_dtype)
+        return m
+
+    def _compile(self) -> None:
+        compile_regions(self.model, encoder=True)  # encoder blocks and cross-attentions, in the private copy
+        self._obs_layer = torch.compile(_obs_layer, dynamic=False)
+        self._euler_step = torch.compile(_euler_step, dynamic=False)
+
+    def _fall_back_to_eager(self, error: Exception) -> None:
+        self.compile_error = f"{type(error).__name__}: {error}"
+        self.compile = False
+        strip_compiled(self.model)
+        self._obs_layer, self._euler_step = _obs_layer, _euler_step
+        self._graphs.clear()
+
     # --- the three static programs
 
     def _autocast(self):
@@ -167,6 +290,13 @@ class InferenceEngine:
         dt = self._pos - self.slot_pos  # (C,)
         return ((dt > -0.5) & (dt < self.cfg.attn_window_steps - 0.5)).view(1, 1, 1, -1)
 
+    def _rope(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """cos, sin of the current position for n tokens, in the compute dtype (cast once, not per layer)."""
+        cfg = self.cfg
+        cos, sin = rope_cos_sin(self._pos.expand(n), cfg.d_model // cfg.n_head, cfg.rope_base)
+        dt = self.autocast_dtype or torch.float32
+        return cos.to(dt), sin.to(dt)
+
     def _observe(self, with_images: bool) -> None:
         m, cfg = self.model, self.cfg
         B = self.batch_size
@@ -181,42 +311,32 @@ class InferenceEngine:
         slots = (self.ptr + torch.arange(n, device=self.device)) % self.capacity
         self.slot_pos.index_copy_(0, slots, self._pos.expand(n))
         self.ptr.add_(n)
-        cos, sin = rope_cos_sin(self._pos.expand(n), cfg.d_model // cfg.n_head, cfg.rope_base)
+        cos, sin = self._rope(n)
         mask = self._window_mask()
         K, Q = cfg.n_cameras, cfg.n_pool_queries
         for i, block in enumerate(m.blocks):
-            q, k, v = block.obs.qkv_heads(h, cos, sin)  # (B, nh, n, hs)
-            self.k_cache[i].index_copy_(2, slots, k.to(self.k_cache.dtype))
-            self.v_cache[i].index_copy_(2, slots, v.to(self.v_cache.dtype))
+            h = self._obs_layer(block.obs, h, cos, sin, self.k_cache[i], self.v_cache[i], slots, mask)
             if not block.obs.has_output:
                 break
-            kc, vc = self.k_cache[i].to(q.dtype), self.v_cache[i].to(q.dtype)
-            h = block.obs.finish(h, F.scaled_dot_product_attention(q, kc, vc, attn_mask=mask))
             if with_images and i in cfg.xattn_after:
                 img = m.perceiver(cfg.xattn_after.index(i), h[:, 2:].reshape(B, 1, K, Q, -1), patches)
                 h = torch.cat((h[:, :2], img.reshape(B, K * Q, -1)), dim=1)
 
     def _act(self) -> None:
-        m, cfg = self.model, self.cfg
-        B, c = self.batch_size, cfg.chunk_size
-        cos, sin = rope_cos_sin(self._pos.expand(c), cfg.d_model // cfg.n_head, cfg.rope_base)
+        cfg = self.cfg
+        c = cfg.chunk_size
+        cos, sin = self._rope(c)
         obs_mask = self._window_mask()
         mask = torch.cat((obs_mask, torch.ones(1, 1, 1, c, dtype=torch.bool, device=self.device)), dim=-1)
         x = self._noise
         dt = 1.0 / cfg.n_euler_steps
+        t = self._flow_t.expand(-1, self.batch_size, -1)  # (n_steps, B, 1)
         for step in range(cfg.n_euler_steps):
-            t = torch.full((B, 1), step * dt, device=self.device)
-            h = (m.action_in(x[:, None]) + m.flow_embed(t)).reshape(B, c, -1)  # (B, c, D)
-            for i, block in enumerate(m.blocks):
-                q, k, v = block.act.qkv_heads(h, cos, sin)
-                kk = torch.cat((self.k_cache[i].to(q.dtype), k), dim=2)
-                vv = torch.cat((self.v_cache[i].to(q.dtype), v), dim=2)
-                h = block.act.finish(h, F.scaled_dot_product_attention(q, kk, vv, attn_mask=mask))
-            x = x + dt * m.action_out(m.action_norm(h)).float()
+            x = self._euler_step(self.model, x, t[step], dt, cos, sin, self.k_cache, self.v_cache, mask)
         self._actions.copy_(x[:, : cfg.execute_steps])
 
     def _capture(self) -> None:
-        """Warm up each program on a side stream, then capture it as a CUDA graph."""
+        """Warm up each program on a side stream (compiling, where compiled), then capture it as a CUDA graph."""
         programs = self._programs()
         stream = torch.cuda.Stream()
         stream.wait_stream(torch.cuda.current_stream())
@@ -235,3 +355,4 @@ class InferenceEngine:
             pool = g.pool()
             self._graphs[name] = g
         torch.cuda.synchronize()
+        self.reset()

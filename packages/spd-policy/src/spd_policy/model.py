@@ -261,10 +261,10 @@ class Attention:
 
     def __call__(self, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         if self.backend == "flex":
-            if q.is_cuda:
-                return _compiled_flex()(q, k, v, block_mask=self.block_mask)
             from torch.nn.attention.flex_attention import flex_attention
 
+            if q.is_cuda and not torch.compiler.is_compiling():  # inside a compiled region: traced as is
+                return _compiled_flex()(q, k, v, block_mask=self.block_mask)
             return flex_attention(q, k, v, block_mask=self.block_mask)
         return F.scaled_dot_product_attention(q, k, v, attn_mask=self.mask)
 
@@ -508,7 +508,9 @@ class Policy(nn.Module):
         """(..., 3, H, W) uint8 -> (..., P, E) frozen-encoder patch features."""
         lead = images_u8.shape[:-3]
         self.encoder.eval()
-        x = self.encoder.preprocess(images_u8.reshape(-1, *images_u8.shape[-3:]))
+        dev = images_u8.device.type
+        dtype = torch.get_autocast_dtype(dev) if torch.is_autocast_enabled(dev) else torch.float32
+        x = self.encoder.preprocess(images_u8.reshape(-1, *images_u8.shape[-3:]), dtype)
         return self.encoder(x).reshape(*lead, self.cfg.vision.n_patches, -1)
 
     def pool_patches(self, patches: torch.Tensor) -> torch.Tensor:
@@ -641,6 +643,40 @@ class Policy(nn.Module):
             t = torch.full((B, M), i * dt, device=x.device)
             x = x + dt * self.velocity(obs, x, t, backend).float()
         return x
+
+
+# ----------------------------------------------------------------------------------------------
+# Regional compilation
+
+
+def compile_regions(
+    model: Policy, encoder: bool = True, mode: str | None = None, backend: str = "inductor"
+) -> list[str]:
+    """torch.compile each repeated block in place (`Module.compile`): the trunk blocks, the pooling and
+    Perceiver-IO cross-attentions and, with `encoder`, the frozen encoder's blocks.
+
+    Identical blocks share one compiled graph (parameters are graph inputs), so a cold start compiles
+    a handful of small graphs instead of the whole model; inside each region norms, RoPE, GELU,
+    residuals and dtype casts fuse into few kernels, forward and backward. Module names, parameters and
+    checkpoints are unchanged. Returns the names of the compiled modules.
+    """
+    names = []
+    for name, m in model.named_modules():
+        is_block = isinstance(m, (TrunkBlock, CrossAttention))
+        if is_block or (encoder and name.startswith("encoder.") and type(m).__name__ == "SelfAttentionBlock"):
+            m.compile(dynamic=False, mode=mode, backend=backend)
+            names.append(name)
+    return names
+
+
+def strip_compiled(model: nn.Module) -> nn.Module:
+    """Undo `compile_regions` / `Module.compile` and instance-level `forward` overrides (torch.compile'd
+    forwards set by the trainer) on `model` in place, e.g. on a deep copy whose compiled wrappers would
+    still call the original's modules."""
+    for m in model.modules():
+        m._compiled_call_impl = None
+        m.__dict__.pop("forward", None)
+    return model
 
 
 # ----------------------------------------------------------------------------------------------

@@ -40,7 +40,7 @@ from spd_policy.batch import PolicyBatch
 from spd_policy.checkpoint import latest_checkpoint, load_model_weights, load_train_state, save_checkpoint
 from spd_policy.ema import Ema
 from spd_policy.errors import SpdPolicyError, UnknownChoiceError
-from spd_policy.model import Policy, PolicyConfig, count_parameters, format_parameter_counts
+from spd_policy.model import Policy, PolicyConfig, compile_regions, count_parameters, format_parameter_counts
 from spd_policy.normalization import Normalization
 from spd_policy.optim import OptimConfig, build_optimizers
 from spd_policy.synthetic import SyntheticTask
@@ -63,6 +63,9 @@ class TrainConfig:
     bf16: bool = True  # autocast on CUDA (CPU runs stay float32)
     compile: bool = False  # torch.compile the whole training forward
     compile_encoder: bool = False  # torch.compile only the frozen encoder's forward (static shapes)
+    # torch.compile each repeated block in place (model.compile_regions): trunk blocks, cross-attentions
+    # and, unless compile_encoder, the encoder's blocks; a short cold start, fused forward and backward
+    compile_blocks: bool = False
     # "online": the frozen encoder runs in every step, so pixel-space mask augmentations apply;
     # "cached": the first `feature_pool_size` batches are encoded once and then cycled
     # (a fixed pool of augmented variants; 20.6 MB of bf16 features per 256-step sample).
@@ -229,6 +232,8 @@ class Trainer:
 
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.train_model = DistributedDataParallel(self.model, device_ids=ids)
+        if cfg.compile_blocks:
+            compile_regions(self.model, encoder=not cfg.compile_encoder)  # module tree unchanged
         if cfg.compile_encoder:
             enc = self.model.encoder
             enc.forward = torch.compile(enc.forward, dynamic=False)  # module tree (and checkpoints) unchanged
@@ -363,6 +368,11 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
     p.add_argument("--vision-provider", choices=("native", "timm", "transformers"), default="native")
     p.add_argument("--compile", action="store_true", help="torch.compile the training forward")
     p.add_argument("--compile-encoder", action="store_true", help="torch.compile the frozen encoder only")
+    p.add_argument(
+        "--compile-blocks",
+        action="store_true",
+        help="torch.compile each trunk block, cross-attention and (without --compile-encoder) encoder block",
+    )
     p.add_argument("--no-bf16", action="store_true")
     p.add_argument(
         "--synthetic", action="store_true", help="train on the synthetic task (the default without --data)"
@@ -418,6 +428,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         encoder_mode=args.encoder_mode,
         compile=args.compile,
         compile_encoder=args.compile_encoder,
+        compile_blocks=args.compile_blocks,
         bf16=not args.no_bf16,
         init_from=args.init_from,
         init_weights=args.init_weights,

@@ -93,19 +93,15 @@ class SelfAttention(nn.Module):
         self.qkv = nn.Linear(dim, 3 * dim, bias=True)
         self.proj = nn.Linear(dim, dim, bias=True)
 
-    def forward(
-        self, x: torch.Tensor, rope: tuple[torch.Tensor, torch.Tensor], n_prefix: int
-    ) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, rope: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        """x (B, N, C); rope = (sin, cos) of shape (N, hs) over all N tokens (prefix rows sin 0, cos 1)."""
         B, N, C = x.shape
         qkv = self.qkv(x).view(B, N, 3, self.n_heads, C // self.n_heads).permute(2, 0, 3, 1, 4)
         q, k, v = qkv.unbind(0)  # each (B, nh, N, hs)
-        sin, cos = (r.to(q.dtype) for r in rope)  # (HW, hs)
-
-        def apply(t: torch.Tensor) -> torch.Tensor:
-            patches = t[:, :, n_prefix:]
-            return torch.cat((t[:, :, :n_prefix], patches * cos + _rotate_half(patches) * sin), dim=2)
-
-        y = F.scaled_dot_product_attention(apply(q), apply(k), v)  # (B, nh, N, hs)
+        sin, cos = (r.to(q.dtype) for r in rope)  # (N, hs)
+        q = q * cos + _rotate_half(q) * sin  # exact identity on the prefix rows
+        k = k * cos + _rotate_half(k) * sin
+        y = F.scaled_dot_product_attention(q, k, v)  # (B, nh, N, hs)
         return self.proj(y.transpose(1, 2).reshape(B, N, C))
 
 
@@ -139,20 +135,29 @@ class SelfAttentionBlock(nn.Module):
         self.mlp = Mlp(d, int(d * cfg.mlp_ratio))
         self.ls2 = LayerScale(d, cfg.layerscale_init)
 
-    def forward(
-        self, x: torch.Tensor, rope: tuple[torch.Tensor, torch.Tensor], n_prefix: int
-    ) -> torch.Tensor:
-        x = x + self.ls1(self.attn(self.norm1(x), rope, n_prefix))
+    def forward(self, x: torch.Tensor, rope: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        x = x + self.ls1(self.attn(self.norm1(x), rope))
         return x + self.ls2(self.mlp(self.norm2(x)))
 
 
 class PatchEmbed(nn.Module):
+    """Non-overlapping p x p patches -> D features: the stride-p convolution `proj` (its weights, its
+    checkpoint names), computed as one matrix product over the unfolded patches (same sums, and no
+    convolution-algorithm search on the GPU)."""
+
     def __init__(self, patch_size: int, dim: int) -> None:
         super().__init__()
+        self.patch_size = patch_size
         self.proj = nn.Conv2d(3, dim, kernel_size=patch_size, stride=patch_size)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.proj(x).flatten(2).transpose(1, 2)  # (B, 3, H, W) -> (B, HW, D)
+        """(B, 3, H, W) -> (B, h * w, D), h = H // p, w = W // p (like the convolution, a remainder is dropped)."""
+        B, C, H, W = x.shape
+        p = self.patch_size
+        h, w = H // p, W // p
+        x = x[..., : h * p, : w * p].reshape(B, C, h, p, w, p).permute(0, 2, 4, 1, 3, 5)
+        weight = self.proj.weight.reshape(self.proj.out_channels, C * p * p)  # (D, C, p, p) -> (D, C p p)
+        return F.linear(x.reshape(B, h * w, C * p * p), weight, self.proj.bias)
 
 
 class DinoVisionTransformer(nn.Module):
@@ -178,13 +183,18 @@ class DinoVisionTransformer(nn.Module):
                 nn.init.trunc_normal_(m.weight, std=0.02)
                 nn.init.zeros_(m.bias)
 
-    def preprocess(self, images_u8: torch.Tensor) -> torch.Tensor:
-        """(N, 3, H, W) uint8 RGB -> centre-cropped, ImageNet-normalised float (N, 3, h, w)."""
+    def preprocess(self, images_u8: torch.Tensor, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        """(N, 3, H, W) uint8 RGB -> centre-cropped, ImageNet-normalised (N, 3, h, w) in `dtype`.
+
+        (x / 255 - mean) / std as one multiply-add in float32, then one cast to `dtype` (bf16 under
+        autocast: the value the first matrix product would have cast to anyway).
+        """
         h, w = self.cfg.crop_hw
         H, W = images_u8.shape[-2:]
         top, left = (H - h) // 2, (W - w) // 2
-        x = images_u8[..., top : top + h, left : left + w].float() / 255.0
-        return (x - self.pixel_mean) / self.pixel_std
+        x = images_u8[..., top : top + h, left : left + w].float()
+        x = torch.addcmul(-self.pixel_mean / self.pixel_std, x, 1.0 / (255.0 * self.pixel_std))
+        return x.to(dtype)
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         """(N, 3, h, w) normalised pixels -> (N, P, D) normalised patch tokens (registers and class dropped)."""
@@ -194,9 +204,10 @@ class DinoVisionTransformer(nn.Module):
         prefix = torch.cat((self.cls_token, self.storage_tokens), dim=1).expand(N, -1, -1).to(x.dtype)
         x = torch.cat((prefix, x), dim=1)
         n_prefix = prefix.shape[1]
-        rope = self.rope_embed(h // p, w // p)
+        sin, cos = self.rope_embed(h // p, w // p)  # (HW, hs); the prefix tokens get no rotation
+        rope = (F.pad(sin, (0, 0, n_prefix, 0), value=0.0), F.pad(cos, (0, 0, n_prefix, 0), value=1.0))
         for blk in self.blocks:
-            x = blk(x, rope, n_prefix)
+            x = blk(x, rope)
         return self.norm(x)[:, n_prefix:]
 
 
