@@ -27,7 +27,10 @@ _TOLERANCE = 1e-6
 def _norm(dim: int, seed: int = 0) -> Normalization:
     rng = np.random.default_rng(seed)
     return Normalization(
-        rng.normal(0, 0.5, dim), rng.uniform(0.1, 2.0, dim), rng.normal(0, 0.5, dim), rng.uniform(0.1, 2.0, dim)
+        rng.normal(0, 0.5, dim),
+        rng.uniform(0.1, 2.0, dim),
+        rng.normal(0, 0.5, dim),
+        rng.uniform(0.1, 2.0, dim),
     )
 
 
