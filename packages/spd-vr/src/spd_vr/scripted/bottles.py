@@ -72,19 +72,33 @@ def side_grasp_rotation(side: str, pitch_rad: float = 0.0) -> np.ndarray:
     return rot_axis(x, -pitch_rad if side == "left" else pitch_rad) @ R
 
 
-def choose_bottle(op: Operator, clearance_m: float = 0.11) -> str:
-    """The bottle both hands can get at: nearest the midline, with room beside it for the hands.
+def hand_footprints_xy(p_xy_m: np.ndarray, radius_m: float, approach_m: float) -> dict[str, np.ndarray]:
+    """Per hand, the table area (x0, x1, y0, y1) [m] it sweeps clamping a bottle at `p_xy_m`: from the
+    approach pose down to the palm on the body; the left hand's fingers reach further forward (less tilt)."""
+    x, y = p_xy_m
+    near, far = radius_m + 0.005, radius_m + 0.075 + approach_m
+    return {
+        "left": np.array([x - 0.09, x + 0.07, y + near, y + far]),
+        "right": np.array([x - 0.09, x + 0.05, y - far, y - near]),
+    }
 
-    A neighbour within `clearance_m` sideways (y) and 0.12 m along x of a bottle blocks a hand's way in.
-    """
+
+def choose_bottle(op: Operator, approach_m: float = 0.07) -> str:
+    """The bottle both hands can get at: fewest neighbours in the hands' way, then nearest the midline."""
+    v = op.scene.sample.values
     names = [o.body for o in op.scene.objects if o.body.startswith("bottle_")]
     pos = np.array([op.body_pose(n)[0][:2] for n in names])
+    radii = np.array([float(v[f"{n}/radius_m"]) for n in names])
     cost = []
     for k in range(len(names)):
-        d = pos - pos[k]
-        blocked = (np.abs(d[:, 1]) < clearance_m) & (np.abs(d[:, 0]) < 0.12)
-        blocked[k] = False
-        cost.append(abs(pos[k, 1]) + 0.3 * blocked.sum() + 0.3 * max(0.0, pos[k, 0] - 0.36))
+        blocked = 0
+        for box in hand_footprints_xy(pos[k], radii[k], approach_m).values():
+            for j in range(len(names)):
+                if j == k:
+                    continue
+                nearest = np.clip(pos[j], box[[0, 2]], box[[1, 3]])
+                blocked += bool(np.linalg.norm(pos[j] - nearest) < radii[j] + 0.005)
+        cost.append(blocked + abs(pos[k, 1]) + 0.3 * max(0.0, pos[k, 0] - 0.4))
     return names[int(np.argmin(cost))]
 
 
