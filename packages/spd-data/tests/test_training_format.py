@@ -122,7 +122,9 @@ def test_raw_image_codec_holds_the_same_pixels_as_gzip(tmp_path, make_real_episo
         np.testing.assert_array_equal(a["images"][:], b["images"][:])
 
 
-def test_render_packs_episodes_of_one_scene_into_shared_batches_and_shards_agree(tmp_path, record_sim_episode):
+def test_render_packs_episodes_of_one_scene_into_shared_batches_and_shards_agree(
+    tmp_path, record_sim_episode
+):
     """Two episodes of the same scene (6 image steps each) fill batches of 4 across the episode boundary;
     rendering in two shards (one per GPU in a run) gives the same pixels as one unsharded render."""
     import shutil

@@ -259,7 +259,7 @@ def test_mug_hook_check_needs_the_hook_inside_the_handle():
 
 
 def test_spelling_first_letter_needs_a_touch_before_it_counts_as_moved(monkeypatch):
-    scene, sample = reset_task("spelling_blocks_spelling", seed=2)
+    scene, _ = reset_task("spelling_blocks_spelling", seed=2)
     rubric = make_rubric("spelling_first_letter", scene)
     mark = rubrics.SpellingFirstLetter.MARK_XY_M
     p, q = body_pose(scene, rubric.body)
@@ -288,5 +288,5 @@ def test_task_scorer_success_is_the_tasks_success_stage_and_names_scorable_tasks
     assert scorer.reached_success and not scorer.success
     assert "spelling_blocks_spelling" in scorable_tasks()
     scene, _ = reset_task("jenga_handover_r2l", seed=0)
-    with pytest.raises(LookupError, match="scorable tasks: .*jenga_tower_extract"):
+    with pytest.raises(LookupError, match=r"scorable tasks: .*jenga_tower_extract"):
         task_scorer("jenga_handover_r2l", scene)
