@@ -1,4 +1,4 @@
-"""Mugs: lift a mug by its handle, hand it over, hang it.
+"""Mugs: lift a mug, hand it over to the other hand, hang it by its handle on the mug tree.
 
 An operator script (see `spd_vr.scripted.operator`): a generator yielding once per 60 Hz tick. It looks at
 the scene (object poses from the sim), chooses with its own randomness (`op.rng`, from the episode seed) and
@@ -7,46 +7,236 @@ moves its hands; only wrist poses and hand keypoints leave it, through the retar
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 
 import numpy as np
 
-from spd_vr.scripted.operator import Operator, hand_shape, rot_axis, rot_z
+from spd_vr.scripted.operator import Operator, hand_shape, rot_axis
+
+
+@dataclasses.dataclass(frozen=True)
+class MugView:
+    """What the operator knows about the mug: its body name, size [m] and handle (from the task sample)."""
+
+    body: str
+    radius_m: float
+    height_m: float
+    handle_reach_m: float
+    handle_half_height_m: float
+
+
+def _mug_view(op: Operator) -> MugView:
+    name = next(o.body for o in op.scene.objects if o.body.startswith("mug_"))
+    v = op.scene.sample.values
+    height = float(v[f"{name}/height_m"])
+    return MugView(
+        body=name,
+        radius_m=float(v[f"{name}/radius_m"]),
+        height_m=height,
+        handle_reach_m=float(v[f"{name}/handle_reach_m"]),
+        handle_half_height_m=float(v[f"{name}/handle_half_height_fraction"]) * height,
+    )
+
+
+_CALIBRATION: dict[str, object] = {}
+"""The retargeter's nominal hand calibration per side, built on first use."""
+
+
+def tips_shape(side: str, tips_wrist_m: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
+    """Palm-frame keypoints (25, 3) [m] that put the robot's five fingertips (thumb..pinky) at `tips_wrist_m`.
+
+    Like an operator shaping their fingers while watching the robot hand: the fingertip keypoints go
+    where the retargeter's nominal calibration (an affine map per digit, operator palm frame -> robot wrist
+    frame) sends them onto the targets; the other keypoints stay those of `base` (default a half-closed hand).
+    """
+    from spd_retarget.keypoints import TIPS
+    from spd_retarget.reference_poses import nominal_calibration
+
+    cal = _CALIBRATION.get(side)
+    if cal is None:
+        cal = _CALIBRATION[side] = nominal_calibration(side)
+    out = (hand_shape(side, rest=0.5) if base is None else base).copy()
+    targets = np.asarray(tips_wrist_m, float)
+    for d, row in enumerate(TIPS):
+        out[row] = np.linalg.solve(cal.A[d], targets[d] - cal.b[d])
+    return out
+
+
+def _flat(v: np.ndarray) -> np.ndarray:
+    out = np.array([v[0], v[1], 0.0])
+    return out / np.linalg.norm(out)
+
+
+FINGER_Y_M = (0.025, 0.0, -0.022, -0.043)
+"""Lateral position (wrist frame y, right hand) of the index..pinky fingertips."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Claw:
+    """A top claw on the mug's rim, in world coordinates: the thumb on the near wall, the fingers on the far
+    wall (along `fingers_dir`), `depth_m` below the rim; fingers beside the mug are tucked away."""
+
+    side: str
+    radius_m: float
+    rim_m: np.ndarray
+    """(3,) the mug's axis at the rim."""
+    fingers_dir: np.ndarray
+    """(3,) horizontal unit vector from the near wall to the far wall."""
+    lateral_dir: np.ndarray
+    """(3,) horizontal unit vector, the wrist frame's +y."""
+    center_y_m: float
+    """The mug's axis in the wrist frame's y."""
+    finger_depth_m: float = 0.04
+    thumb_depth_m: float = 0.033
+    thumb_y_m: float = 0.02
+
+    def tips_world(self, squeeze_m: float, open_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(5, 3) world fingertip targets on the wall (`squeeze_m` inside it, or `open_m` outside it), and
+        (5,) bool: which digits take part (False: tucked)."""
+        mirror = 1.0 if self.side == "right" else -1.0
+        r = self.radius_m + open_m - squeeze_m
+        down = np.array([0.0, 0.0, -1.0])
+        out = np.zeros((5, 3))
+        used = np.ones(5, bool)
+        ty = mirror * self.thumb_y_m
+        out[0] = (
+            self.rim_m
+            + self.thumb_depth_m * down
+            - self.fingers_dir * np.sqrt(max(r**2 - ty**2, 1e-6))
+            + self.lateral_dir * ty
+        )
+        for k, y in enumerate(FINGER_Y_M):
+            dy = mirror * y - self.center_y_m
+            if abs(dy) > 0.85 * self.radius_m:  # a finger beside the mug would push it sideways
+                used[1 + k] = False
+                continue
+            out[1 + k] = (
+                self.rim_m
+                + self.finger_depth_m * down
+                + self.fingers_dir * np.sqrt(max(r**2 - dy**2, 1e-6))
+                + self.lateral_dir * dy
+            )
+        return out, used
+
+    def shape(
+        self, p_wrist: np.ndarray, R_wrist: np.ndarray, squeeze_m: float, open_m: float = 0.0
+    ) -> np.ndarray:
+        """Keypoints for the claw with the wrist at (`p_wrist`, `R_wrist`); tucked fingers curl up."""
+        return tips_shape(self.side, self.local_tips(p_wrist, R_wrist, squeeze_m, open_m))
+
+    def local_tips(
+        self, p_wrist: np.ndarray, R_wrist: np.ndarray, squeeze_m: float, open_m: float = 0.0
+    ) -> np.ndarray:
+        """(5, 3) fingertip targets in the wrist frame of the wrist pose (`p_wrist`, `R_wrist`)."""
+        tips, used = self.tips_world(squeeze_m, open_m)
+        local = (tips - p_wrist) @ R_wrist
+        mirror = 1.0 if self.side == "right" else -1.0
+        for k, y in enumerate(FINGER_Y_M):
+            if not used[1 + k]:
+                local[1 + k] = [0.021, mirror * y, 0.053]
+        return local
+
+
+def palm_down_frame(yaw_rad: float) -> np.ndarray:
+    """Palm down (wrist x = world -z), fingers horizontal at world yaw `yaw_rad`."""
+    x = np.array([0.0, 0.0, -1.0])
+    z = np.array([np.cos(yaw_rad), np.sin(yaw_rad), 0.0])
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+@dataclasses.dataclass(frozen=True)
+class ClawTry:
+    """One way to take the rim: hand pitch [rad] (fingers down) and the finger / thumb depths below the rim [m]."""
+
+    pitch_rad: float
+    finger_depth_m: float
+    thumb_depth_m: float
+
+
+CLAW_TRIES = (ClawTry(0.0, 0.038, 0.033), ClawTry(0.3, 0.04, 0.033), ClawTry(0.15, 0.042, 0.035))
+"""Grasps tried in order until the mug comes up with the hand."""
+
+RIM_CLEARANCE_M = 0.007
+"""Palm surface above the rim."""
+SQUEEZE_M = 0.012
+"""Fingertip targets this far inside the wall: the press that holds the mug."""
+LIFTED_M = 0.035
+"""The mug's middle rose this far after a 10 cm lift of the hand (which lags under load): it came along."""
+
+
+def _claw_yaw(handle_yaw_rad: float, side: str) -> float:
+    """Fingers' world yaw for a claw: the handle to one side of the hand (75-125 deg from the fingers, clear
+    of the thumb and the fingers), nearest to the hand's natural reach (slightly inwards)."""
+    natural = 0.3 if side == "right" else -0.3
+    psis = np.radians(np.r_[np.arange(75, 126, 5), -np.arange(75, 126, 5)])
+    cands = [float(np.angle(np.exp(1j * (handle_yaw_rad - psi)))) for psi in psis]
+    return min(cands, key=lambda c: abs(c - natural))
+
+
+def claw_grasp(op: Operator, side: str, mug: MugView, attempt: ClawTry, speed: float) -> Iterator[None]:
+    """Take the mug's rim in a top claw with `side` (approach from above, fingers round the walls, squeeze)."""
+    p_mug, R_mug = op.body_pose(mug.body)
+    handle = _flat(R_mug[:, 0])
+    yaw = _claw_yaw(float(np.arctan2(handle[1], handle[0])), side)
+    R0 = palm_down_frame(yaw)
+    R = rot_axis(R0[:, 1], attempt.pitch_rad) @ R0
+    mirror = 1.0 if side == "right" else -1.0
+    rim = p_mug + np.array([0.0, 0.0, mug.height_m])
+    f = R0[:, 2]
+    claw = Claw(side, mug.radius_m, rim, f, R0[:, 1], 0.0, attempt.finger_depth_m, attempt.thumb_depth_m)
+    # The mug's axis along the fingers (wrist z) as far out as the thumb (z <= 0.105) and the fingertips
+    # (z <= 0.175 at this depth) reach; the knuckles (wrist (0.02, 0, 0.09)) keep their place when pitched.
+    z_axis = min(0.105, 0.175 - 2 * mug.radius_m) + mug.radius_m
+    knuckle_in_wrist = np.array([0.02, 0.0, 0.09])
+    knuckle_world = rim + np.array([0.0, 0.0, RIM_CLEARANCE_M]) - f * (z_axis - 0.09)
+    p_grasp = knuckle_world - R @ knuckle_in_wrist
+    op.set_point(side, np.zeros(3))
+    op.servo[side] = True
+    local = claw.local_tips(p_grasp, R, 0.0, open_m=0.03)
+    local[1:, 0] = 0.015  # fingers straight over the rim
+    local[0] = [0.025, 0.1 * mirror, 0.094]  # thumb out to the side, clear of the rim
+    yield from op.move(
+        side, 1.5 * speed, p_world_m=p_grasp + [0, 0, 0.06], R_world=R, shape=tips_shape(side, local)
+    )
+    yield from op.move(side, 0.8 * speed, p_world_m=p_grasp)
+    yield from op.wait(0.6)
+    yield from op.move(side, 0.5 * speed, shape=claw.shape(p_grasp, R, 0.0, open_m=0.022))
+    yield from op.move(side, 0.6 * speed, shape=claw.shape(p_grasp, R, SQUEEZE_M))
+    yield from op.wait(0.3)
 
 
 def mug_lift(op: Operator) -> Iterator[None]:
-    """Lift the mug by its handle on a pointing index finger (rubric stage 1 of 3; no hand-over yet).
+    """Lift the mug in a top claw on its rim (rubric stage 1 of 3), retrying other claws if it stays down.
 
-    The hand on the handle's side, palm down, points its index finger along the normal of the handle's
-    plane, tip pitched up so that a handle resting on the finger slides towards the knuckle, threads it
-    through the handle's opening below the top bar, and lifts 10 cm: the top bar comes to rest on the finger.
+    The hand on the mug's side comes down palm first over the opening, fingers yawed so the handle is beside
+    the hand, thumb on the near wall and the fingers on the far wall, a few cm below the rim; it squeezes,
+    lifts 10 cm and looks: if the mug did not come along (and still stands), it opens, rises and tries the
+    next claw. Hand-over and hanging are not scripted yet.
     """
+    from spd_sim.contacts import hands_touching
+
     rng = op.rng
-    name = next(o.body for o in op.scene.objects if o.body.startswith("mug_"))
-    i = int(name.split("_")[1])
-    v = op.scene.sample.values
-    p_mug, R_mug = op.body_pose(name)
-    radius, height = float(v[f"mug_{i}/radius_m"]), float(v[f"mug_{i}/height_m"])
-    reach = float(v[f"mug_{i}/handle_reach_m"])
-    handle_dir = R_mug[:, 0].copy()
-    handle_dir[2] = 0.0
-    handle_dir /= np.linalg.norm(handle_dir)
-    normal = np.cross([0.0, 0.0, 1.0], handle_dir)
-    if normal[0] < 0:
-        normal = -normal  # thread the finger away from the robot
-    inside = p_mug + handle_dir * (radius + 0.5 * reach) + np.array([0.0, 0.0, 0.5 * height])
-    side = "left" if inside[1] > 0 else "right"
-    yaw = float(np.arctan2(normal[1], normal[0]))
-    pitch = float(rng.uniform(0.25, 0.35))
-    R = rot_axis(np.cross([0.0, 0.0, 1.0], normal), -pitch) @ rot_z(yaw) @ op.home[side].R_world
-    point = hand_shape(side, rest=1.0, index=0.0, thumb=0.9)
+    mug = _mug_view(op)
+    side = "left" if op.body_pose(mug.body)[0][1] > 0 else "right"
     speed = float(rng.uniform(0.9, 1.2))
-    yield from op.move(side, 0.6 * speed, shape=point)
-    op.set_point(side, op.point_offset(side, op.fingertip(side, "index")))
-    op.servo[side] = True
-    start = inside - 0.07 * normal
-    yield from op.move(side, 1.6 * speed, p_world_m=start + [0.0, 0.0, 0.05], R_world=R)
-    yield from op.move(side, 0.7 * speed, p_world_m=start)
-    yield from op.move(side, 1.0 * speed, p_world_m=inside + 0.035 * normal)
-    yield from op.move(side, 1.5 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.10])
-    yield from op.wait(1.0)
+
+    def middle_z() -> float:
+        p, R = op.body_pose(mug.body)
+        return float((p + R @ [0.0, 0.0, 0.5 * mug.height_m])[2])
+
+    for attempt in CLAW_TRIES:
+        if op.body_pose(mug.body)[1][2, 2] < 0.9:
+            break  # knocked over: no claw from above
+        z0 = middle_z()
+        yield from claw_grasp(op, side, mug, attempt, speed)
+        yield from op.move(side, 1.5 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.10])
+        yield from op.wait(0.5)
+        if middle_z() > z0 + LIFTED_M and side in hands_touching(op.scene, mug.body):
+            break
+        # Let go, rise clear of the mug and look again.
+        release = hand_shape(side, rest=0.0, thumb=0.2)
+        yield from op.move(side, 0.5 * speed, shape=release)
+        yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.03])
+        yield from op.wait(0.5)
+    yield from op.wait(0.5)

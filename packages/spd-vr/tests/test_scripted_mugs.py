@@ -1,0 +1,59 @@
+"""The scripted mug operator lifts the mug in a top claw (rubric `mug_hanging` stage 1) and records it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from spd_vr.scripted.mugs import Claw, tips_shape
+
+
+@pytest.fixture(scope="module")
+def mug_episode(tmp_path_factory):
+    from spd_vr.scripted import run_episode
+
+    out = tmp_path_factory.mktemp("mugs")
+    result = run_episode("mugs_hang_mug", seed=0, out_dir=out)
+    return result, result.path
+
+
+def test_the_claw_lifts_the_mug_by_the_rubric_and_records_a_valid_episode(mug_episode):
+    from spd_data import read_sim_episode, validate_episode
+
+    result, path = mug_episode
+    assert result.max_score == 3
+    assert result.stages_reached >= 1, result  # lifted (hand-over and hanging are not scripted yet)
+    assert result.score >= 1, result  # still held up at the end
+    validate_episode(path)
+    ep = read_sim_episode(path)
+    assert ep.complete and ep.n_ticks == result.n_ticks
+    assert ep.task_sample["task"] == "mugs_hang_mug"
+    assert ep.contact.any() and not ep.contact[0].any()
+
+
+def test_fingertip_shapes_reach_their_targets_through_the_nominal_calibration():
+    from spd_retarget.keypoints import TIPS
+    from spd_retarget.reference_poses import nominal_calibration
+
+    targets = np.array(
+        [[0.05, 0.02, 0.095], [0.05, 0.025, 0.16], [0.05, 0.0, 0.17], [0.05, -0.02, 0.16], [0.0, -0.04, 0.17]]
+    )
+    for side in ("left", "right"):
+        kp = tips_shape(side, targets)
+        cal = nominal_calibration(side)
+        got = np.array([cal.A[d] @ kp[row] + cal.b[d] for d, row in enumerate(TIPS)])
+        np.testing.assert_allclose(got, targets, atol=1e-9)
+
+
+def test_claw_puts_the_fingers_on_the_far_wall_and_tucks_fingers_beside_the_mug():
+    rim = np.array([0.3, 0.1, 0.09])
+    f, lat = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    claw = Claw("right", 0.036, rim, f, lat, 0.0, finger_depth_m=0.04, thumb_depth_m=0.03)
+    tips, used = claw.tips_world(squeeze_m=0.0)
+    assert used.tolist() == [True, True, True, True, False]  # the pinky (4.3 cm out) is beside a 3.6 cm mug
+    radial = np.linalg.norm((tips[used] - rim)[:, :2], axis=1)
+    np.testing.assert_allclose(radial, 0.036, atol=1e-9)
+    assert np.all((tips[1:4] - rim) @ f > 0) and (tips[0] - rim) @ f < 0  # fingers far, thumb near
+    np.testing.assert_allclose(tips[1:4, 2], rim[2] - 0.04)
+    squeezed, _ = claw.tips_world(squeeze_m=0.01)
+    assert np.all(np.linalg.norm((squeezed[used] - rim)[:, :2], axis=1) < 0.036)
