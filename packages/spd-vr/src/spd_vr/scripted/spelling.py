@@ -7,24 +7,66 @@ moves its hands; only wrist poses and hand keypoints leave it, through the retar
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 
 import numpy as np
 
-from spd_vr.scripted.operator import Operator, hand_shape
+from spd_sim.rates import CONTROL_DT_S
+from spd_vr.scripted.operator import Operator, hand_shape, rot_axis
+
+Z_DOWN = np.array([0.0, 0.0, -1.0])
 
 
-def spelling_first_letter(op: Operator) -> Iterator[None]:
+@dataclasses.dataclass(frozen=True)
+class PushConfig:
+    """How the flat hand pushes a block along the table (lengths in m, speeds in m/s, world frame)."""
+
+    tip_z_m: float = 0.012
+    """Height of the servoed middle fingertip above the table while pushing."""
+    gap_m: float = 0.025
+    """Clearance between the fingertips and the block's near face where the hand sets down."""
+    speed_m_s: float = 0.07
+    """Feed-forward speed of the pusher target along the push direction."""
+    lead_m: float = 0.025
+    """How far the pusher target may run ahead of the block's near face (the hand lags its target)."""
+    stop_m: float = 0.006
+    """Stop pushing once the block centre is this close to the mark along the push direction."""
+    done_m: float = 0.015
+    """No further push once the block centre is this close to the mark."""
+    max_pushes: int = 4
+    max_push_s: float = 6.0
+    """Longest single push (a stuck block or a hand that cannot follow ends it)."""
+    turn_rate: float = 0.08
+    """Per-tick low-pass fraction of the push direction towards the block -> mark line (steering)."""
+
+
+def push_rotation(u_xy: np.ndarray, tilt_rad: float = 0.0) -> np.ndarray:
+    """Wrist frame (columns x volar, y, z along the fingers) for a flat hand pushing along `u_xy`.
+
+    Fingers point down and the pads face the push direction; `tilt_rad` > 0 swings the fingertips away
+    from the push direction (fingers reaching back down, the wrist ahead of the tips), < 0 towards it.
+    """
+    u = np.array([u_xy[0], u_xy[1], 0.0]) / np.linalg.norm(u_xy)
+    R = np.stack([u, np.cross(Z_DOWN, u), Z_DOWN], axis=1)
+    if tilt_rad == 0.0:
+        return R
+    return rot_axis(R[:, 1], -tilt_rad) @ R
+
+
+def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterator[None]:
     """Slide the word's first letter onto the mark where the word starts, with the flat fingers.
 
     Finds the block of the word's first letter; holds the hand flat with the fingers pointing down and the
     finger pads facing the push direction (a 6 cm wide pusher, so the block cannot turn away as it does
     under one fingertip); sets the fingertips down behind the block (the side away from the mark) and pushes
-    it along the straight line to the mark. Looks again: while the block is more than 2.5 cm off the mark,
-    lifts, re-plans from where the block is and pushes again (at most 3 pushes); then lifts away.
+    it towards the mark, watching it: the pusher follows the block's line to the mark (so a drifting block
+    is steered back) and stops when the block reaches the mark. Looks again: while the block is off the
+    mark, lifts, re-plans from where the block is and pushes again; then lifts away.
     """
     from spd_sim.rubrics import SpellingFirstLetter
 
+    cfg = cfg or PushConfig()
     rng = op.rng
     word = str(op.scene.sample.values["spelling/word"])
     block = next(o for o in op.scene.objects if o.kind == f"block_{word[0]}")
@@ -36,17 +78,16 @@ def spelling_first_letter(op: Operator) -> Iterator[None]:
     yield from op.move(side, 0.5 * speed, shape=flat)
     op.set_point(side, op.point_offset(side, op.fingertip(side, "middle")))
     op.servo[side] = True
-    tip_z = 0.012
-    z_down = np.array([0.0, 0.0, -1.0])
-    for attempt in range(3):
-        p_block, _ = op.body_pose(block.body)
-        d = mark - p_block[:2]
+    z_tip = np.array([0.0, 0.0, cfg.tip_z_m])
+    for attempt in range(cfg.max_pushes):
+        p_block = op.body_pose(block.body)[0][:2]
+        d = mark - p_block
         dist = float(np.linalg.norm(d))
-        if dist < 0.025:
+        if dist < cfg.done_m:
             break
-        u = np.array([*(d / dist), 0.0])
-        R = np.stack([u, np.cross(z_down, u), z_down], axis=1)  # columns: volar = u, fingers down
-        behind = np.array([*p_block[:2], tip_z]) - u * (edge / 2 + 0.025)
+        u = d / dist
+        R = push_rotation(u)
+        behind = np.array([*(p_block - u * (edge / 2 + cfg.gap_m)), 0.0]) + z_tip
         yield from op.move(
             side,
             (1.5 if attempt == 0 else 1.0) * speed,
@@ -54,9 +95,41 @@ def spelling_first_letter(op: Operator) -> Iterator[None]:
             R_world=R,
         )
         yield from op.move(side, 0.8 * speed, p_world_m=behind)
-        goal = np.array([*mark, tip_z]) - u * (edge / 2 + 0.012)
-        yield from op.move(side, max(1.0, dist / 0.07) * speed, p_world_m=goal)
+        u = yield from _push_to(op, side, block.body, mark, edge, u, cfg)
         yield from op.wait(0.2)
-        yield from op.move(side, 0.6 * speed, p_world_m=goal - 0.03 * u + [0.0, 0.0, edge + 0.05])
+        back = op.target[side].p_world_m - 0.02 * np.array([*u, 0.0])
+        yield from op.move(side, 0.3 * speed, p_world_m=back)
+        yield from op.move(side, 0.5 * speed, p_world_m=back + [0.0, 0.0, edge + 0.05])
     op.servo[side] = False
     yield from op.wait(0.4)
+
+
+def _push_to(
+    op: Operator, side: str, body: str, mark_xy_m: np.ndarray, edge_m: float, u: np.ndarray, cfg: PushConfig
+) -> Iterator[None]:
+    """Push `body` towards `mark_xy_m` with `side`'s flat hand, which sits behind it; returns the last
+    push direction (xy unit vector).
+
+    Per tick the pusher target advances along the push direction, stays on the line through the block's
+    centre (so the block is steered back when it drifts sideways) and at most `lead_m` past the block's
+    near face; the direction turns slowly towards the block -> mark line.
+    """
+    t = op.target[side]
+    P = t.p_world_m[:2].copy()
+    half = edge_m / 2
+    for _ in range(round(cfg.max_push_s / CONTROL_DT_S)):
+        pb = op.body_pose(body)[0][:2]
+        d = mark_xy_m - pb
+        remaining = float(d @ u)
+        if remaining < cfg.stop_m:
+            break
+        if np.linalg.norm(d) > 0.02:
+            u = u + cfg.turn_rate * (d / np.linalg.norm(d) - u)
+            u = u / np.linalg.norm(u)
+        along = float((P - pb) @ u) + cfg.speed_m_s * CONTROL_DT_S
+        along = min(along, -half + cfg.lead_m)
+        P = pb + u * along
+        t.p_world_m = np.array([P[0], P[1], cfg.tip_z_m])
+        t.R_world = push_rotation(u)
+        yield
+    return u
