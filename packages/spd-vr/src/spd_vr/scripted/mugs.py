@@ -12,7 +12,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from spd_vr.scripted.operator import Operator, hand_shape, rot_axis
+from spd_vr.scripted.operator import SIDES, Operator, hand_shape, rot_axis
 
 
 @dataclasses.dataclass(frozen=True)
@@ -174,14 +174,13 @@ def _claw_yaw(handle_yaw_rad: float, side: str) -> float:
     return min(cands, key=lambda c: abs(c - natural))
 
 
-def claw_grasp(op: Operator, side: str, mug: MugView, attempt: ClawTry, speed: float) -> Iterator[None]:
-    """Take the mug's rim in a top claw with `side` (approach from above, fingers round the walls, squeeze)."""
+def claw_plan(op: Operator, side: str, mug: MugView, attempt: ClawTry) -> tuple[np.ndarray, np.ndarray, Claw]:
+    """(wrist position (3,), wrist orientation (3, 3), Claw) of a top claw on the mug as it stands now."""
     p_mug, R_mug = op.body_pose(mug.body)
     handle = _flat(R_mug[:, 0])
     yaw = _claw_yaw(float(np.arctan2(handle[1], handle[0])), side)
     R0 = palm_down_frame(yaw)
     R = rot_axis(R0[:, 1], attempt.pitch_rad) @ R0
-    mirror = 1.0 if side == "right" else -1.0
     rim = p_mug + np.array([0.0, 0.0, mug.height_m])
     f = R0[:, 2]
     claw = Claw(side, mug.radius_m, rim, f, R0[:, 1], 0.0, attempt.finger_depth_m, attempt.thumb_depth_m)
@@ -190,7 +189,13 @@ def claw_grasp(op: Operator, side: str, mug: MugView, attempt: ClawTry, speed: f
     z_axis = min(0.105, 0.175 - 2 * mug.radius_m) + mug.radius_m
     knuckle_in_wrist = np.array([0.02, 0.0, 0.09])
     knuckle_world = rim + np.array([0.0, 0.0, RIM_CLEARANCE_M]) - f * (z_axis - 0.09)
-    p_grasp = knuckle_world - R @ knuckle_in_wrist
+    return knuckle_world - R @ knuckle_in_wrist, R, claw
+
+
+def claw_grasp(op: Operator, side: str, mug: MugView, attempt: ClawTry, speed: float) -> Iterator[None]:
+    """Take the mug's rim in a top claw with `side` (approach from above, fingers round the walls, squeeze)."""
+    p_grasp, R, claw = claw_plan(op, side, mug, attempt)
+    mirror = 1.0 if side == "right" else -1.0
     op.set_point(side, np.zeros(3))
     op.servo[side] = True
     local = claw.local_tips(p_grasp, R, 0.0, open_m=0.03)
@@ -218,7 +223,9 @@ def mug_lift(op: Operator) -> Iterator[None]:
 
     rng = op.rng
     mug = _mug_view(op)
-    side = "left" if op.body_pose(mug.body)[0][1] > 0 else "right"
+    # The hand whose claw lies nearer its side of the body (a wrist reaching across the middle lags).
+    inward = {s: abs(claw_plan(op, s, mug, CLAW_TRIES[0])[0][1] - op.home[s].p_world_m[1]) for s in SIDES}
+    side = min(SIDES, key=inward.__getitem__)
     speed = float(rng.uniform(0.9, 1.2))
 
     def middle_z() -> float:
