@@ -16,6 +16,8 @@ from spd_sim.rates import CONTROL_DT_S
 from spd_vr.scripted.operator import Operator, hand_shape, rot_axis
 
 Z_DOWN = np.array([0.0, 0.0, -1.0])
+ARM_BASE_XY_M = {"left": np.array([0.0, 0.3]), "right": np.array([0.0, -0.3])}
+"""Where each arm stands on the table (world xy of its first link), to tell pushing out from pulling in."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,6 +41,10 @@ class PushConfig:
     """Longest single push (a stuck block or a hand that cannot follow ends it)."""
     turn_rate: float = 0.08
     """Per-tick low-pass fraction of the push direction towards the block -> mark line (steering)."""
+    tilt_rad: float = 0.5
+    """Fingertips reach out this far from straight down (away from the arm) on pushes out and pulls in."""
+    dorsal_above: float = 0.3
+    """Push with the back of the fingers when the push points out from the arm by more than this cosine."""
 
 
 def push_rotation(u_xy: np.ndarray, tilt_rad: float = 0.0) -> np.ndarray:
@@ -52,6 +58,21 @@ def push_rotation(u_xy: np.ndarray, tilt_rad: float = 0.0) -> np.ndarray:
     if tilt_rad == 0.0:
         return R
     return rot_axis(R[:, 1], -tilt_rad) @ R
+
+
+def pusher_rotation(side: str, p_block_xy_m: np.ndarray, u_xy: np.ndarray, cfg: PushConfig) -> np.ndarray:
+    """Wrist orientation of `side`'s flat hand pushing a block at `p_block_xy_m` along `u_xy`.
+
+    Out from the arm (away from its base) the back of the fingers pushes, and in towards it the pads pull,
+    in both cases with the fingertips reaching out ahead of the wrist (`tilt_rad` times how much the push
+    points along the arm; a straight-down hand would need the arm folded or stretched past its reach);
+    sideways the pads push with the fingers straight down.
+    """
+    out = p_block_xy_m - ARM_BASE_XY_M[side]
+    c = float(u_xy @ out / np.linalg.norm(out))
+    if c > cfg.dorsal_above:
+        return push_rotation(-u_xy, cfg.tilt_rad * c)
+    return push_rotation(u_xy, cfg.tilt_rad * max(-c, 0.0))
 
 
 def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterator[None]:
@@ -86,7 +107,7 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
         if dist < cfg.done_m:
             break
         u = d / dist
-        R = push_rotation(u)
+        R = pusher_rotation(side, p_block, u, cfg)
         behind = np.array([*(p_block - u * (edge / 2 + cfg.gap_m)), 0.0]) + z_tip
         yield from op.move(
             side,
@@ -95,7 +116,7 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
             R_world=R,
         )
         yield from op.move(side, 0.8 * speed, p_world_m=behind)
-        u = yield from _push_to(op, side, block.body, mark, edge, u, cfg)
+        u = yield from _push_to(op, side, block.body, mark, edge, u, cfg, R)
         yield from op.wait(0.2)
         back = op.target[side].p_world_m - 0.02 * np.array([*u, 0.0])
         yield from op.move(side, 0.3 * speed, p_world_m=back)
@@ -105,7 +126,14 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
 
 
 def _push_to(
-    op: Operator, side: str, body: str, mark_xy_m: np.ndarray, edge_m: float, u: np.ndarray, cfg: PushConfig
+    op: Operator,
+    side: str,
+    body: str,
+    mark_xy_m: np.ndarray,
+    edge_m: float,
+    u: np.ndarray,
+    cfg: PushConfig,
+    R0: np.ndarray,
 ) -> Iterator[None]:
     """Push `body` towards `mark_xy_m` with `side`'s flat hand, which sits behind it; returns the last
     push direction (xy unit vector).
@@ -116,6 +144,7 @@ def _push_to(
     """
     t = op.target[side]
     P = t.p_world_m[:2].copy()
+    u0 = u.copy()
     half = edge_m / 2
     for _ in range(round(cfg.max_push_s / CONTROL_DT_S)):
         pb = op.body_pose(body)[0][:2]
@@ -130,6 +159,7 @@ def _push_to(
         along = min(along, -half + cfg.lead_m)
         P = pb + u * along
         t.p_world_m = np.array([P[0], P[1], cfg.tip_z_m])
-        t.R_world = push_rotation(u)
+        c, s_ = float(u0 @ u), float(u0[0] * u[1] - u0[1] * u[0])
+        t.R_world = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ R0
         yield
     return u
