@@ -36,9 +36,13 @@ class PushConfig:
     """Stop pushing once the block centre is this close to the mark along the push direction."""
     done_m: float = 0.015
     """No further push once the block centre is this close to the mark."""
-    max_pushes: int = 4
+    max_pushes: int = 5
     max_push_s: float = 6.0
-    """Longest single push (a stuck block or a hand that cannot follow ends it)."""
+    """Longest single push."""
+    stall_s: float = 1.5
+    """A push ends when the block came no closer to the mark for this long (re-planned from where it is)."""
+    backslide_m: float = 0.015
+    """A push ends when the block is this much farther from the mark than it was (the hand slipped past)."""
     turn_rate: float = 0.08
     """Per-tick low-pass fraction of the push direction towards the block -> mark line (steering)."""
     tilt_rad: float = 0.5
