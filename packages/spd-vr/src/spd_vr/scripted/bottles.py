@@ -49,12 +49,25 @@ class BottleGrasp:
     """The palm's target this far inside the bottle's surface (it stays in contact while the fingers curl)."""
     bin_short_m: float = 0.03
     """Carry the bottle's axis to this far short of the bin's centre (x), where the arms still reach."""
+    swap_tilt_y_m: float = 0.0
+    """Clamp: for a bottle left of this (y) the two hands' tilts swap."""
+    travel_clear_m: float = 0.12
+    """Clamp: palm centres travel this far above the tallest bottle's top (the fingers hang below them)."""
 
 
 def _bottle_params(op: Operator, i: int) -> tuple[float, float]:
     """(radius, body height) [m] of bottle i, from the task sample (what the operator sees)."""
     v = op.scene.sample.values
     return float(v[f"bottle_{i}/radius_m"]), float(v[f"bottle_{i}/body_height_m"])
+
+
+def bottles_height_m(op: Operator, i: int) -> float:
+    """Underside to cap top [m] of bottle i, from the task sample."""
+    v = op.scene.sample.values
+    r, h = _bottle_params(op, i)
+    shape = v[f"bottle_{i}/shape"]
+    shoulder = 0.0 if shape == "slim" else r * (0.6 if shape != "square" else 0.3)
+    return h + shoulder + float(v[f"bottle_{i}/neck_height_m"]) + 0.012
 
 
 def side_grasp_rotation(side: str, pitch_rad: float = 0.0) -> np.ndarray:
@@ -73,13 +86,14 @@ def side_grasp_rotation(side: str, pitch_rad: float = 0.0) -> np.ndarray:
 
 
 def hand_footprints_xy(p_xy_m: np.ndarray, radius_m: float, approach_m: float) -> dict[str, np.ndarray]:
-    """Per hand, the table area (x0, x1, y0, y1) [m] it sweeps clamping a bottle at `p_xy_m`: from the
-    approach pose down to the palm on the body; the left hand's fingers reach further forward (less tilt)."""
+    """Per hand, the table area (x0, x1, y0, y1) [m] it sweeps clamping a bottle at `p_xy_m`: coming straight
+    down at the approach pose beside the body, palm (~9 cm wide) at the bottle's x, fingers reaching forward
+    (+x). A neighbour beside the bottle or diagonally in front of it is in the way; one behind is not."""
     x, y = p_xy_m
-    near, far = radius_m + 0.005, radius_m + 0.075 + approach_m
+    near, far = radius_m + 0.005, radius_m + 0.04 + approach_m
     return {
-        "left": np.array([x - 0.09, x + 0.07, y + near, y + far]),
-        "right": np.array([x - 0.09, x + 0.05, y - far, y - near]),
+        "left": np.array([x - 0.045, x + 0.15, y + near, y + far]),
+        "right": np.array([x - 0.045, x + 0.15, y - far, y - near]),
     }
 
 
@@ -126,7 +140,11 @@ def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[N
     speed = float(rng.uniform(0.9, 1.2))
     sides = ("left", "right")
     normal = {"left": np.array([0.0, -1.0, 0.0]), "right": np.array([0.0, 1.0, 0.0])}  # palm normals
-    R = {s: clamp_rotation(s, grasp.clamp_tilt_rad[s]) for s in sides}
+    # The hand reaching across the midline tilts its fingers down less (it reaches less far forward).
+    tilt = dict(grasp.clamp_tilt_rad)
+    if p_bottle[1] > grasp.swap_tilt_y_m:
+        tilt = {"left": tilt["right"], "right": tilt["left"]}
+    R = {s: clamp_rotation(s, tilt[s]) for s in sides}
     cup = {s: hand_shape(s, rest=grasp.clamp_curl, thumb=0.3) for s in sides}
     yield from op.move_both({s: (None, None, cup[s]) for s in sides}, 0.4 * speed)
     for s in sides:
@@ -135,8 +153,15 @@ def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[N
     z = height - grasp.below_top_m
     axis = np.array([*p_bottle[:2], z])
     out = {s: axis - grasp.approach_m * normal[s] for s in sides}
-    yield from op.move_both({s: (out[s] + [0.0, 0.0, 0.1], R[s], None) for s in sides}, 1.4 * speed)
-    yield from op.move_both({s: (out[s], None, None) for s in sides}, 0.8 * speed)
+    # Travel above every bottle (the tilted fingers reach ~0.1 m below the palm), then come straight down.
+    tops = [
+        bottles_height_m(op, int(o.body.split("_")[1]))
+        for o in op.scene.objects
+        if o.body.startswith("bottle_")
+    ]
+    z_travel = max(max(tops) + grasp.travel_clear_m, out["left"][2] + 0.1)
+    yield from op.move_both({s: ([*out[s][:2], z_travel], R[s], None) for s in sides}, 1.4 * speed)
+    yield from op.move_both({s: (out[s], None, None) for s in sides}, 1.0 * speed)
     for s in sides:
         op.servo[s] = False
     yield from op.move_both({s: (axis + grasp.squeeze_m * normal[s], None, None) for s in sides}, 0.8 * speed)
@@ -147,7 +172,7 @@ def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[N
     hold = {s: op.target[s].p_world_m.copy() for s in sides}
     # Lift, and turn the clamp as one about the palms' common normal: the fingers come up towards level,
     # where the arms reach further forward (the bottle tilts with the hands, its top towards the robot).
-    R_carry = {s: clamp_rotation(s, grasp.clamp_tilt_rad[s] - grasp.carry_untilt_rad) for s in sides}
+    R_carry = {s: clamp_rotation(s, tilt[s] - grasp.carry_untilt_rad) for s in sides}
     yield from op.move_both({s: (hold[s] + [0.0, 0.0, lift], R_carry[s], None) for s in sides}, 1.2 * speed)
     over = np.array([bin_p[0] - grasp.bin_short_m - axis[0], bin_p[1] - axis[1], lift])
     for s in sides:
