@@ -245,7 +245,15 @@ def bench_inference(
 
 
 def write_profile(fn, path: str | Path, title: str, row_limit: int = 25) -> None:
-    """Run fn() under torch.profiler; write the op table (by self device time) and the top kernels to path."""
+    """Run fn() under torch.profiler; write the op table (by self device time) and the top kernels to path.
+    A failure is written to the file instead of raised (profiling never costs the measurement)."""
+    try:
+        _write_profile(fn, path, title, row_limit)
+    except Exception:
+        Path(path).write_text(f"{title}\n\nprofiling failed:\n{traceback.format_exc()}")
+
+
+def _write_profile(fn, path: str | Path, title: str, row_limit: int) -> None:
     from torch.profiler import ProfilerActivity, profile
 
     acts = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if torch.cuda.is_available() else [])
@@ -439,7 +447,7 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
                 with torch.device(dev):
                     model = Policy(cfg_fn()).eval()
                 if dev.type == "cuda":
-                    _bench_gpu_engines(model, args, result, say, prof_dir)
+                    _bench_gpu_engines(model, args, result, say, prof_dir, save)
                 else:
                     r = bench_inference(model, n_chunks=args.cpu_infer_chunks, warmup_chunks=1)
                     result["infer"]["cpu"] = r
@@ -502,7 +510,9 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
     return result
 
 
-def _bench_gpu_engines(model: Policy, args, result: dict, say, prof_dir: Path | None) -> None:
+def _bench_gpu_engines(
+    model: Policy, args, result: dict, say, prof_dir: Path | None, save=lambda: None
+) -> None:
     """Time each of --engine-variants on the GPU, check their actions against a float32 engine."""
     names = [v for v in args.engine_variants.split(",") if v]
     unknown = [n for n in names if n not in ENGINE_VARIANTS]
@@ -516,7 +526,8 @@ def _bench_gpu_engines(model: Policy, args, result: dict, say, prof_dir: Path | 
         engines[name], infos[name] = _engine(model, **ENGINE_VARIANTS[name])
     say("[bench]   checking the engines against a float32 engine ...")
     agreement = engine_agreement(model, engines)
-    variants = {}
+    variants: dict[str, Any] = {}
+    result["infer"]["cuda_variants"] = variants
     for i, name in enumerate(names):
         prof = prof_dir / "profile_infer.txt" if (prof_dir and i == 0) else None
         r = bench_inference(
@@ -525,12 +536,12 @@ def _bench_gpu_engines(model: Policy, args, result: dict, say, prof_dir: Path | 
         r.update(infos[name])
         r["rel_error_vs_float32"] = agreement[name]
         variants[name] = r
+        result["infer"].setdefault("cuda", r)
+        save()
         say(
             f"[bench]   {name}: tick p50 {r['infer_tick_ms']['p50']:.3f} ms, chunk p50 "
             f"{r['infer_chunk_ms']['p50']:.3f} ms, rel. error vs float32 {agreement[name]:.2e}"
         )
-    result["infer"]["cuda"] = variants[names[0]]
-    result["infer"]["cuda_variants"] = variants
     if "graphs" in variants and names[0] != "graphs":
         base, head = variants["graphs"], variants[names[0]]
         result["infer"]["speedup_vs_graphs"] = {
