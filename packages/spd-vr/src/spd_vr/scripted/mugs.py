@@ -12,7 +12,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from spd_vr.scripted.operator import SIDES, Operator, hand_shape, rot_axis
+from spd_vr.scripted.operator import SIDES, Operator, hand_shape, rot_axis, rot_z
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,10 +240,63 @@ def mug_lift(op: Operator) -> Iterator[None]:
         yield from op.move(side, 1.5 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.10])
         yield from op.wait(0.5)
         if middle_z() > z0 + LIFTED_M and side in hands_touching(op.scene, mug.body):
-            break
+            yield from hand_over(op, mug, side, speed)
+            return
         # Let go, rise clear of the mug and look again.
         release = hand_shape(side, rest=0.0, thumb=0.2)
         yield from op.move(side, 0.5 * speed, shape=release)
         yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.03])
         yield from op.wait(0.5)
     yield from op.wait(0.5)
+
+
+HANDOVER_AXIS_XY_M = np.array([0.34, 0.0])
+"""Where the giver brings the mug's axis for the hand-over (world x, y) [m]."""
+HANDOVER_BOTTOM_Z_M = 0.14
+"""The mug's underside this high above the table for the hand-over [m]."""
+
+
+def side_rotation(side: str, pitch_rad: float) -> np.ndarray:
+    """Palm facing the robot's midline, fingers forward (+x), pitched `pitch_rad` down; thumb up."""
+    if side == "right":
+        x, y = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    else:
+        x, y = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, -1.0])
+    R = np.stack([x, y, np.cross(x, y)], axis=1)
+    return rot_axis(x, -pitch_rad if side == "left" else pitch_rad) @ R
+
+
+def palm_up_rotation(side: str, yaw_rad: float = 0.0) -> np.ndarray:
+    """Palm up (wrist x = world +z), fingers horizontal at world yaw `yaw_rad`."""
+    sign = 1.0 if side == "right" else -1.0
+    return rot_z(yaw_rad) @ rot_axis(np.array([1.0, 0.0, 0.0]), sign * np.pi / 2) @ side_rotation(side, 0.0)
+
+
+def hand_over(op: Operator, mug: MugView, giver: str, speed: float) -> Iterator[None]:
+    """Bring the mug to the middle, the other hand comes palm up under it, the giver sets it down and lets go."""
+    taker = "left" if giver == "right" else "right"
+    p_mug, _ = op.body_pose(mug.body)
+    goal = np.array([*HANDOVER_AXIS_XY_M, HANDOVER_BOTTOM_Z_M])
+    yield from op.move(giver, 1.5 * speed, p_world_m=op.target[giver].p_world_m + (goal - p_mug))
+    yield from op.wait(0.8)
+    p_mug, _ = op.body_pose(mug.body)
+    out = 1.0 if taker == "left" else -1.0  # the taker's side (world y)
+    yaw = -0.4 * out  # fingers forward and a little in
+    op.set_point(taker, np.array([0.03, 0.0, 0.06]))
+    op.servo[taker] = True
+    below = p_mug + np.array([0.0, 0.0, -0.06])
+    yield from op.move(taker, 0.5 * speed, shape=hand_shape(taker, rest=0.2, thumb=0.2))
+    yield from op.move(
+        taker,
+        1.5 * speed,
+        p_world_m=below + [0.0, 0.08 * out, 0.0],
+        R_world=rot_z(yaw) @ side_rotation(taker, 0.0),
+    )
+    yield from op.move(taker, 1.0 * speed, p_world_m=below, R_world=palm_up_rotation(taker, yaw))
+    yield from op.wait(0.5)
+    yield from op.move(taker, 1.0 * speed, p_world_m=p_mug + [0.0, 0.0, 0.005])
+    yield from op.wait(0.3)
+    yield from op.move(giver, 0.5 * speed, shape=hand_shape(giver, rest=0.0, thumb=0.2))
+    yield from op.move(giver, 0.8 * speed, p_world_m=op.target[giver].p_world_m + [0.0, 0.0, 0.06])
+    yield from op.move(taker, 0.8 * speed, shape=hand_shape(taker, rest=0.45, thumb=0.4))
+    yield from op.wait(1.0)
