@@ -250,10 +250,17 @@ def mug_lift(op: Operator) -> Iterator[None]:
     yield from op.wait(0.5)
 
 
-HANDOVER_AXIS_XY_M = np.array([0.34, 0.0])
-"""Where the giver brings the mug's axis for the hand-over (world x, y) [m]."""
-HANDOVER_BOTTOM_Z_M = 0.14
-"""The mug's underside this high above the table for the hand-over [m]."""
+HANDOVER_X_M = 0.30
+"""The hand-over point's world x [m]: the mug's underside centre is brought here."""
+HANDOVER_OUT_M = 0.07
+"""... this far to the taker's side of the midline (world |y|) [m] ..."""
+HANDOVER_BOTTOM_Z_M = 0.16
+"""... and this high above the table [m]: where the taker's palm turns up with the fingers across."""
+HANDOVER_INWARD_RAD = np.radians(115.0)
+"""The taker's fingers point this far round from forward towards the midline (palm up): the wrist turns
+palm up there (checked: within ~1 cm / 10 deg of the target), not with the fingers forward (wrist roll limit)."""
+PALM_SPOT_M = np.array([0.03, 0.0, 0.06])
+"""Where the mug's underside centre sits on the taker's palm, in its wrist frame (x volar, z fingers)."""
 
 
 def side_rotation(side: str, pitch_rad: float) -> np.ndarray:
@@ -273,30 +280,41 @@ def palm_up_rotation(side: str, yaw_rad: float = 0.0) -> np.ndarray:
 
 
 def hand_over(op: Operator, mug: MugView, giver: str, speed: float) -> Iterator[None]:
-    """Bring the mug to the middle, the other hand comes palm up under it, the giver sets it down and lets go."""
+    """Rubric stage 2: the giver brings the mug to the taker's side; the taker turns its palm up (fingers
+    across, towards the midline) and comes up under the mug's underside; the giver lowers it onto the palm,
+    opens and lifts away; the taker's fingers curl up round the bottom."""
+    from spd_sim.contacts import hands_touching
+
     taker = "left" if giver == "right" else "right"
-    p_mug, _ = op.body_pose(mug.body)
-    goal = np.array([*HANDOVER_AXIS_XY_M, HANDOVER_BOTTOM_Z_M])
-    yield from op.move(giver, 1.5 * speed, p_world_m=op.target[giver].p_world_m + (goal - p_mug))
-    yield from op.wait(0.8)
-    p_mug, _ = op.body_pose(mug.body)
     out = 1.0 if taker == "left" else -1.0  # the taker's side (world y)
-    yaw = -0.4 * out  # fingers forward and a little in
-    op.set_point(taker, np.array([0.03, 0.0, 0.06]))
+    spot = np.array([HANDOVER_X_M, HANDOVER_OUT_M * out, HANDOVER_BOTTOM_Z_M])
+    p_mug, _ = op.body_pose(mug.body)
+    yield from op.move(giver, 1.6 * speed, p_world_m=op.target[giver].p_world_m + (spot - p_mug))
+    yield from op.wait(0.6)
+    yaw = HANDOVER_INWARD_RAD * -out
+    op.set_point(taker, PALM_SPOT_M)
     op.servo[taker] = True
-    below = p_mug + np.array([0.0, 0.0, -0.06])
     yield from op.move(taker, 0.5 * speed, shape=hand_shape(taker, rest=0.2, thumb=0.2))
+    below = spot + [0.0, 0.0, -0.06]
     yield from op.move(
         taker,
         1.5 * speed,
-        p_world_m=below + [0.0, 0.08 * out, 0.0],
+        p_world_m=below + [0.0, 0.06 * out, -0.03],
         R_world=rot_z(yaw) @ side_rotation(taker, 0.0),
     )
-    yield from op.move(taker, 1.0 * speed, p_world_m=below, R_world=palm_up_rotation(taker, yaw))
-    yield from op.wait(0.5)
-    yield from op.move(taker, 1.0 * speed, p_world_m=p_mug + [0.0, 0.0, 0.005])
+    yield from op.move(taker, 1.2 * speed, p_world_m=below, R_world=palm_up_rotation(taker, yaw))
+    yield from op.wait(0.4)
+    # Up under the mug until the palm touches its underside (it sees where the mug is now).
+    for _ in range(3):
+        p_mug, _ = op.body_pose(mug.body)
+        yield from op.move(taker, 0.8 * speed, p_world_m=p_mug + [0.0, 0.0, 0.004])
+        yield from op.wait(0.2)
+        if taker in hands_touching(op.scene, mug.body):
+            break
     yield from op.wait(0.3)
-    yield from op.move(giver, 0.5 * speed, shape=hand_shape(giver, rest=0.0, thumb=0.2))
-    yield from op.move(giver, 0.8 * speed, p_world_m=op.target[giver].p_world_m + [0.0, 0.0, 0.06])
-    yield from op.move(taker, 0.8 * speed, shape=hand_shape(taker, rest=0.45, thumb=0.4))
+    # Set it down on the palm, let go, lift away.
+    yield from op.move(giver, 0.4 * speed, p_world_m=op.target[giver].p_world_m + [0.0, 0.0, -0.006])
+    yield from op.move(giver, 0.6 * speed, shape=hand_shape(giver, rest=0.0, thumb=0.2))
+    yield from op.move(taker, 0.6 * speed, shape=hand_shape(taker, rest=0.4, thumb=0.35))
+    yield from op.move(giver, 0.8 * speed, p_world_m=op.target[giver].p_world_m + [0.0, -0.04 * out, 0.07])
     yield from op.wait(1.0)
