@@ -1,4 +1,5 @@
-"""The scripted mug operator lifts the mug in a top claw (rubric `mug_hanging` stage 1) and records it."""
+"""The scripted mug operator lifts the mug in a top claw and hands it over onto the other hand's upturned palm
+(rubric `mug_hanging` stages 1-2), and records it."""
 
 from __future__ import annotations
 
@@ -17,18 +18,21 @@ def mug_episode(tmp_path_factory):
     return result, result.path
 
 
-def test_the_claw_lifts_the_mug_by_the_rubric_and_records_a_valid_episode(mug_episode):
+def test_the_mug_is_lifted_and_handed_over_by_the_rubric_and_records_a_valid_episode(mug_episode):
     from spd_data import read_sim_episode, validate_episode
 
     result, path = mug_episode
     assert result.max_score == 3
-    assert result.stages_reached >= 1, result  # lifted (hand-over and hanging are not scripted yet)
-    assert result.score >= 1, result  # still held up at the end
+    assert result.stages_reached >= 2, result  # lifted, then handed over (hanging is not scripted yet)
+    assert result.score >= 2, result
     validate_episode(path)
     ep = read_sim_episode(path)
     assert ep.complete and ep.n_ticks == result.n_ticks
     assert ep.task_sample["task"] == "mugs_hang_mug"
     assert ep.contact.any() and not ep.contact[0].any()
+    left, right = ep.contact[:, 0], ep.contact[:, 1]
+    assert left.any() and right.any()  # both hands held the mug at some time
+    assert left[-1] != right[-1]  # one hand holds it at the end
 
 
 def test_fingertip_shapes_reach_their_targets_through_the_nominal_calibration():

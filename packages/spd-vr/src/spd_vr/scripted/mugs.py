@@ -217,7 +217,8 @@ def mug_lift(op: Operator) -> Iterator[None]:
     The hand on the mug's side comes down palm first over the opening, fingers yawed so the handle is beside
     the hand, thumb on the near wall and the fingers on the far wall, a few cm below the rim; it squeezes,
     lifts 10 cm and looks: if the mug did not come along (and still stands), it opens, rises and tries the
-    next claw. Hand-over and hanging are not scripted yet.
+    next claw. Then it hands the mug over onto the other hand's upturned palm (`hand_over`, stage 2); hanging
+    is not scripted yet.
     """
     from spd_sim.contacts import hands_touching
 
