@@ -39,10 +39,6 @@ class PushConfig:
     max_pushes: int = 5
     max_push_s: float = 6.0
     """Longest single push."""
-    stall_s: float = 1.5
-    """A push ends when the block came no closer to the mark for this long (re-planned from where it is)."""
-    backslide_m: float = 0.015
-    """A push ends when the block is this much farther from the mark than it was (the hand slipped past)."""
     turn_rate: float = 0.08
     """Per-tick low-pass fraction of the push direction towards the block -> mark line (steering)."""
     tilt_rad: float = 0.5
@@ -125,8 +121,14 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
         back = op.target[side].p_world_m - 0.02 * np.array([*u, 0.0])
         yield from op.move(side, 0.3 * speed, p_world_m=back)
         yield from op.move(side, 0.5 * speed, p_world_m=back + [0.0, 0.0, edge + 0.05])
+    # Clear of the block before the end: up, then out to the hand's own side.
+    away = op.target[side].p_world_m.copy()
+    away[2] = 0.2
+    yield from op.move(side, 0.6 * speed, p_world_m=away)
+    away[1] += 0.1 if side == "left" else -0.1
+    yield from op.move(side, 0.6 * speed, p_world_m=away)
     op.servo[side] = False
-    yield from op.wait(0.4)
+    yield from op.wait(0.5)
 
 
 def _push_to(
