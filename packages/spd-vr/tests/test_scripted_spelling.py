@@ -1,0 +1,54 @@
+"""The spelling operator script: one recorded episode that puts the first letter on its mark."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from spd_vr.scripted.spelling import PushConfig, push_rotation, pusher_rotation
+
+SEED = 0
+"""The first letter lies close to the robot (x 0.26 m, left of the mark): the hand must push it out from the
+arm, with the back of the fingers."""
+
+
+def test_the_flat_hand_pushes_the_first_letter_onto_its_mark_and_records_a_valid_episode(tmp_path):
+    from spd_data import read_sim_episode, validate_episode
+    from spd_vr.scripted import run_episode
+
+    result = run_episode("spelling_blocks_spelling", SEED, tmp_path)
+    assert result.score == 2, result
+    assert result.success
+    summary = validate_episode(result.path)
+    assert summary.kind == "sim"
+    ep = read_sim_episode(result.path)
+    assert ep.n_ticks == result.n_ticks
+    contact = np.asarray(ep.contact)
+    assert contact[:, 0].any()  # the left hand (the block lies left of the mark) touched it
+    assert not contact[-1].any()  # released at the end
+
+
+def test_push_rotation_faces_the_pads_along_the_push_with_the_fingers_down():
+    u = np.array([0.6, -0.8])
+    R = push_rotation(u)
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) > 0
+    np.testing.assert_allclose(R[:, 0], [0.6, -0.8, 0.0], atol=1e-12)  # volar axis along the push
+    np.testing.assert_allclose(R[:, 2], [0.0, 0.0, -1.0], atol=1e-12)  # fingers straight down
+    tilted = push_rotation(u, 0.5)
+    np.testing.assert_allclose(tilted.T @ tilted, np.eye(3), atol=1e-12)
+    assert tilted[:2, 2] @ u < 0  # a positive tilt swings the fingertips away from the push direction
+    np.testing.assert_allclose(np.arccos(-tilted[2, 2]), 0.5, atol=1e-9)
+
+
+def test_pushes_out_from_the_arm_use_the_back_of_the_fingers_and_pulls_in_the_pads():
+    cfg = PushConfig()
+    R_out = pusher_rotation("left", np.array([0.26, 0.1]), np.array([1.0, 0.0]), cfg)
+    np.testing.assert_allclose(R_out.T @ R_out, np.eye(3), atol=1e-12)
+    assert R_out[0, 0] < 0  # the pads face back towards the robot; the back of the fingers pushes out
+    assert R_out[0, 2] > 0  # fingertips reach out ahead of the wrist
+    R_in = pusher_rotation("left", np.array([0.58, 0.1]), np.array([-1.0, 0.0]), cfg)
+    assert R_in[0, 0] < 0 and R_in[0, 2] > 0  # pads pull in, fingertips reach out beyond the block
+    # Sideways towards the midline: the pads push, fingers straight down.
+    R_side = pusher_rotation("right", np.array([0.34, -0.2]), np.array([0.0, 1.0]), cfg)
+    np.testing.assert_allclose(R_side[:, 0], [0.0, 1.0, 0.0], atol=0.05)
+    assert R_side[2, 2] < -0.99
