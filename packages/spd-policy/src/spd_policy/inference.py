@@ -65,7 +65,7 @@ def _obs_layer(
 def _euler_step(
     model: Policy,
     x: torch.Tensor,
-    t: torch.Tensor,
+    flow_emb: torch.Tensor,
     dt: float,
     cos: torch.Tensor,
     sin: torch.Tensor,
@@ -73,10 +73,10 @@ def _euler_step(
     v_caches: list[torch.Tensor],
     mask: torch.Tensor,
 ) -> torch.Tensor:
-    """One Euler step of the flow ODE for a chunk x (B, c, A) at flow time t (B, 1): the chunk tokens
-    attend to every layer's ring and to each other; -> x + dt * v (float32)."""
-    B, c, _ = x.shape
-    h = (model.action_in(x[:, None]) + model.flow_embed(t)).reshape(B, c, -1)  # (B, c, D)
+    """One Euler step of the flow ODE for a chunk x (B, c, A) with the flow embedding of its time t,
+    flow_emb (B, c, D): the chunk tokens attend to every layer's ring and to each other;
+    -> x + dt * v (float32)."""
+    h = model.action_in(x) + flow_emb  # (B, c, D)
     for i, block in enumerate(model.blocks):
         q, k, v = block.act.qkv_heads(h, cos, sin)
         kk = torch.cat((k_caches[i].to(q.dtype), k), dim=2)
@@ -152,7 +152,7 @@ class InferenceEngine:
         self._actions = torch.zeros(B, cfg.execute_steps, A, device=dev)
         n_steps = cfg.n_euler_steps
         flow_t = [i * (1.0 / n_steps) for i in range(n_steps)]  # the flow times of Policy.sample_actions
-        self._flow_t = torch.tensor(flow_t, device=dev).view(n_steps, 1, 1)
+        self._flow_t = torch.tensor(flow_t, device=dev).view(1, n_steps)
         self._graphs: dict[str, torch.cuda.CUDAGraph] = {}
         self._obs_layer, self._euler_step = _obs_layer, _euler_step
         if self.compile:
@@ -330,9 +330,12 @@ class InferenceEngine:
         mask = torch.cat((obs_mask, torch.ones(1, 1, 1, c, dtype=torch.bool, device=self.device)), dim=-1)
         x = self._noise
         dt = 1.0 / cfg.n_euler_steps
-        t = self._flow_t.expand(-1, self.batch_size, -1)  # (n_steps, B, 1)
+        # the flow-time embeddings of all steps in one batch (they depend on t only): (B, n_steps, c, D)
+        flow_emb = self.model.flow_embed(self._flow_t.expand(self.batch_size, -1))
         for step in range(cfg.n_euler_steps):
-            x = self._euler_step(self.model, x, t[step], dt, cos, sin, self.k_cache, self.v_cache, mask)
+            x = self._euler_step(
+                self.model, x, flow_emb[:, step], dt, cos, sin, self.k_cache, self.v_cache, mask
+            )
         self._actions.copy_(x[:, : cfg.execute_steps])
 
     def _capture(self) -> None:
