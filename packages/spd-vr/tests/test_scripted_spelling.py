@@ -42,13 +42,28 @@ def test_push_rotation_faces_the_pads_along_the_push_with_the_fingers_down():
 
 def test_pushes_out_from_the_arm_use_the_back_of_the_fingers_and_pulls_in_the_pads():
     cfg = PushConfig()
-    R_out = pusher_rotation("left", np.array([0.26, 0.1]), np.array([1.0, 0.0]), cfg)
+    block = np.array([0.26, 0.1])
+    R_out, dorsal_out = pusher_rotation("left", block, np.array([1.0, 0.0]), cfg)
+    assert dorsal_out
     np.testing.assert_allclose(R_out.T @ R_out, np.eye(3), atol=1e-12)
     assert R_out[0, 0] < 0  # the pads face back towards the robot; the back of the fingers pushes out
     assert R_out[0, 2] > 0  # fingertips reach out ahead of the wrist
-    R_in = pusher_rotation("left", np.array([0.58, 0.1]), np.array([-1.0, 0.0]), cfg)
+    R_in, dorsal_in = pusher_rotation("left", np.array([0.58, 0.1]), np.array([-1.0, 0.0]), cfg)
+    assert not dorsal_in
     assert R_in[0, 0] < 0 and R_in[0, 2] > 0  # pads pull in, fingertips reach out beyond the block
     # Sideways towards the midline: the pads push, fingers straight down.
-    R_side = pusher_rotation("right", np.array([0.34, -0.2]), np.array([0.0, 1.0]), cfg)
+    R_side, dorsal_side = pusher_rotation("right", np.array([0.34, -0.2]), np.array([0.0, 1.0]), cfg)
+    assert not dorsal_side
     np.testing.assert_allclose(R_side[:, 0], [0.0, 1.0, 0.0], atol=0.05)
     assert R_side[2, 2] < -0.99
+
+
+def test_a_borderline_push_keeps_the_hand_as_the_last_push_had_it():
+    cfg = PushConfig()
+    block = np.array([0.26, 0.1])
+    out = (block - np.array([0.0, 0.3])) / np.linalg.norm(block - np.array([0.0, 0.3]))
+    a = np.arccos(cfg.dorsal_above + 0.1)  # out from the left arm by a cosine just past `dorsal_above`
+    u = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]) @ out
+    assert pusher_rotation("left", block, u, cfg)[1]
+    assert pusher_rotation("left", block, u, cfg, dorsal_before=True)[1]
+    assert not pusher_rotation("left", block, u, cfg, dorsal_before=False)[1]

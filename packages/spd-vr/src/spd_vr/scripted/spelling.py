@@ -45,6 +45,9 @@ class PushConfig:
     """Fingertips reach out this far from straight down (away from the arm) on pushes out and pulls in."""
     dorsal_above: float = 0.3
     """Push with the back of the fingers when the push points out from the arm by more than this cosine."""
+    switch_margin: float = 0.35
+    """Hysteresis on `dorsal_above` against turning the hand over between pushes (a half turn of the wrist
+    that the arm may not follow)."""
 
 
 def push_rotation(u_xy: np.ndarray, tilt_rad: float = 0.0) -> np.ndarray:
@@ -60,19 +63,26 @@ def push_rotation(u_xy: np.ndarray, tilt_rad: float = 0.0) -> np.ndarray:
     return rot_axis(R[:, 1], -tilt_rad) @ R
 
 
-def pusher_rotation(side: str, p_block_xy_m: np.ndarray, u_xy: np.ndarray, cfg: PushConfig) -> np.ndarray:
-    """Wrist orientation of `side`'s flat hand pushing a block at `p_block_xy_m` along `u_xy`.
+def pusher_rotation(
+    side: str, p_block_xy_m: np.ndarray, u_xy: np.ndarray, cfg: PushConfig, dorsal_before: bool | None = None
+) -> tuple[np.ndarray, bool]:
+    """Wrist orientation of `side`'s flat hand pushing a block at `p_block_xy_m` along `u_xy`, and whether
+    the back of the fingers pushes.
 
     Out from the arm (away from its base) the back of the fingers pushes, and in towards it the pads pull,
     in both cases with the fingertips reaching out ahead of the wrist (`tilt_rad` times how much the push
     points along the arm; a straight-down hand would need the arm folded or stretched past its reach);
-    sideways the pads push with the fingers straight down.
+    sideways the pads push with the fingers straight down. `dorsal_before` (the last push's choice) keeps
+    the hand as it was unless the push direction is clearly past `dorsal_above` (`switch_margin`).
     """
     out = p_block_xy_m - ARM_BASE_XY_M[side]
     c = float(u_xy @ out / np.linalg.norm(out))
-    if c > cfg.dorsal_above:
-        return push_rotation(-u_xy, cfg.tilt_rad * c)
-    return push_rotation(u_xy, cfg.tilt_rad * max(-c, 0.0))
+    threshold = cfg.dorsal_above
+    if dorsal_before is not None:
+        threshold += -cfg.switch_margin if dorsal_before else cfg.switch_margin
+    if c > threshold:
+        return push_rotation(-u_xy, cfg.tilt_rad * max(c, 0.0)), True
+    return push_rotation(u_xy, cfg.tilt_rad * max(-c, 0.0)), False
 
 
 def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterator[None]:
@@ -100,6 +110,7 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
     op.set_point(side, op.point_offset(side, op.fingertip(side, "middle")))
     op.servo[side] = True
     z_tip = np.array([0.0, 0.0, cfg.tip_z_m])
+    dorsal = None
     for attempt in range(cfg.max_pushes):
         p_block = op.body_pose(block.body)[0][:2]
         d = mark - p_block
@@ -107,7 +118,7 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
         if dist < cfg.done_m:
             break
         u = d / dist
-        R = pusher_rotation(side, p_block, u, cfg)
+        R, dorsal = pusher_rotation(side, p_block, u, cfg, dorsal)
         behind = np.array([*(p_block - u * (edge / 2 + cfg.gap_m)), 0.0]) + z_tip
         yield from op.move(
             side,
