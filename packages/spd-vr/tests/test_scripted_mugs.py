@@ -61,3 +61,27 @@ def test_claw_puts_the_fingers_on_the_far_wall_and_tucks_fingers_beside_the_mug(
     np.testing.assert_allclose(tips[1:4, 2], rim[2] - 0.04)
     squeezed, _ = claw.tips_world(squeeze_m=0.01)
     assert np.all(np.linalg.norm((squeezed[used] - rim)[:, :2], axis=1) < 0.036)
+
+
+def test_hook_plans_square_the_handle_to_the_hook_and_keep_the_mug_off_the_pole():
+    from spd_sim import tasks
+    from spd_sim.assets import mugs as mug_assets
+    from spd_vr.scripted.mugs import _handle_inside_m, _mug_view, hook_plans
+    from spd_vr.scripted.operator import Operator
+
+    scene, _ = tasks.reset_task("mugs_hang_mug", seed=0)
+    op = Operator(scene, np.random.default_rng(0))
+    mug = _mug_view(op)
+    plans = hook_plans(op, mug, "left")
+    assert plans
+    assert [abs(p.turn_rad) for p in plans] == sorted(abs(p.turn_rad) for p in plans)
+    p_tree, _ = op.body_pose(mug_assets.TREE_NAME)
+    x_mid, _, _ = _handle_inside_m(op, mug)
+    for plan in plans:
+        along = plan.tip_m - plan.root_m
+        along[2] = 0.0
+        assert abs(plan.handle_dir @ along) < 1e-9 and abs(np.linalg.norm(plan.handle_dir) - 1) < 1e-9
+        assert abs(plan.turn_rad) <= np.pi
+        axis = plan.root_m + 0.6 * (plan.tip_m - plan.root_m) - plan.handle_dir * x_mid
+        assert np.linalg.norm((axis - p_tree)[:2]) > mug.radius_m + mug_assets.POLE_RADIUS_M
+    assert mug.radius_m < x_mid < mug.radius_m + mug.handle_reach_m

@@ -319,3 +319,123 @@ def hand_over(op: Operator, mug: MugView, giver: str, speed: float) -> Iterator[
     yield from op.move(taker, 0.6 * speed, shape=hand_shape(taker, rest=0.4, thumb=0.35))
     yield from op.move(giver, 0.8 * speed, p_world_m=op.target[giver].p_world_m + [0.0, -0.04 * out, 0.07])
     yield from op.wait(1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class HookPlan:
+    """How to hang the mug on one hook: the hook's root / tip (world) [m] and the hand's yaw turn [rad]."""
+
+    hook: int
+    root_m: np.ndarray
+    tip_m: np.ndarray
+    turn_rad: float
+    """Turn the holding hand (and the mug) this much about world z so the handle is square to the hook."""
+    handle_dir: np.ndarray
+    """(3,) horizontal unit vector: the handle's direction once turned."""
+
+
+def _handle_inside_m(op: Operator, mug: MugView) -> tuple[float, float, float]:
+    """(x of the opening's middle, z of its middle, z under the top bar) in the mug frame [m]."""
+    from spd_sim.assets import mugs as mug_assets
+
+    v = op.scene.sample.values
+    params = mug_assets.MugParams(
+        mug.radius_m,
+        mug.height_m,
+        0.004,
+        str(v[f"{mug.body}/handle_shape"]),
+        mug.handle_reach_m,
+        mug.handle_half_height_m,
+        float(v[f"{mug.body}/handle_bar_m"]),
+        0.3,
+        0.5,
+        (1, 1, 1, 1),
+    )
+    pts = mug_assets.handle_points_m(params)
+    bar = params.handle_bar_m
+    x_mid = 0.5 * (mug.radius_m + pts[:, 0].max() - bar)
+    top = pts[:, 2].max() - bar
+    bottom = pts[:, 2].min() + bar
+    return x_mid, 0.5 * (top + bottom), top
+
+
+def hook_plans(op: Operator, mug: MugView, side: str) -> list[HookPlan]:
+    """Ways to hang the mug held by `side`: per hook and handle side, the turn, nearest first; a way whose
+    mug body would meet the pole or another hook is left out."""
+    from spd_sim.assets import mugs as mug_assets
+
+    p_tree, R_tree = op.body_pose(mug_assets.TREE_NAME)
+    _, R_mug = op.body_pose(mug.body)
+    handle_now = _flat(R_mug[:, 0])
+    yaw_now = float(np.arctan2(handle_now[1], handle_now[0]))
+    x_mid, _, _ = _handle_inside_m(op, mug)
+    segs = [
+        (p_tree + R_tree @ a, p_tree + R_tree @ b)
+        for a, b in (mug_assets.hook_segment_m(*h) for h in mug_assets.HOOKS)
+    ]
+    out = []
+    for k, (root, tip) in enumerate(segs):
+        d = _flat(tip - root)
+        for sign in (1.0, -1.0):
+            h = rot_z(sign * np.pi / 2) @ d
+            turn = float(np.angle(np.exp(1j * (np.arctan2(h[1], h[0]) - yaw_now))))
+            axis = (root + 0.6 * (tip - root)) - h * x_mid
+            clear = np.linalg.norm((axis - p_tree)[:2]) > mug.radius_m + mug_assets.POLE_RADIUS_M + 0.003
+            for j, (r2, t2) in enumerate(segs):
+                if j == k:
+                    continue
+                for s in np.linspace(0, 1, 8):
+                    q = r2 + s * (t2 - r2)
+                    if (
+                        -0.3 * mug.height_m < axis[2] - q[2] < 0.8 * mug.height_m
+                        and np.linalg.norm((q - axis)[:2]) < mug.radius_m + 0.005
+                    ):
+                        clear = False
+            if clear:
+                out.append(HookPlan(k, root, tip, turn, h))
+    return sorted(out, key=lambda p: abs(p.turn_rad))
+
+
+def hang(op: Operator, mug: MugView, side: str, speed: float) -> Iterator[None]:
+    """Rubric stage 3 with the mug in `side`'s top claw (not wired into `mug_lift` yet: after the palm-up
+    hand-over no hand holds it in a claw; done by the lifting hand right after the lift it hangs the mug
+    on 4 of seeds 0-9): turn it so the handle is square to a hook, bring the
+    handle's opening in front of the hook's tip, slide it along the hook towards the pole, lower the top bar
+    onto the hook, open and lift away."""
+    from spd_sim.contacts import hands_touching
+
+    plans = hook_plans(op, mug, side)
+    if not plans:
+        return
+    plan = plans[0]
+    x_mid, z_mid, z_top = _handle_inside_m(op, mug)
+    t = op.target[side]
+    yield from op.move(
+        side, 1.2 * speed, R_world=rot_z(plan.turn_rad) @ t.R_world, p_world_m=t.p_world_m + [0, 0, 0.05]
+    )
+    along = (plan.tip_m - plan.root_m) / np.linalg.norm(plan.tip_m - plan.root_m)
+
+    def opening_world() -> np.ndarray:
+        p, R = op.body_pose(mug.body)
+        return p + R @ np.array([x_mid, 0.0, z_mid])
+
+    def bring(goal: np.ndarray, duration_s: float, looks: int) -> Iterator[None]:
+        for _ in range(looks):
+            if side not in hands_touching(op.scene, mug.body):
+                return  # dropped: nothing to bring
+            yield from op.move(
+                side, duration_s, p_world_m=op.target[side].p_world_m + (goal - opening_world())
+            )
+            yield from op.wait(0.3)
+            duration_s = 0.5 * speed
+
+    start = plan.tip_m + 0.04 * along
+    yield from bring(start + [0.0, 0.0, 0.03], 1.6 * speed, 2)
+    yield from bring(start, 0.8 * speed, 2)
+    yield from bring(plan.root_m + 0.55 * (plan.tip_m - plan.root_m), 1.5 * speed, 2)
+    drop = (z_top - z_mid) - 0.0045 - 0.002
+    yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, -drop])
+    yield from op.wait(0.3)
+    yield from op.move(side, 0.6 * speed, shape=hand_shape(side, rest=0.0, thumb=0.2))
+    yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.06])
+    yield from op.wait(1.0)
