@@ -165,14 +165,14 @@ def test_cast_weights_without_an_autocast_dtype_is_refused(tiny_model):
 
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
-def test_default_cuda_engine_compiled_bf16_graphs_matches_the_float32_full_forward(monkeypatch):
+def test_compiled_cuda_engine_bf16_graphs_matches_the_float32_full_forward(monkeypatch):
     monkeypatch.setattr(torch.backends.cuda.matmul, "allow_tf32", False)
     cfg = PolicyConfig.tiny()
     model = make_policy(cfg).cuda()
     batch = SyntheticTask(cfg, 1, seed=4, device="cuda").batch(0)
     noise = torch.randn(1, cfg.n_image_steps, cfg.chunk_size, cfg.action_dim, device="cuda")
     full = model.sample_actions(batch, noise, backend="sdpa")[:, :, : cfg.execute_steps]
-    engine = InferenceEngine(model)  # defaults on CUDA: bf16 weight copy, compiled regions, CUDA graphs
+    engine = InferenceEngine(model, compile=True)  # bf16 weight copy, compiled regions, CUDA graphs
     assert engine.compile and engine.compile_error is None and engine._graphs and engine.cast_weights
     inc = _run_engine(engine, batch, noise)
     assert _rel_error(inc, full) < 3e-2

@@ -113,9 +113,10 @@ def _sync(device: torch.device) -> None:
 
 
 ENGINE_VARIANTS: dict[str, dict[str, Any]] = {
-    "default": {},  # CUDA: bf16 weight copy + compiled regions + CUDA graphs
+    "default": {},  # CUDA: bf16 weight copy + CUDA graphs
     "graphs": {"cast_weights": False, "compile": False},  # autocast casts the weights in every call
     "graphs+cast": {"compile": False},  # bf16 weight copy, eager programs in CUDA graphs
+    "compiled": {"compile": True},  # + compiled regions captured in the graphs (opt-in)
 }
 """Engine options the bench can compare on GPU (`--engine-variants`); "graphs" is the engine before
 the bf16 weight copy and the compiled regions."""

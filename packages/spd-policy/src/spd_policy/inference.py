@@ -96,10 +96,11 @@ class InferenceEngine:
       once instead of in every call (default: whenever autocast is on). Norms, buffers and the other
       parameters stay float32. The copy is taken at construction: after changing the caller's weights,
       call `refresh_weights()`.
-    - `compile`: torch.compile the repeated pieces of the programs (default: on CUDA with CUDA graphs);
-      the first construction compiles for a while (tens of seconds for the published model). If
-      compiling or capturing fails, the engine falls back to eager programs and says why in
-      `compile_error`.
+    - `compile`: torch.compile the repeated pieces of the programs (default: off). Opt-in because it is
+      not yet measured or tested on a GPU (every device call of its session failed to start; the
+      launch-count prediction is in the README); the first construction compiles for a while (tens of
+      seconds for the published model). If compiling or capturing fails, the engine falls back to eager
+      programs and says why in `compile_error`.
     """
 
     def __init__(
@@ -123,7 +124,7 @@ class InferenceEngine:
         self.cast_weights = (autocast_dtype is not None) if cast_weights is None else cast_weights
         if self.cast_weights and autocast_dtype is None:
             raise ValueError("cast_weights=True needs an autocast_dtype (e.g. torch.bfloat16)")
-        self.compile = (on_cuda and self.use_cuda_graphs) if compile is None else compile
+        self.compile = False if compile is None else compile
         self.compile_error: str | None = None
         self.source_model = model.eval()
         self.model = self._private_model(model) if (self.cast_weights or self.compile) else model.eval()
