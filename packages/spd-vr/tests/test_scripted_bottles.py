@@ -56,3 +56,20 @@ def test_the_chosen_bottle_has_no_neighbour_in_the_hands_way_when_one_is_free():
                 q = op.body_pose(o.body)[0][:2]
                 nearest = np.clip(q, box[[0, 2]], box[[1, 3]])
                 assert np.linalg.norm(q - nearest) >= float(v[f"{o.body}/radius_m"])
+
+
+def test_choose_bottle_skips_tried_bottles_and_runs_out():
+    from spd_sim import tasks
+    from spd_vr.scripted.bottles import standing
+    from spd_vr.scripted.operator import Operator
+
+    scene, _ = tasks.reset_task("bottles_toss_in_bin", seed=SEED)
+    op = Operator(scene, np.random.default_rng(0))
+    names = [o.body for o in scene.objects if o.body.startswith("bottle_")]
+    assert all(standing(op, n) for n in names)
+    tried: tuple[str, ...] = ()
+    for _ in names:
+        name = choose_bottle(op, exclude=tried)
+        assert name in names and name not in tried
+        tried += (name,)
+    assert choose_bottle(op, exclude=tried) is None

@@ -8,7 +8,7 @@ moves its hands; only wrist poses and hand keypoints leave it, through the retar
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 
 import numpy as np
 
@@ -51,6 +51,10 @@ class BottleGrasp:
     """Carry the bottle's axis to this far short of the bin's centre (x), where the arms still reach."""
     swap_tilt_y_m: float = 0.0
     """Clamp: for a bottle left of this (y) the two hands' tilts swap."""
+    max_attempts: int = 3
+    """Bottles tried in turn while the clamp fails to lift one."""
+    lifted_frac: float = 0.5
+    """An attempt lifted the bottle when its underside is this fraction of the lift height up after it."""
     travel_clear_m: float = 0.12
     """Clamp: palm centres travel this far above the tallest bottle's top (the fingers hang below them)."""
 
@@ -97,14 +101,26 @@ def hand_footprints_xy(p_xy_m: np.ndarray, radius_m: float, approach_m: float) -
     }
 
 
-def choose_bottle(op: Operator, approach_m: float = 0.07) -> str:
-    """The bottle both hands can get at: fewest neighbours in the hands' way, then nearest the midline."""
+def standing(op: Operator, name: str) -> bool:
+    """Whether bottle `name` stands upright on the table (not knocked over, not fallen off)."""
+    p, R = op.body_pose(name)
+    return bool(R[2, 2] > 0.95 and abs(p[2]) < 0.01)
+
+
+def choose_bottle(op: Operator, approach_m: float = 0.07, exclude: tuple[str, ...] = ()) -> str | None:
+    """The bottle both hands can get at: fewest neighbours in the hands' way, then nearest the midline.
+
+    Only standing bottles not in `exclude` (already tried) are candidates; None when there is none.
+    """
     v = op.scene.sample.values
     names = [o.body for o in op.scene.objects if o.body.startswith("bottle_")]
     pos = np.array([op.body_pose(n)[0][:2] for n in names])
     radii = np.array([float(v[f"{n}/radius_m"]) for n in names])
     cost = []
     for k in range(len(names)):
+        if names[k] in exclude or not standing(op, names[k]):
+            cost.append(np.inf)
+            continue
         blocked = 0
         for box in hand_footprints_xy(pos[k], radii[k], approach_m).values():
             for j in range(len(names)):
@@ -113,7 +129,8 @@ def choose_bottle(op: Operator, approach_m: float = 0.07) -> str:
                 nearest = np.clip(pos[j], box[[0, 2]], box[[1, 3]])
                 blocked += bool(np.linalg.norm(pos[j] - nearest) < radii[j] + 0.005)
         cost.append(blocked + abs(pos[k, 1]) + 0.3 * max(0.0, pos[k, 0] - 0.4))
-    return names[int(np.argmin(cost))]
+    k = int(np.argmin(cost))
+    return names[k] if np.isfinite(cost[k]) else None
 
 
 def clamp_rotation(side: str, fingers_down_rad: float) -> np.ndarray:
@@ -127,17 +144,30 @@ def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[N
 
     Both hands come down beside the bottle, palms facing it, fingers pointing down and curled a little (they
     must clear the table), thumbs forward; they close in until both palms press on the body's upper part,
-    lift it above the bin's rim together, carry it over the bin and open outwards.
+    lift it above the bin's rim together, carry it over the bin and open outwards. When the bottle stays on
+    the table (it slipped out of the clamp), the operator lets go, raises the hands and tries the next bottle.
     """
+    speed = float(op.rng.uniform(0.9, 1.2))
+    tried: tuple[str, ...] = ()
+    for _ in range(grasp.max_attempts):
+        name = choose_bottle(op, exclude=tried)
+        if name is None:
+            return
+        lifted = yield from clamp_and_toss(op, grasp, name, speed)
+        if lifted:
+            return
+        tried += (name,)
+
+
+def clamp_and_toss(op: Operator, grasp: BottleGrasp, name: str, speed: float) -> Generator[None, None, bool]:
+    """One attempt of `bottles_toss` on bottle `name`; returns whether the clamp lifted it (then it was
+    carried over the bin and let go) or not (then the hands are open, above the bottles)."""
     from spd_sim.assets import bottles
 
-    rng = op.rng
-    name = choose_bottle(op)
     i = int(name.split("_")[1])
     v = op.scene.sample.values
     radius, height = _bottle_params(op, i)
     p_bottle = op.body_pose(name)[0]
-    speed = float(rng.uniform(0.9, 1.2))
     sides = ("left", "right")
     normal = {"left": np.array([0.0, -1.0, 0.0]), "right": np.array([0.0, 1.0, 0.0])}  # palm normals
     # The hand reaching across the midline tilts its fingers down less (it reaches less far forward).
@@ -174,6 +204,14 @@ def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[N
     # where the arms reach further forward (the bottle tilts with the hands, its top towards the robot).
     R_carry = {s: clamp_rotation(s, tilt[s] - grasp.carry_untilt_rad) for s in sides}
     yield from op.move_both({s: (hold[s] + [0.0, 0.0, lift], R_carry[s], None) for s in sides}, 1.2 * speed)
+    if op.body_pose(name)[0][2] < grasp.lifted_frac * lift:  # it slipped out: let go, hands up and clear
+        opened = {s: hand_shape(s, rest=0.1) for s in sides}
+        yield from op.move_both(
+            {s: (op.target[s].p_world_m - 0.04 * normal[s], None, opened[s]) for s in sides}, 0.5 * speed
+        )
+        up = {s: np.array([*op.target[s].p_world_m[:2], z_travel]) for s in sides}
+        yield from op.move_both({s: (up[s], None, None) for s in sides}, 0.8 * speed)
+        return False
     over = np.array([bin_p[0] - grasp.bin_short_m - axis[0], bin_p[1] - axis[1], lift])
     for s in sides:
         op.correction[s] = np.zeros(3)
@@ -188,3 +226,4 @@ def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[N
         {s: (op.target[s].p_world_m + np.array([-0.05, 0.0, 0.08]), None, None) for s in sides}, 0.8 * speed
     )
     yield from op.wait(0.4)
+    return True
