@@ -399,7 +399,7 @@ def hook_plans(op: Operator, mug: MugView, side: str) -> list[HookPlan]:
 def hang(op: Operator, mug: MugView, side: str, speed: float) -> Iterator[None]:
     """Rubric stage 3 with the mug in `side`'s top claw (not wired into `mug_lift` yet: after the palm-up
     hand-over no hand holds it in a claw; done by the lifting hand right after the lift it hangs the mug
-    on 4 of seeds 0-9): turn it so the handle is square to a hook, bring the
+    on 6 of seeds 0-19): turn it so the handle is square to a hook, bring the
     handle's opening in front of the hook's tip, slide it along the hook towards the pole, lower the top bar
     onto the hook, open and lift away."""
     from spd_sim.contacts import hands_touching
