@@ -62,7 +62,9 @@ class TrainConfig:
     ema_half_life_steps: float = 20.0
     bf16: bool = True  # autocast on CUDA (CPU runs stay float32)
     compile: bool = False  # torch.compile the whole training forward
-    compile_encoder: bool = False  # torch.compile only the frozen encoder's forward (static shapes)
+    # torch.compile only the frozen encoder's forward (static shapes); None: on CUDA (measured on an H200:
+    # 947 vs 1,384 ms per published-config step), off on CPU (a long cold start for short runs)
+    compile_encoder: bool | None = None
     # torch.compile each repeated block in place (model.compile_regions): trunk blocks, cross-attentions
     # and, unless compile_encoder, the encoder's blocks; a short cold start, fused forward and backward
     compile_blocks: bool = False
@@ -199,6 +201,9 @@ class Trainer:
             raise UnknownChoiceError("encoder_mode", cfg.encoder_mode, ENCODER_MODES)
         self.cfg = cfg
         self.device = pick_device(cfg.device)
+        self.compile_encoder = (
+            self.device.type == "cuda" if cfg.compile_encoder is None else bool(cfg.compile_encoder)
+        )
         self.dist = setup_distributed(self.device)
         if self.device.type == "cuda" and self.device.index is not None:
             torch.cuda.set_device(self.device)
@@ -233,8 +238,8 @@ class Trainer:
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.train_model = DistributedDataParallel(self.model, device_ids=ids)
         if cfg.compile_blocks:
-            compile_regions(self.model, encoder=not cfg.compile_encoder)  # module tree unchanged
-        if cfg.compile_encoder:
+            compile_regions(self.model, encoder=not self.compile_encoder)  # module tree unchanged
+        if self.compile_encoder:
             enc = self.model.encoder
             enc.forward = torch.compile(enc.forward, dynamic=False)  # module tree (and checkpoints) unchanged
         if cfg.compile:
@@ -367,7 +372,12 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
     )
     p.add_argument("--vision-provider", choices=("native", "timm", "transformers"), default="native")
     p.add_argument("--compile", action="store_true", help="torch.compile the training forward")
-    p.add_argument("--compile-encoder", action="store_true", help="torch.compile the frozen encoder only")
+    p.add_argument(
+        "--compile-encoder",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="torch.compile the frozen encoder only (default: on CUDA)",
+    )
     p.add_argument(
         "--compile-blocks",
         action="store_true",
