@@ -51,7 +51,7 @@ class BottleGrasp:
     """Carry the bottle's axis to this far short of the bin's centre (x), where the arms still reach."""
     swap_tilt_y_m: float = 0.0
     """Clamp: for a bottle left of this (y) the two hands' tilts swap."""
-    max_attempts: int = 3
+    max_attempts: int = 5
     """Bottles tried in turn while the clamp fails to lift one."""
     lifted_frac: float = 0.5
     """An attempt lifted the bottle when its underside is this fraction of the lift height up after it."""
@@ -150,7 +150,8 @@ def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[N
     speed = float(op.rng.uniform(0.9, 1.2))
     tried: tuple[str, ...] = ()
     for _ in range(grasp.max_attempts):
-        name = choose_bottle(op, exclude=tried)
+        # Untried bottles first; once none stands, the still standing ones again (not the last one tried).
+        name = choose_bottle(op, exclude=tried) or choose_bottle(op, exclude=tried[-1:])
         if name is None:
             return
         lifted = yield from clamp_and_toss(op, grasp, name, speed)
