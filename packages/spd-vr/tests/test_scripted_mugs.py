@@ -1,5 +1,5 @@
-"""The scripted mug operator lifts the mug in a top claw and hands it over onto the other hand's upturned palm
-(rubric `mug_hanging` stages 1-2), and records it."""
+"""The scripted mug operator lifts the mug in a top claw, sets it down for the other hand, which lifts it in the
+same claw (rubric `mug_hanging` stages 1-2) and tries to hang it (stage 3), and records it."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def test_the_mug_is_lifted_and_handed_over_by_the_rubric_and_records_a_valid_epi
 
     result, path = mug_episode
     assert result.max_score == 3
-    assert result.stages_reached >= 2, result  # lifted, then handed over (hanging is not scripted yet)
+    assert result.stages_reached >= 2, result  # lifted, then handed over (seed 0 does not hang it)
     assert result.score >= 2, result
     validate_episode(path)
     ep = read_sim_episode(path)
@@ -31,8 +31,13 @@ def test_the_mug_is_lifted_and_handed_over_by_the_rubric_and_records_a_valid_epi
     assert ep.task_sample["task"] == "mugs_hang_mug"
     assert ep.contact.any() and not ep.contact[0].any()
     left, right = ep.contact[:, 0], ep.contact[:, 1]
-    assert left.any() and right.any()  # both hands held the mug at some time
-    assert left[-1] != right[-1]  # one hand holds it at the end
+    assert (left & ~right).any() and (right & ~left).any()  # each hand held the mug alone at some time
+    first_alone = [int(np.argmax(c & ~o)) for c, o in ((left, right), (right, left))]
+    giver = ("left", "right")[int(np.argmin(first_alone))]
+    taker_col = right if giver == "left" else left
+    giver_col = left if giver == "left" else right
+    last_giver = int(np.nonzero(giver_col)[0][-1])
+    assert taker_col[last_giver + 1 :].any()  # the taker held it after the giver let go for good
 
 
 def test_fingertip_shapes_reach_their_targets_through_the_nominal_calibration():

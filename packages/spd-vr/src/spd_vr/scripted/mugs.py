@@ -217,10 +217,9 @@ def mug_lift(op: Operator) -> Iterator[None]:
     The hand on the mug's side comes down palm first over the opening, fingers yawed so the handle is beside
     the hand, thumb on the near wall and the fingers on the far wall, a few cm below the rim; it squeezes,
     lifts 10 cm and looks: if the mug did not come along (and still stands), it opens, rises and tries the
-    next claw. Then it hands the mug over onto the other hand's upturned palm (`hand_over`, stage 2); hanging
-    is not scripted yet.
+    next claw. Then it sets the mug down upright for the other hand, which takes it in the same claw and lifts
+    it (`table_hand_over`, stage 2), and hangs it on the tree (`hang`, stage 3).
     """
-    from spd_sim.contacts import hands_touching
 
     rng = op.rng
     mug = _mug_view(op)
@@ -228,6 +227,15 @@ def mug_lift(op: Operator) -> Iterator[None]:
     inward = {s: abs(claw_plan(op, s, mug, CLAW_TRIES[0])[0][1] - op.home[s].p_world_m[1]) for s in SIDES}
     side = min(SIDES, key=inward.__getitem__)
     speed = float(rng.uniform(0.9, 1.2))
+    if (yield from claw_take(op, side, mug, speed)):
+        yield from table_hand_over(op, mug, side, speed)
+    yield from op.wait(0.5)
+
+
+def claw_take(op: Operator, side: str, mug: MugView, speed: float) -> Iterator[None]:
+    """Take the standing mug in a top claw with `side` and lift it 10 cm, trying the `CLAW_TRIES` in turn;
+    returns (generator return value) whether the mug came up with the hand."""
+    from spd_sim.contacts import hands_touching
 
     def middle_z() -> float:
         p, R = op.body_pose(mug.body)
@@ -241,14 +249,55 @@ def mug_lift(op: Operator) -> Iterator[None]:
         yield from op.move(side, 1.5 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.10])
         yield from op.wait(0.5)
         if middle_z() > z0 + LIFTED_M and side in hands_touching(op.scene, mug.body):
-            yield from hand_over(op, mug, side, speed)
-            return
+            return True
         # Let go, rise clear of the mug and look again.
         release = hand_shape(side, rest=0.0, thumb=0.2)
         yield from op.move(side, 0.5 * speed, shape=release)
         yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.03])
         yield from op.wait(0.5)
-    yield from op.wait(0.5)
+    return False
+
+
+SET_DOWN_X_M = 0.34
+"""Where the giver sets the mug down for the taker: world x [m] ..."""
+SET_DOWN_OUT_M = 0.10
+"""... this far to the taker's side of the midline (world |y|) [m]."""
+CARRY_BOTTOM_Z_M = 0.12
+"""The giver carries the mug with its underside this high above the table [m]."""
+
+
+def table_hand_over(op: Operator, mug: MugView, giver: str, speed: float) -> Iterator[None]:
+    """Rubric stage 2 through the table, then stage 3: the giver carries the mug to the taker's side and sets
+    it down upright (lowers it to just above the table, opens the claw radially so no finger pushes the wall,
+    rises, opens and goes home); the taker takes it in a top claw (`claw_take`, lifting it: handed over) and
+    hangs it (`hang`). The palm-up hand-over (`hand_over`) counts stage 2 too but drops the mug off the palm
+    on most seeds, so no claw can take it for the hang."""
+    taker = "left" if giver == "right" else "right"
+    out = 1.0 if taker == "left" else -1.0  # the taker's side (world y)
+    spot = np.array([SET_DOWN_X_M, SET_DOWN_OUT_M * out, 0.0])
+    p_mug, _ = op.body_pose(mug.body)
+    carry = spot + [0.0, 0.0, CARRY_BOTTOM_Z_M]
+    yield from op.move(giver, 1.6 * speed, p_world_m=op.target[giver].p_world_m + (carry - p_mug))
+    yield from op.wait(0.6)
+    p_mug, _ = op.body_pose(mug.body)
+    yield from op.move(
+        giver, 1.2 * speed, p_world_m=op.target[giver].p_world_m + (spot + [0, 0, 0.015] - p_mug)
+    )
+    yield from op.wait(0.3)
+    p_mug, _ = op.body_pose(mug.body)
+    yield from op.move(
+        giver, 0.8 * speed, p_world_m=op.target[giver].p_world_m + [0.0, 0.0, 0.004 - p_mug[2]]
+    )
+    yield from op.wait(0.4)
+    p_plan, R_plan, claw = claw_plan(op, giver, mug, CLAW_TRIES[0])
+    yield from op.move(giver, 0.8 * speed, shape=claw.shape(p_plan, R_plan, 0.0, open_m=0.025))
+    yield from op.wait(0.2)
+    yield from op.move(giver, 1.0 * speed, p_world_m=op.target[giver].p_world_m + [0.0, 0.0, 0.06])
+    yield from op.move(giver, 0.5 * speed, shape=hand_shape(giver, rest=0.0, thumb=0.2))
+    home = op.home[giver]
+    yield from op.move(giver, 1.2 * speed, p_world_m=home.p_world_m, R_world=home.R_world, shape=home.shape)
+    if (yield from claw_take(op, taker, mug, speed)):
+        yield from hang(op, mug, taker, speed)
 
 
 HANDOVER_X_M = 0.30
@@ -397,11 +446,9 @@ def hook_plans(op: Operator, mug: MugView, side: str) -> list[HookPlan]:
 
 
 def hang(op: Operator, mug: MugView, side: str, speed: float) -> Iterator[None]:
-    """Rubric stage 3 with the mug in `side`'s top claw (not wired into `mug_lift` yet: after the palm-up
-    hand-over no hand holds it in a claw; done by the lifting hand right after the lift it hangs the mug
-    on 6 of seeds 0-19): turn it so the handle is square to a hook, bring the
-    handle's opening in front of the hook's tip, slide it along the hook towards the pole, lower the top bar
-    onto the hook, open and lift away."""
+    """Rubric stage 3 with the mug in `side`'s top claw (the taker's, after `table_hand_over`): turn it so the
+    handle is square to a hook, bring the handle's opening in front of the hook's tip, slide it along the hook
+    towards the pole, lower the top bar onto the hook, open and lift away."""
     from spd_sim.contacts import hands_touching
 
     plans = hook_plans(op, mug, side)
