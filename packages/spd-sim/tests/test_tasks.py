@@ -47,6 +47,7 @@ EVALUATION_RUBRICS = {
     "dishes_rack_dishes": "plate_racking",
     "jenga_tower_extract": "jenga",
     "mugs_hang_mug": "mug_hanging",
+    "spelling_blocks_spelling": "spelling_first_letter",  # scores the first step (the scripted operator's)
 }
 MODEL_FIELDS = (
     "body_mass",
