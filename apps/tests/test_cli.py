@@ -60,3 +60,18 @@ def test_library_errors_print_one_line_without_a_traceback(capsys):
     assert "give a checkpoint or --server" in capsys.readouterr().err
     assert cli.main(["data", "stats", "/nonexistent/dataset"]) == 2
     assert capsys.readouterr().err.startswith("spd data: error:")
+
+
+def test_render_shards_over_devices_and_refuses_mixed_device_flags(tmp_path, capsys):
+    """`spd render --devices` runs spd-data's sharded render (here two CPU-renderer processes on a dataset
+    of no sim episodes: nothing to render, index rebuilt) and refuses --device alongside."""
+    from spd_apps import cli
+    from spd_data import rebuild_index
+
+    ds = tmp_path / "ds"
+    (ds / "episodes").mkdir(parents=True)
+    rebuild_index(ds)
+    assert cli.main(["render", str(ds), "--devices", "cpu,cpu", "--quiet"]) == 0
+    assert "on cpu, cpu" in capsys.readouterr().out
+    assert cli.main(["render", str(ds), "--devices", "cpu", "--device", "cpu"]) == 2
+    assert "--devices takes neither" in capsys.readouterr().err
