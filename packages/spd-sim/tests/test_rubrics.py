@@ -40,9 +40,12 @@ def test_registry_names_every_evaluation_rubric():
         "mug_hanging",
         "plate_racking",
         "spelling_first_letter",
+        "spelling_word",
     ]
     used = {get(t).rubric for t in list_tasks()} - {None}
-    assert used == set(RUBRICS)
+    # spelling_word scores the whole word; the spelling task keeps the first-letter rubric until its
+    # scripted operator spells whole words reliably.
+    assert used | {"spelling_word"} == set(RUBRICS)
 
 
 def test_unknown_rubric_names_the_valid_rubrics():
@@ -274,6 +277,78 @@ def test_spelling_first_letter_needs_a_touch_before_it_counts_as_moved(monkeypat
     place(scene, rubric.body, np.array([mark[0] + 0.1, mark[1], p[2]]), q)
     assert rubric.update(scene) == 1, "placement is an end state, the move is latched"
     assert rubric.stage_names() == ("first letter moved", "first letter on the mark")
+
+
+def test_spelling_word_counts_released_letters_on_their_slots_in_order(monkeypatch):
+    scene, sample = reset_task("spelling_blocks_spelling", seed=1)  # BIRD: block_00..block_03
+    rubric = make_rubric("spelling_word", scene)
+    first = make_rubric("spelling_first_letter", scene)
+    word = sample.values["spelling/word"]
+    assert word == "BIRD" and rubric.max_score == 4 and rubric.update(scene) == 0
+    assert rubric.stage_names() == (
+        "1 letter placed",
+        "2 letters placed",
+        "3 letters placed",
+        "4 letters placed",
+    )
+    edges = [float(sample.values[f"block_{i:02d}/edge_m"]) for i in range(4)]
+    assert rubric.spacing_m == pytest.approx(max(edges) + rubrics.SpellingWord.GAP_M)
+    np.testing.assert_allclose(rubric.slots_xy_m[0], rubrics.SpellingFirstLetter.MARK_XY_M)
+    blocks = [f"block_{i:02d}" for i in range(4)]
+    touching: set[str] = set()
+    monkeypatch.setattr(rubrics, "hand_object_contacts", lambda s: {"left": set(touching), "right": set()})
+
+    def put(body: str, xy: np.ndarray) -> None:
+        p, q = body_pose(scene, body)
+        place(scene, body, np.array([*xy, p[2]]), q)
+
+    def slot(i: int) -> np.ndarray:
+        # Robot at -x looking +x: its left-to-right is world +y to -y.
+        return rubrics.SpellingFirstLetter.MARK_XY_M + np.array([0.0, -i * rubric.spacing_m])
+
+    # Letters 1..3 on their slots, the first letter still away: nothing counts (in order).
+    for i in (1, 2, 3):
+        put(blocks[i], slot(i))
+    touching.update(blocks)  # every block was touched by a hand once (latched)
+    assert rubric.update(scene) == 0  # all held
+    touching.clear()
+    assert rubric.update(scene) == 0  # released, but the first slot is empty
+    # Teleported onto the first slot, never touched: does not count.
+    put(blocks[0], slot(0) + [0.01, 0.0])
+    fresh = make_rubric("spelling_word", scene)
+    assert fresh.update(scene) == 0
+    assert rubric.update(scene) == 4
+    assert first.update(scene) == 0  # (the first-letter rubric needs a move under a hand)
+    # A held letter does not count, nor any after it.
+    touching.add(blocks[2])
+    assert rubric.update(scene) == 2
+    touching.clear()
+    assert rubric.update(scene) == 4
+    # Out of order (B and I swapped): letter 0 fails, so nothing counts.
+    put(blocks[0], slot(1))
+    put(blocks[1], slot(0))
+    assert rubric.update(scene) == 0
+    # Back in order, but the third letter just over the tolerance off its slot: two letters.
+    put(blocks[0], slot(0))
+    put(blocks[1], slot(1))
+    put(blocks[2], slot(2) + [rubrics.SpellingWord.PLACE_TOL_M + 0.005, 0.0])
+    assert rubric.update(scene) == 2
+
+
+def test_spelling_word_fills_doubled_letters_with_distinct_blocks(monkeypatch):
+    scene, sample = reset_task("spelling_blocks_spelling", seed=7)
+    assert sample.values["spelling/word"] == "TREE"
+    rubric = make_rubric("spelling_word", scene)
+    monkeypatch.setattr(rubrics, "hand_object_contacts", lambda s: {"left": set(), "right": set()})
+    rubric.touched = {f"block_{i:02d}" for i in range(4)}
+    for i in range(3):
+        p, q = body_pose(scene, f"block_{i:02d}")
+        place(scene, f"block_{i:02d}", np.array([*rubric.slots_xy_m[i], p[2]]), q)
+    # One E block cannot fill both E slots.
+    assert rubric.update(scene) == 3
+    p, q = body_pose(scene, "block_03")
+    place(scene, "block_03", np.array([*rubric.slots_xy_m[3], p[2]]), q)
+    assert rubric.update(scene) == 4
 
 
 def test_task_scorer_success_is_the_tasks_success_stage_and_names_scorable_tasks():

@@ -407,6 +407,67 @@ class SpellingFirstLetter(Rubric):
         return self.score
 
 
+class SpellingWord(Rubric):
+    """The whole drawn word in a row, left to right as seen from the robot; max = the word's length.
+
+    Letter i counts when a block of that letter, touched by a hand at some tick since reset (latched, so a
+    block that happens to start on a slot does not count), lies with its centre within `PLACE_TOL_M` of
+    slot i and no hand touches it (end state), and only while letters 0..i-1 count (in order; each block
+    fills one slot, so a doubled letter needs two blocks). Any block of the right letter fills a slot (two
+    E blocks are interchangeable). Slot i is `SpellingFirstLetter.MARK_XY_M + i * spacing * ROW_DIR_XY`
+    (world frame): the robot stands at -x looking along +x, so its left-to-right is world +y to -y. The
+    spacing is the largest edge among the word's blocks (`<body>/edge_m` in the sample) plus `GAP_M`, so
+    neighbours fit side by side with a gap the hand need not hit.
+    """
+
+    name = "spelling_word"
+    stages = (
+        "1 letter placed",
+        "2 letters placed",
+        "3 letters placed",
+        "4 letters placed",
+        "5 letters placed",
+    )
+    MARK_XY_M = SpellingFirstLetter.MARK_XY_M
+    ROW_DIR_XY = np.array([0.0, -1.0])
+    GAP_M = 0.02
+    PLACE_TOL_M = 0.04
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        word = scene.sample.values.get("spelling/word") if scene.sample is not None else None
+        if word is None:
+            raise ValueError(
+                "the spelling_word rubric needs a task that draws a word (spelling_blocks_spelling)"
+            )
+        self.word = str(word)
+        self.max_score = len(self.word)
+        self.candidates = [[o.body for o in scene.objects if o.kind == f"block_{c}"] for c in self.word]
+        # The scene builds the word's letters first, in order: block_00, block_01, ...
+        word_blocks = [f"block_{i:02d}" for i in range(len(self.word))]
+        self.spacing_m = max(float(scene.sample.values[f"{b}/edge_m"]) for b in word_blocks) + self.GAP_M
+        self.slots_xy_m = [
+            self.MARK_XY_M + i * self.spacing_m * self.ROW_DIR_XY for i in range(len(self.word))
+        ]
+        self.ids = {b: _body_id(scene, b) for bodies in self.candidates for b in bodies}
+        self.touched: set[str] = set()
+
+    def update(self, scene: Scene) -> int:
+        held = set().union(*hand_object_contacts(scene).values())
+        self.touched |= held & set(self.ids)
+        used: set[str] = set()
+        score = 0
+        for bodies, slot in zip(self.candidates, self.slots_xy_m, strict=True):
+            free = [b for b in bodies if b in self.touched and b not in held and b not in used]
+            dists = [float(np.linalg.norm(scene.data.xipos[self.ids[b], :2] - slot)) for b in free]
+            if not dists or min(dists) >= self.PLACE_TOL_M:
+                break
+            used.add(free[int(np.argmin(dists))])
+            score += 1
+        self.score = score
+        return score
+
+
 RUBRICS: dict[str, type[Rubric]] = {
     "bottles_in_bin": BottlesInBin,
     "cup_stacking": CupStacking,
@@ -414,6 +475,7 @@ RUBRICS: dict[str, type[Rubric]] = {
     "mug_hanging": MugHanging,
     "plate_racking": PlateRacking,
     "spelling_first_letter": SpellingFirstLetter,
+    "spelling_word": SpellingWord,
 }
 
 
