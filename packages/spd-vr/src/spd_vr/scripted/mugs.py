@@ -477,9 +477,12 @@ def hang(op: Operator, mug: MugView, side: str, speed: float) -> Iterator[None]:
             duration_s = 0.5 * speed
 
     start = plan.tip_m + 0.04 * along
+    # Up first where it is, then across: a straight path from low down passes under the other hooks.
+    rise = np.r_[opening_world()[:2], start[2] + 0.03]
+    yield from bring(rise, 1.0 * speed, 1)
     yield from bring(start + [0.0, 0.0, 0.03], 1.6 * speed, 2)
-    yield from bring(start, 0.8 * speed, 2)
-    yield from bring(plan.root_m + 0.55 * (plan.tip_m - plan.root_m), 1.5 * speed, 2)
+    yield from bring(start, 0.8 * speed, 3)
+    yield from bring(plan.root_m + 0.55 * (plan.tip_m - plan.root_m), 2.0 * speed, 3)
     drop = (z_top - z_mid) - 0.0045 - 0.002
     yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, -drop])
     yield from op.wait(0.3)
