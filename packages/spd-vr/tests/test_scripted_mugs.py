@@ -31,13 +31,11 @@ def test_the_mug_is_lifted_and_handed_over_by_the_rubric_and_records_a_valid_epi
     assert ep.task_sample["task"] == "mugs_hang_mug"
     assert ep.contact.any() and not ep.contact[0].any()
     left, right = ep.contact[:, 0], ep.contact[:, 1]
-    assert (left & ~right).any() and (right & ~left).any()  # each hand held the mug alone at some time
-    first_alone = [int(np.argmax(c & ~o)) for c, o in ((left, right), (right, left))]
-    giver = ("left", "right")[int(np.argmin(first_alone))]
-    taker_col = right if giver == "left" else left
-    giver_col = left if giver == "left" else right
-    last_giver = int(np.nonzero(giver_col)[0][-1])
-    assert taker_col[last_giver + 1 :].any()  # the taker held it after the giver let go for good
+    left_alone, right_alone = left & ~right, right & ~left
+    assert left_alone.any() and right_alone.any()  # each hand held the mug alone at some time
+    giver_first = int(min(np.argmax(left_alone), np.argmax(right_alone)))
+    taker_alone = right_alone if left_alone[giver_first] else left_alone
+    assert taker_alone[giver_first:].sum() >= 60  # then the other hand alone, for at least 1 s (60 ticks)
 
 
 def test_fingertip_shapes_reach_their_targets_through_the_nominal_calibration():
