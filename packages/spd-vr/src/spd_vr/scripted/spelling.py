@@ -109,29 +109,7 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
     yield from op.move(side, 0.5 * speed, shape=flat)
     op.set_point(side, op.point_offset(side, op.fingertip(side, "middle")))
     op.servo[side] = True
-    z_tip = np.array([0.0, 0.0, cfg.tip_z_m])
-    dorsal = None
-    for attempt in range(cfg.max_pushes):
-        p_block = op.body_pose(block.body)[0][:2]
-        d = mark - p_block
-        dist = float(np.linalg.norm(d))
-        if dist < cfg.done_m:
-            break
-        u = d / dist
-        R, dorsal = pusher_rotation(side, p_block, u, cfg, dorsal)
-        behind = np.array([*(p_block - u * (edge / 2 + cfg.gap_m)), 0.0]) + z_tip
-        yield from op.move(
-            side,
-            (1.5 if attempt == 0 else 1.0) * speed,
-            p_world_m=behind + [0.0, 0.0, edge + 0.06],
-            R_world=R,
-        )
-        yield from op.move(side, 0.8 * speed, p_world_m=behind)
-        u = yield from _push_to(op, side, block.body, mark, edge, u, cfg, R)
-        yield from op.wait(0.2)
-        back = op.target[side].p_world_m - 0.02 * np.array([*u, 0.0])
-        yield from op.move(side, 0.3 * speed, p_world_m=back)
-        yield from op.move(side, 0.5 * speed, p_world_m=back + [0.0, 0.0, edge + 0.05])
+    yield from _slide_onto(op, side, block.body, edge, mark, cfg, speed)
     # Clear of the block before the end: up, then out to the hand's own side.
     away = op.target[side].p_world_m.copy()
     away[2] = 0.2
@@ -140,6 +118,47 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
     yield from op.move(side, 0.6 * speed, p_world_m=away)
     op.servo[side] = False
     yield from op.wait(0.5)
+
+
+def _slide_onto(
+    op: Operator,
+    side: str,
+    body: str,
+    edge_m: float,
+    target_xy_m: np.ndarray,
+    cfg: PushConfig,
+    speed: float,
+    done_m: float | None = None,
+    dorsal: bool | None = None,
+) -> Iterator[None]:
+    """Push `body` until its centre is within `done_m` (default `cfg.done_m`) of `target_xy_m`, up to
+    `cfg.max_pushes` pushes: each sets the flat hand down behind the block (the side away from the target),
+    pushes (`_push_to`), backs off and lifts; returns the last push's `dorsal` choice. `side`'s point is
+    servoed and the hand flat already."""
+    done_m = cfg.done_m if done_m is None else done_m
+    z_tip = np.array([0.0, 0.0, cfg.tip_z_m])
+    for attempt in range(cfg.max_pushes):
+        p_block = op.body_pose(body)[0][:2]
+        d = target_xy_m - p_block
+        dist = float(np.linalg.norm(d))
+        if dist < done_m:
+            break
+        u = d / dist
+        R, dorsal = pusher_rotation(side, p_block, u, cfg, dorsal)
+        behind = np.array([*(p_block - u * (edge_m / 2 + cfg.gap_m)), 0.0]) + z_tip
+        yield from op.move(
+            side,
+            (1.5 if attempt == 0 else 1.0) * speed,
+            p_world_m=behind + [0.0, 0.0, edge_m + 0.06],
+            R_world=R,
+        )
+        yield from op.move(side, 0.8 * speed, p_world_m=behind)
+        u = yield from _push_to(op, side, body, target_xy_m, edge_m, u, cfg, R)
+        yield from op.wait(0.2)
+        back = op.target[side].p_world_m - 0.02 * np.array([*u, 0.0])
+        yield from op.move(side, 0.3 * speed, p_world_m=back)
+        yield from op.move(side, 0.5 * speed, p_world_m=back + [0.0, 0.0, edge_m + 0.05])
+    return dorsal
 
 
 def _push_to(
@@ -180,3 +199,101 @@ def _push_to(
         t.R_world = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ R0
         yield
     return u
+
+
+@dataclasses.dataclass(frozen=True)
+class WordConfig:
+    """How the word script stages each letter before the last push into its slot (lengths in m)."""
+
+    push: PushConfig = PushConfig()
+    stage_m: float = 0.1
+    """Each letter first goes this far from its slot across the row (on the side it lies on), then the last
+    push runs across the row into the slot, so no letter slides along the row past its placed neighbours."""
+    stage_done_m: float = 0.03
+    """Close enough to the staging point to start the last push."""
+    clearance_m: float = 0.055
+    done_m: float = 0.02
+    """A letter this close to its slot is left there (the rubric's tolerance is 4 cm)."""
+    near_m: float = 0.045
+    """A letter this close to its slot is pushed straight in (a short push, whatever lies near)."""
+    """A letter goes straight to its slot when its path (centre line) passes placed slots this far off."""
+
+
+def spelling_word(op: Operator, cfg: WordConfig | None = None) -> Iterator[None]:
+    """Spell the whole word: each letter in turn, left to right, slid into its slot of `SpellingWord`.
+
+    Letter i (the scene's block i) goes first to a staging point `stage_m` across the row from slot i (on
+    the robot's side of the row if the block lies nearer than the row, else beyond it), then is pushed
+    across the row into the slot; placed letters are thus never passed along the row. The hand on the
+    side of the staging point pushes the first stage and the hand of the slot's side the last push; a hand
+    lifts and moves out to its own side before the other one comes in.
+    """
+    from spd_sim.rubrics import SpellingWord
+
+    cfg = cfg or WordConfig()
+    rubric = SpellingWord(op.scene)
+    rng = op.rng
+    speed = float(rng.uniform(0.9, 1.2))
+    active: str | None = None
+
+    def take(side: str) -> Iterator[None]:
+        nonlocal active
+        if active == side:
+            return
+        if active is not None:
+            yield from _clear(op, active, speed)
+        yield from op.move(side, 0.5 * speed, shape=hand_shape(side, rest=0.0, thumb=0.6))
+        op.set_point(side, op.point_offset(side, op.fingertip(side, "middle")))
+        op.servo[side] = True
+        active = side
+
+    for i in range(len(rubric.word)):
+        body = f"block_{i:02d}"
+        edge = float(op.scene.sample.values[f"{body}/edge_m"])
+        slot = rubric.slots_xy_m[i]
+        p_block = op.body_pose(body)[0][:2]
+        dist = float(np.linalg.norm(p_block - slot))
+        if dist <= cfg.done_m:
+            continue
+        placed = rubric.slots_xy_m[:i]
+        behind = p_block - (slot - p_block) / dist * (edge / 2 + cfg.push.gap_m)
+        if dist < cfg.near_m or (
+            _clear_of(p_block, slot, placed, cfg.clearance_m)
+            and _clear_of(behind, behind, placed, cfg.clearance_m)
+        ):
+            mid_y = 0.5 * (p_block[1] + slot[1])
+            yield from take("left" if mid_y > 0.0 else "right")
+            yield from _slide_onto(op, active, body, edge, slot, cfg.push, speed, done_m=cfg.done_m)
+            continue
+        across = -1.0 if p_block[0] < slot[0] else 1.0
+        stage = slot + np.array([across * cfg.stage_m, 0.0])
+        mid_y = 0.5 * (p_block[1] + stage[1])
+        yield from take("left" if mid_y > 0.0 else "right")
+        yield from _slide_onto(op, active, body, edge, stage, cfg.push, speed, done_m=cfg.stage_done_m)
+        yield from take("left" if slot[1] > 0.0 else "right")
+        yield from _slide_onto(op, active, body, edge, slot, cfg.push, speed, done_m=cfg.done_m)
+    if active is not None:
+        yield from _clear(op, active, speed)
+    yield from op.wait(0.5)
+
+
+def _clear_of(
+    a_xy_m: np.ndarray, b_xy_m: np.ndarray, points_xy_m: list[np.ndarray], clearance_m: float
+) -> bool:
+    """Whether the segment a -> b passes every point at least `clearance_m` away (xy, m)."""
+    ab = b_xy_m - a_xy_m
+    for p in points_xy_m:
+        t = float(np.clip((p - a_xy_m) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+        if float(np.linalg.norm(a_xy_m + t * ab - p)) < clearance_m:
+            return False
+    return True
+
+
+def _clear(op: Operator, side: str, speed: float) -> Iterator[None]:
+    """Lift `side`'s hand clear of the blocks and move it out to its own side; stop servoing it."""
+    away = op.target[side].p_world_m.copy()
+    away[2] = 0.2
+    yield from op.move(side, 0.6 * speed, p_world_m=away)
+    away[1] += 0.1 if side == "left" else -0.1
+    yield from op.move(side, 0.6 * speed, p_world_m=away)
+    op.servo[side] = False
