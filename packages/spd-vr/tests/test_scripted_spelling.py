@@ -1,10 +1,17 @@
-"""The spelling operator script: one recorded episode that puts the first letter on its mark."""
+"""The spelling operator scripts: the first letter onto its mark (a recorded episode), the whole word into its slots."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from spd_vr.scripted.spelling import PushConfig, push_rotation, pusher_rotation
+from spd_vr.scripted.spelling import (
+    PushConfig,
+    WordConfig,
+    _clear_of,
+    _direct,
+    push_rotation,
+    pusher_rotation,
+)
 
 SEED = 0
 """The first letter lies close to the robot (x 0.26 m, left of the mark): the hand must push it out from the
@@ -67,3 +74,43 @@ def test_a_borderline_push_keeps_the_hand_as_the_last_push_had_it():
     assert pusher_rotation("left", block, u, cfg)[1]
     assert pusher_rotation("left", block, u, cfg, dorsal_before=True)[1]
     assert not pusher_rotation("left", block, u, cfg, dorsal_before=False)[1]
+
+
+WORD_SEED = 3
+"""MAP: M beyond the row on the left, A beyond it on the right, P near the robot on the far right; each
+goes straight to its slot, left to right."""
+
+
+def test_the_word_script_spells_the_whole_word_on_its_slots():
+    from spd_sim.rubrics import SpellingWord, make_rubric
+    from spd_vr.scripted import run_episode
+    from spd_vr.scripted.spelling import spelling_word
+
+    rubrics: list[SpellingWord] = []
+
+    def score(op, command):
+        if not rubrics:
+            rubrics.append(make_rubric("spelling_word", op.scene))
+        rubrics[0].update(op.scene)
+
+    result = run_episode("spelling_blocks_spelling", WORD_SEED, script=spelling_word, on_tick=score)
+    rubric = rubrics[0]
+    assert rubric.word == "MAP"
+    assert rubric.score == rubric.max_score == 3
+    assert result.success  # the first letter's rubric agrees: same first slot
+
+
+def test_a_letter_goes_straight_only_when_its_path_passes_the_placed_letters():
+    cfg = WordConfig()
+    slots = [np.array([0.34, 0.0]), np.array([0.34, -0.065]), np.array([0.34, -0.13])]
+    # From beyond the row straight across into slot 1, between placed slots 0 and 2: clear.
+    assert _direct(np.array([0.5, -0.065]), slots[1], [slots[0], slots[2]], 0.045, cfg)
+    # From the left along the row into slot 1: it would pass placed slot 0.
+    assert not _direct(np.array([0.34, 0.15]), slots[1], [slots[0]], 0.045, cfg)
+    # ... unless nothing is placed yet, or the letter lies next to its slot already.
+    assert _direct(np.array([0.34, 0.15]), slots[1], [], 0.045, cfg)
+    assert _direct(slots[1] + [0.0, 0.03], slots[1], [slots[0]], 0.045, cfg)
+    # The pusher sets down behind the block: a placed letter there blocks the straight push too.
+    assert not _direct(np.array([0.34, -0.2]), np.array([0.45, -0.2]), [np.array([0.27, -0.2])], 0.045, cfg)
+    assert _clear_of(np.array([0.0, 0.0]), np.array([1.0, 0.0]), [np.array([0.5, 0.06])], 0.055)
+    assert not _clear_of(np.array([0.0, 0.0]), np.array([1.0, 0.0]), [np.array([0.5, 0.05])], 0.055)

@@ -247,20 +247,19 @@ def spelling_word(op: Operator, cfg: WordConfig | None = None) -> Iterator[None]
         op.servo[side] = True
         active = side
 
-    for i in range(len(rubric.word)):
+    todo = list(range(len(rubric.word)))
+    placed: list[np.ndarray] = []
+    while todo:
+        i = _next_letter(op, rubric.slots_xy_m, todo, placed, cfg)
+        todo.remove(i)
         body = f"block_{i:02d}"
         edge = float(op.scene.sample.values[f"{body}/edge_m"])
         slot = rubric.slots_xy_m[i]
         p_block = op.body_pose(body)[0][:2]
-        dist = float(np.linalg.norm(p_block - slot))
-        if dist <= cfg.done_m:
+        placed.append(slot)
+        if float(np.linalg.norm(p_block - slot)) <= cfg.done_m:
             continue
-        placed = rubric.slots_xy_m[:i]
-        behind = p_block - (slot - p_block) / dist * (edge / 2 + cfg.push.gap_m)
-        if dist < cfg.near_m or (
-            _clear_of(p_block, slot, placed, cfg.clearance_m)
-            and _clear_of(behind, behind, placed, cfg.clearance_m)
-        ):
+        if _direct(p_block, slot, placed[:-1], edge, cfg):
             mid_y = 0.5 * (p_block[1] + slot[1])
             yield from take("left" if mid_y > 0.0 else "right")
             yield from _slide_onto(op, active, body, edge, slot, cfg.push, speed, done_m=cfg.done_m)
@@ -275,6 +274,35 @@ def spelling_word(op: Operator, cfg: WordConfig | None = None) -> Iterator[None]
     if active is not None:
         yield from _clear(op, active, speed)
     yield from op.wait(0.5)
+
+
+def _direct(
+    p_block_xy_m: np.ndarray, slot_xy_m: np.ndarray, placed: list[np.ndarray], edge_m: float, cfg: WordConfig
+) -> bool:
+    """Whether a block at `p_block_xy_m` may go straight to its slot: it lies near it, or its path and the
+    pusher's set-down point behind it pass every placed slot `cfg.clearance_m` away."""
+    d = slot_xy_m - p_block_xy_m
+    dist = float(np.linalg.norm(d))
+    if dist < cfg.near_m:
+        return True
+    behind = p_block_xy_m - d / dist * (edge_m / 2 + cfg.push.gap_m)
+    return _clear_of(p_block_xy_m, slot_xy_m, placed, cfg.clearance_m) and _clear_of(
+        behind, behind, placed, cfg.clearance_m
+    )
+
+
+def _next_letter(
+    op: Operator, slots_xy_m: list[np.ndarray], todo: list[int], placed: list[np.ndarray], cfg: WordConfig
+) -> int:
+    """The letter to place next: the first left (in word order) that may go straight to its slot (none
+    crosses a placed letter), else the first left (it will be staged across the row)."""
+    for i in todo:
+        body = f"block_{i:02d}"
+        p = op.body_pose(body)[0][:2]
+        edge = float(op.scene.sample.values[f"{body}/edge_m"])
+        if _direct(p, slots_xy_m[i], placed, edge, cfg):
+            return i
+    return todo[0]
 
 
 def _clear_of(
