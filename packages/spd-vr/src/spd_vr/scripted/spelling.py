@@ -212,21 +212,25 @@ class WordConfig:
     stage_done_m: float = 0.03
     """Close enough to the staging point to start the last push."""
     clearance_m: float = 0.055
+    """A letter goes straight to its slot when its path (centre line) and the pusher's set-down point pass
+    placed slots this far off."""
     done_m: float = 0.02
     """A letter this close to its slot is left there (the rubric's tolerance is 4 cm)."""
     near_m: float = 0.045
     """A letter this close to its slot is pushed straight in (a short push, whatever lies near)."""
-    """A letter goes straight to its slot when its path (centre line) passes placed slots this far off."""
 
 
 def spelling_word(op: Operator, cfg: WordConfig | None = None) -> Iterator[None]:
-    """Spell the whole word: each letter in turn, left to right, slid into its slot of `SpellingWord`.
+    """Spell the whole word: each letter slid into its slot of `SpellingWord` with the flat-hand push.
 
-    Letter i (the scene's block i) goes first to a staging point `stage_m` across the row from slot i (on
-    the robot's side of the row if the block lies nearer than the row, else beyond it), then is pushed
-    across the row into the slot; placed letters are thus never passed along the row. The hand on the
-    side of the staging point pushes the first stage and the hand of the slot's side the last push; a hand
-    lifts and moves out to its own side before the other one comes in.
+    Letters go in word order (left to right as seen from the robot), except that the next one is the first
+    left that may go straight to its slot, its path and the pusher's set-down point clear of the slots
+    placed so far (`_next_letter`). One that may not (every letter left would pass a placed one) goes first
+    to a staging point `stage_m` across the row from its slot (on the robot's side of the row if it lies
+    nearer than the row, else beyond it) and is then pushed across the row into the slot, so no letter
+    slides along the row past placed ones. The hand on the side of the path's midpoint pushes (the
+    right-hand side for the last push into a slot right of the first); a hand lifts and moves out to its
+    own side before the other one comes in. Letter i is the scene's block i (it builds the word first).
     """
     from spd_sim.rubrics import SpellingWord
 
