@@ -52,6 +52,14 @@ def _in_frame(scene: Scene, body_id: int, point_world_m: np.ndarray) -> np.ndarr
     return d.xmat[body_id].reshape(3, 3).T @ (np.asarray(point_world_m) - d.xpos[body_id])
 
 
+def _drawn_word(scene: Scene, rubric: str) -> str:
+    """The word the task drew (`spelling/word` in the task sample); ValueError when it drew none."""
+    word = scene.sample.values.get("spelling/word") if scene.sample is not None else None
+    if word is None:
+        raise ValueError(f"the {rubric} rubric needs a task that draws a word (spelling_blocks_spelling)")
+    return str(word)
+
+
 class Rubric(abc.ABC):
     """Base: `update(scene)` once per control tick, then read `score` (int) and `max_score` (int)."""
 
@@ -385,12 +393,7 @@ class SpellingFirstLetter(Rubric):
 
     def __init__(self, scene: Scene):
         super().__init__(scene)
-        word = scene.sample.values.get("spelling/word") if scene.sample is not None else None
-        if word is None:
-            raise ValueError(
-                "the spelling_first_letter rubric needs a task that draws a word (spelling_blocks_spelling)"
-            )
-        self.word = str(word)
+        self.word = _drawn_word(scene, self.name)
         first = next(o for o in scene.objects if o.kind == f"block_{self.word[0]}")
         self.body = first.body
         self.id = _body_id(scene, first.body)
@@ -435,12 +438,7 @@ class SpellingWord(Rubric):
 
     def __init__(self, scene: Scene):
         super().__init__(scene)
-        word = scene.sample.values.get("spelling/word") if scene.sample is not None else None
-        if word is None:
-            raise ValueError(
-                "the spelling_word rubric needs a task that draws a word (spelling_blocks_spelling)"
-            )
-        self.word = str(word)
+        self.word = _drawn_word(scene, self.name)
         self.max_score = len(self.word)
         self.candidates = [[o.body for o in scene.objects if o.kind == f"block_{c}"] for c in self.word]
         # The scene builds the word's letters first, in order: block_00, block_01, ...
