@@ -93,8 +93,8 @@ def rollout(
     from spd_data import SimEpisodeWriter
     from spd_data.render import CpuRenderer
     from spd_sim import tasks
-    from spd_sim.contacts import hand_object_contacts
     from spd_sim.scoring import task_scorer
+    from spd_vr.collection import hand_contacts
 
     if not duration_s > 0:
         raise ValueError(f"duration_s must be positive, got {duration_s!r}")
@@ -136,12 +136,8 @@ def rollout(
             clamped += n_clamped
             for _ in range(TICKS_PER_POLICY_STEP):
                 if writer is not None:
-                    touching = hand_object_contacts(scene)
                     writer.append(
-                        t_ns0 + round(tick * CONTROL_DT_S * 1e9),
-                        safe,
-                        scene.data,
-                        (bool(touching["left"]), bool(touching["right"])),
+                        t_ns0 + round(tick * CONTROL_DT_S * 1e9), safe, scene.data, hand_contacts(scene)
                     )
                 scene.step(safe)
                 tick += 1

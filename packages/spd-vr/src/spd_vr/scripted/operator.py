@@ -244,8 +244,8 @@ def run_episode(
     discard it too); the result still reports it.
     """
     from spd_sim import tasks
-    from spd_sim.contacts import hand_object_contacts
     from spd_sim.scoring import task_scorer
+    from spd_vr.collection import hand_contacts
     from spd_vr.scripted import script_for
 
     scene, sample = tasks.reset_task(task, seed=seed)
@@ -286,12 +286,8 @@ def run_episode(
             out = retargeter.tick(op.hand_inputs(), clutch_engaged=True)
             command = out.q_rad
             if writer is not None:
-                touching = hand_object_contacts(scene)
                 writer.append(
-                    t_ns0 + round(tick * CONTROL_DT_S * 1e9),
-                    command,
-                    scene.data,
-                    (bool(touching["left"]), bool(touching["right"])),
+                    t_ns0 + round(tick * CONTROL_DT_S * 1e9), command, scene.data, hand_contacts(scene)
                 )
             scene.step(command)
             op.tick += 1
