@@ -1,8 +1,8 @@
 """spd-policy cannot import spd-sim (it must install without MuJoCo), so it restates the few conventions it
 needs; these tests keep the copies equal to the definitions in spd-sim."""
 
+import spd_policy as batch  # the batch conventions are re-exported by the package
 import spd_sim
-from spd_policy import batch
 from spd_sim import joints, rates
 
 

@@ -13,12 +13,12 @@ import sys
 
 # Literal registry: area -> module holding `run(argv) -> dict`.
 AREAS: dict[str, str] = {
-    "sim": "spd_sim.bench",
-    "retarget": "spd_retarget.bench",
-    "hw": "spd_hw.bench",
-    "data": "spd_data.bench",
-    "policy": "spd_policy.bench",
-    "vr": "spd_vr.bench",
+    "sim": "spd_sim._bench",
+    "retarget": "spd_retarget._bench",
+    "hw": "spd_hw._bench",
+    "data": "spd_data._bench",
+    "policy": "spd_policy._bench",
+    "vr": "spd_vr._bench",
 }
 
 

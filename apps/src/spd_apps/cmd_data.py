@@ -13,8 +13,8 @@ import argparse
 from spd_apps.library_entry import entry_point
 
 ACTIONS = ("build", "stats", "export", "edit")
-EXPORT = [("spd_data.lerobot_export", "main"), ("spd_data.export", "main")]
-EDIT = [("spd_data.edit", "main"), ("spd_data.dataset_edit", "main")]
+EXPORT = [("spd_data._lerobot_export", "main"), ("spd_data.export", "main")]
+EDIT = [("spd_data._edit", "main"), ("spd_data.dataset_edit", "main")]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,8 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build(argv: list[str]) -> int:
-    from spd_data.contact_cuts import ContactCutConfig
-    from spd_data.training_format import TrainingFormatConfig, build_training_dataset
+    from spd_data._contact_cuts import ContactCutConfig
+    from spd_data._training_format import TrainingFormatConfig, build_training_dataset
 
     p = argparse.ArgumentParser(prog="spd data build", description="validate, resample, contact-cut, write")
     p.add_argument("episodes", help="folder of recorded episodes (sim or real), searched recursively")
@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if args.action == "build":
         return build(args.argv)
     if args.action == "stats":
-        from spd_data.stats import main
+        from spd_data._stats import main
 
         return main(args.argv)
     candidates, purpose = {

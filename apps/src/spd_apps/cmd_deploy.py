@@ -78,7 +78,7 @@ PEDAL_BACKENDS = ("hid", "keyboard")
 
 def add_station_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group(
-        "station hardware (--real without --sim; defaults of spd_hw.teleop.RobotTeleopConfig)"
+        "station hardware (--real without --sim; defaults of spd_hw._teleop.RobotTeleopConfig)"
     )
     g.add_argument(
         "--can-interface", default=None, help="python-can interface of the arms (default socketcan)"
@@ -128,8 +128,8 @@ def _hex_id(text: str, what: str) -> int:
 
 
 def robot_config(args: argparse.Namespace):
-    """The station flags -> `spd_hw.teleop.RobotTeleopConfig` (unset flags keep its defaults)."""
-    from spd_hw.teleop import RobotTeleopConfig
+    """The station flags -> `spd_hw._teleop.RobotTeleopConfig` (unset flags keep its defaults)."""
+    from spd_hw._teleop import RobotTeleopConfig
     from spd_sim import CAMERA_NAMES
 
     base = RobotTeleopConfig()
@@ -234,7 +234,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from spd_hw import JointSpeedClamp
-    from spd_vr.policy_rollout import rollout
+    from spd_vr._policy_rollout import rollout
 
     if args.real:
         return run_real(args)
@@ -269,7 +269,7 @@ def run_real(args: argparse.Namespace) -> int:
     import json
 
     from spd_apps.real_deploy import POLICY_PROCESS, start_real_deploy
-    from spd_hw.teleop import report
+    from spd_hw._teleop import report
 
     config = real_deploy_config(args)
     if not args.quiet:

@@ -5,7 +5,7 @@
 
 Essentials (needed by every SPD job on this machine): Python >= 3.11, the six libraries import, MuJoCo
 renders offscreen with at least one backend (EGL or OSMesa), the Menagerie robot models resolve.
-Reported, never fatal: GPU/CUDA, and spd-hw's station checks (`spd_hw.station_check`: CAN interfaces and
+Reported, never fatal: GPU/CUDA, and spd-hw's station checks (`spd_hw._station_check`: CAN interfaces and
 motor traffic, cameras, the headset over adb), which this command only prints. Nothing sends on a network;
 on a CAN interface the doctor only listens. The software checks live here, not in a library, so that they
 still run when a library does not import.
@@ -201,11 +201,11 @@ def check_gpu() -> Check:
 
 
 def run_checks(listen_s: float = 0.3) -> list:
-    """The software checks here, then spd-hw's station checks (`spd_hw.station_check`); if spd-hw itself
+    """The software checks here, then spd-hw's station checks (`spd_hw._station_check`); if spd-hw itself
     does not import, one FAIL line says so instead of a traceback."""
     checks: list = [check_python(), *check_packages(), check_rendering(), check_menagerie(), check_gpu()]
     try:
-        from spd_hw.station_check import station_checks
+        from spd_hw._station_check import station_checks
     except Exception as e:  # the doctor reports a broken install, it does not crash on it
         checks.append(
             Check(

@@ -4,7 +4,7 @@
     spd serve runs/demo/policy --host 0.0.0.0        LAN: prints a token clients must send
     spd deploy --server ws://127.0.0.1:8000 --task jenga_tower_extract     a client in sim
 
-The protocol (metadata frame on connect, observation in, action chunk out) is in `spd_policy.serving`.
+The protocol (metadata frame on connect, observation in, action chunk out) is in `spd_policy._serving`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from spd_apps.policy_node import load_local_policy
-    from spd_policy.serving import serve
+    from spd_policy._serving import serve
 
     runtime = load_local_policy(args.checkpoint, device=args.device, norm_stats=args.norm_stats)
     serve(

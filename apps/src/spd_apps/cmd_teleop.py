@@ -12,8 +12,8 @@ import argparse
 
 from spd_apps.passthrough import run_passthrough
 
-SIM = [("spd_hw.teleop", "main")]
-REAL = [("spd_hw.launcher", "main")]
+SIM = [("spd_hw._teleop", "main")]
+REAL = [("spd_hw._launcher", "main")]
 PASSTHROUGH = True
 
 

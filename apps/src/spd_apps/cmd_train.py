@@ -5,7 +5,7 @@
     spd train --dataset DATA --run-dir runs/pre                          the published 222M configuration
 
 Every spd-policy training flag applies (below); `--dataset` feeds spd-data's window loader
-(`spd_data.loader.policy_source`: windows of the model's `seq_steps`), whose normalisation statistics the
+(`spd_data._loader.policy_source`: windows of the model's `seq_steps`), whose normalisation statistics the
 checkpoints carry (`norm_stats.json`), so that `spd deploy`, `spd eval` and `spd serve` normalise exactly as
 training did.
 """
@@ -18,7 +18,7 @@ import sys
 
 
 def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    from spd_policy.train import build_parser as policy_parser
+    from spd_policy._train import build_parser as policy_parser
 
     p = policy_parser(prog)
     p.description = description + "\n" + (__doc__ or "")
@@ -28,8 +28,8 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
 
 
 def run_training(args: argparse.Namespace, entry: str = "train") -> dict:
-    from spd_data.loader import policy_source
-    from spd_policy.train import config_from_args, train
+    from spd_data._loader import policy_source
+    from spd_policy._train import config_from_args, train
 
     if args.dataset is not None and args.synthetic:
         raise ValueError("give either --dataset or --synthetic, not both")

@@ -1,6 +1,6 @@
 """The policy as spd-hw's command source: robot observations in, 56-D joint commands out at 60 Hz.
 
-spd-hw starts this process in the leader's place (`spd_hw.command_source.CommandSource` with entry
+spd-hw starts this process in the leader's place (`spd_hw._command_source.CommandSource` with entry
 `"spd_apps.policy_node:run_policy_node"`). It subscribes to the arm and hand states and the three camera
 JPEG streams (`params["inputs"]`, topic -> publisher, given by spd-hw) and, at 60 Hz:
 
@@ -17,8 +17,8 @@ JPEG streams (`params["inputs"]`, topic -> publisher, given by spd-hw) and, at 6
                      one over the two 60 Hz ticks (so each 60 Hz step is within the speed clamp, too)
 
 The first policy step starts from the measured pose (prev_action = q), so commands never jump. The policy
-is a local checkpoint (`spd_policy.runtime.PolicyRuntime`, the rolling-KV-cache engine) or a `spd serve`
-server (`spd_policy.serving.RemotePolicy`); `open_policy` picks one, for `spd deploy`/`eval`/`serve` too.
+is a local checkpoint (`spd_policy._runtime.PolicyRuntime`, the rolling-KV-cache engine) or a `spd serve`
+server (`spd_policy._serving.RemotePolicy`); `open_policy` picks one, for `spd deploy`/`eval`/`serve` too.
 Stats (`<run_dir>/<name>.stats.json`): commands, policy steps, image steps, stale ticks, clamped fraction.
 """
 
@@ -30,14 +30,14 @@ import time
 
 import numpy as np
 
-from spd_hw.speed_clamp import JointSpeedClamp
+from spd_hw._speed_clamp import JointSpeedClamp
 from spd_sim import CAMERA_NAMES, joints
 from spd_sim.rates import CONTROL_HZ, TICKS_PER_POLICY_STEP, TRAIN_HZ
 
 _log = logging.getLogger(__name__)
 
 ENTRY = "spd_apps.policy_node:run_policy_node"
-"""This process's entry for `spd_hw.command_source.CommandSource`."""
+"""This process's entry for `spd_hw._command_source.CommandSource`."""
 IMAGE_HW = (168, 224)
 
 
@@ -60,7 +60,7 @@ class PolicyNodeConfig:
     """Camera frames older than this: no command (cameras run at 30 fps; sim cameras on a CPU box slower)."""
     rate_hz: float = CONTROL_HZ
     inputs: dict = dataclasses.field(default_factory=dict)
-    """topic -> publisher of the observation streams (`spd_hw.command_source.observation_publishers`)."""
+    """topic -> publisher of the observation streams (`spd_hw._command_source.observation_publishers`)."""
 
 
 def decode_rgb(jpeg: np.ndarray, image_hw: tuple[int, int] = IMAGE_HW) -> np.ndarray:
@@ -83,10 +83,10 @@ def load_local_policy(checkpoint, *, device: str = "cpu", norm_stats=None):
     loader does. Runs trained before checkpoints carried their statistics read the run folder's
     `norm_stats.json` (the dataset's `stats.json`, which `spd train` used to copy there) the same way.
     """
-    from spd_data.loader import loader_norm_stats
-    from spd_policy.checkpoint import resolve_checkpoint
-    from spd_policy.normalization import NORM_STATS_JSON, Normalization
-    from spd_policy.runtime import PolicyRuntime
+    from spd_data._loader import loader_norm_stats
+    from spd_policy._checkpoint import resolve_checkpoint
+    from spd_policy._normalization import NORM_STATS_JSON, Normalization
+    from spd_policy._runtime import PolicyRuntime
 
     folder = resolve_checkpoint(checkpoint)
     if norm_stats is None and not (folder / NORM_STATS_JSON).is_file():
@@ -108,7 +108,7 @@ def open_policy(
     if (checkpoint is None) == (server is None):
         raise ValueError("give a checkpoint or a server ws://HOST:PORT (one of them)")
     if server is not None:
-        from spd_policy.serving import RemotePolicy
+        from spd_policy._serving import RemotePolicy
 
         return RemotePolicy(server, token=token)
     return load_local_policy(checkpoint, device=device, norm_stats=norm_stats)
@@ -164,8 +164,8 @@ class PolicyCommander:
 
 def run_policy_node(name: str, params: dict, graph) -> int:
     """spd-hw process entry (`run(name, params, graph)`): see the module docstring."""
-    from spd_hw.messages import ArmState, CameraFrame, HandState, JointCommand
-    from spd_hw.node import Node
+    from spd_hw._messages import ArmState, CameraFrame, HandState, JointCommand
+    from spd_hw._node import Node
 
     config = PolicyNodeConfig(**params)
     node = Node(name, graph.run_dir)

@@ -5,7 +5,7 @@ the leader's place: arms (DM driver, follower with its reference-speed limit, wa
 recorder are unchanged, so the fail-safe is spd-hw's (a dead or stalled policy process trips the arms'
 stale-command watchdog like a dead leader). `sim=True` runs the hardware-in-the-loop graph (emulated DM
 motors on a virtual CAN bus, sim hands, rendered cameras); otherwise the station's hardware graph
-(`robot`: a `spd_hw.teleop.RobotTeleopConfig`, by default socketcan can0/can1, Sharpa hands, RealSense
+(`robot`: a `spd_hw._teleop.RobotTeleopConfig`, by default socketcan can0/can1, Sharpa hands, RealSense
 cameras; `spd deploy --real` fills it from its station flags).
 """
 
@@ -16,7 +16,7 @@ import os
 import tempfile
 
 from spd_apps.policy_node import ENTRY, PolicyNodeConfig
-from spd_hw.teleop import RobotTeleopConfig
+from spd_hw._teleop import RobotTeleopConfig
 
 POLICY_PROCESS = "policy"
 """The policy node's process (and publisher) name in the graph."""
@@ -38,7 +38,7 @@ class RealDeployConfig:
 
 
 def command_source(policy: PolicyNodeConfig):
-    from spd_hw.command_source import CommandSource
+    from spd_hw._command_source import CommandSource
 
     params = {k: v for k, v in dataclasses.asdict(policy).items() if k != "inputs"}
     return CommandSource(entry=ENTRY, params=params, name=POLICY_PROCESS)
@@ -59,8 +59,8 @@ def start_real_deploy(config: RealDeployConfig, out_dir: str | os.PathLike):
             **kw,
         )
         return teleop.start_sim_teleop(sim, out_dir)
-    from spd_hw.launcher import Launcher
-    from spd_hw.recorder import preflight
+    from spd_hw._launcher import Launcher
+    from spd_hw._recorder import preflight
 
     preflight(out_dir)
     run_dir = config.run_dir or tempfile.mkdtemp(prefix="spd-hw-")
@@ -70,7 +70,7 @@ def start_real_deploy(config: RealDeployConfig, out_dir: str | os.PathLike):
 
 
 def robot_graph(config: RealDeployConfig, out_dir: str | os.PathLike, run_dir: str):
-    """The station's process graph (`spd_hw.launcher.GraphConfig`) with the policy node as command source."""
+    """The station's process graph (`spd_hw._launcher.GraphConfig`) with the policy node as command source."""
     from spd_hw import teleop
 
     robot = dataclasses.replace(

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import spd_sim
-from spd_data.schema import REAL_STREAMS
+from spd_data._schema import REAL_STREAMS
 
 TASK_SAMPLE = {"scene": "robot_only", "task": "wave", "seed": 7, "params": {"amp_rad": 0.3}}
 
@@ -175,7 +175,7 @@ def make_real_episode():
 @pytest.fixture(scope="session")
 def real_dataset(tmp_path_factory):
     """A training dataset of two 10 s real episodes (images at every step), built once per session."""
-    from spd_data.training_format import build_training_dataset
+    from spd_data._training_format import build_training_dataset
 
     src = tmp_path_factory.mktemp("real_src")
     make = make_real_episode_fn()
@@ -189,7 +189,7 @@ def real_dataset(tmp_path_factory):
 @pytest.fixture(scope="session")
 def sim_dataset(tmp_path_factory, robot):
     """A rendered training dataset of one 4 s sim episode with a free box on a table (images every 8th step)."""
-    from spd_data.training_format import TrainingFormatConfig, build_training_dataset, render_dataset
+    from spd_data._training_format import TrainingFormatConfig, build_training_dataset, render_dataset
 
     src = tmp_path_factory.mktemp("sim_src")
     model = scene_with_objects()

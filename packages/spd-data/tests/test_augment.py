@@ -1,14 +1,14 @@
 import numpy as np
 import torch
 
-from spd_data.augment import (
+from spd_data._augment import (
     KIND_CODES,
     mirror_batch,
     mirror_joint_tensor,
     swap_background,
     tint_instances,
 )
-from spd_data.loader import LoaderConfig, make_loader
+from spd_data._loader import LoaderConfig, make_loader
 from spd_sim.joints import mirror_joints
 
 
@@ -42,7 +42,7 @@ def test_mirroring_swaps_wrist_cameras_and_flips_images(sim_dataset):
 
 
 def test_mirror_in_normalised_space_equals_mirror_of_raw_joints(sim_dataset):
-    from spd_data.loader import WindowDataset
+    from spd_data._loader import WindowDataset
 
     ds = WindowDataset(sim_dataset, LoaderConfig(window_steps=64, load_images=False))
     st = ds.stats
@@ -90,8 +90,8 @@ def test_mirror_batch_images_equal_the_render_of_the_mirrored_state(robot):
     import mujoco
 
     import spd_sim
-    from spd_data.mirror import mirror_robot_qpos
-    from spd_data.render import CpuRenderer, instance_map
+    from spd_data._mirror import mirror_robot_qpos
+    from spd_data._render import CpuRenderer, instance_map
 
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     d = mujoco.MjData(robot)

@@ -1,6 +1,6 @@
 import numpy as np
 
-from spd_data.contact_cuts import ContactCutConfig, contact_free_runs, kept_spans
+from spd_data._contact_cuts import ContactCutConfig, contact_free_runs, kept_spans
 
 
 def _contact(pattern: list[tuple[bool, float]]) -> np.ndarray:

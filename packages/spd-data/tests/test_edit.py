@@ -2,9 +2,9 @@ import h5py
 import numpy as np
 import pytest
 
-from spd_data.edit import delete_episodes, merge_datasets, split_episode
-from spd_data.errors import DatasetError, InvalidConfigError
-from spd_data.training_format import TrainingFormatConfig, build_training_dataset, read_index
+from spd_data._edit import delete_episodes, merge_datasets, split_episode
+from spd_data._errors import DatasetError, InvalidConfigError
+from spd_data._training_format import TrainingFormatConfig, build_training_dataset, read_index
 
 
 @pytest.fixture

@@ -8,9 +8,9 @@ import h5py
 import numpy as np
 import pytest
 
-from spd_data.errors import DatasetError
-from spd_data.lerobot_export import export_lerobot, import_lerobot
-from spd_data.training_format import read_index
+from spd_data._errors import DatasetError
+from spd_data._lerobot_export import export_lerobot, import_lerobot
+from spd_data._training_format import read_index
 
 LEROBOT = "lerobot==0.4.4"
 
@@ -52,7 +52,7 @@ def _lerobot_env_or_skip() -> list[str]:
 
 @pytest.fixture(scope="module")
 def small_real_dataset(tmp_path_factory, make_real_episode_module):
-    from spd_data.training_format import build_training_dataset
+    from spd_data._training_format import build_training_dataset
 
     src = tmp_path_factory.mktemp("lr_src")
     make_real_episode_module(src, "real_x", duration_s=2.0, seed=5)
@@ -111,7 +111,7 @@ def test_import_refuses_another_robot(small_real_dataset, tmp_path):
 
 
 def test_export_refuses_a_dataset_with_unrendered_steps(tmp_path, record_sim_episode):
-    from spd_data.training_format import TrainingFormatConfig, build_training_dataset
+    from spd_data._training_format import TrainingFormatConfig, build_training_dataset
 
     record_sim_episode(tmp_path / "src" / "a.h5", n_ticks=96)
     build_training_dataset(tmp_path / "src", tmp_path / "ds", TrainingFormatConfig(image_stride=1))

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from spd_data.loader import LoaderConfig, WindowDataset, WindowSampler, make_loader
-from spd_data.stats import NormStats
+from spd_data._loader import LoaderConfig, WindowDataset, WindowSampler, make_loader
+from spd_data._stats import NormStats
 
 
 def test_batch_matches_the_policy_batch_layout(real_dataset):
@@ -82,8 +82,8 @@ def test_sampling_is_deterministic_from_the_seed_and_independent_of_workers(real
 
 
 def test_unrendered_sim_episodes_are_refused_for_image_loading(tmp_path, record_sim_episode):
-    from spd_data.errors import DatasetError
-    from spd_data.training_format import TrainingFormatConfig, build_training_dataset
+    from spd_data._errors import DatasetError
+    from spd_data._training_format import TrainingFormatConfig, build_training_dataset
 
     record_sim_episode(tmp_path / "src" / "a.h5", n_ticks=96)
     build_training_dataset(tmp_path / "src", tmp_path / "ds", TrainingFormatConfig(image_stride=8))

@@ -1,7 +1,7 @@
 import numpy as np
 
 import spd_sim
-from spd_data.mirror import mirror_replay_error, mirror_robot_qpos, mirrored_body_pairs
+from spd_data._mirror import mirror_replay_error, mirror_robot_qpos, mirrored_body_pairs
 
 
 def test_every_robot_body_has_a_mirror_partner(robot):

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from spd_data.errors import DatasetError, InvalidConfigError
-from spd_data.loader import RANK_SEED_STRIDE, WindowDataset, loader_norm_stats, policy_source
+from spd_data._errors import DatasetError, InvalidConfigError
+from spd_data._loader import RANK_SEED_STRIDE, WindowDataset, loader_norm_stats, policy_source
 
 
 @dataclasses.dataclass

@@ -11,7 +11,7 @@ from spd_data import (
     read_real_episode,
     scan_episodes,
 )
-from spd_data.schema import REAL_STREAMS
+from spd_data._schema import REAL_STREAMS
 
 
 def test_real_episode_reads_every_stream_with_its_own_timestamps(tmp_path, make_real_episode):

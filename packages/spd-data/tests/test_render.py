@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from spd_data.render import CpuRenderer, instance_map, render_model
+from spd_data._render import CpuRenderer, instance_map, render_model
 from spd_sim import CAMERA_NAMES
 
 
@@ -61,8 +61,8 @@ def test_warp_pack_kernel_matches_the_host_conversion():
     """The on-device conversion equals the numpy one it replaced (uint8 rounding, geom -> instance lut)."""
     import warp as wp
 
-    from spd_data.render import InstanceMap, geom_ids_to_instances
-    from spd_data.warp_kernels import pack_camera
+    from spd_data._render import InstanceMap, geom_ids_to_instances
+    from spd_data._warp_kernels import pack_camera
 
     rng = np.random.default_rng(0)
     n, h, w, ngeom = 2, 5, 7, 6
@@ -95,7 +95,7 @@ def test_warp_pack_kernel_matches_the_host_conversion():
 @needs_warp
 @pytest.mark.slow
 def test_warp_batch_renderer_agrees_with_the_cpu_renderer_on_masks(object_scene):
-    from spd_data.render import WarpBatchRenderer
+    from spd_data._render import WarpBatchRenderer
 
     model = object_scene
     import spd_sim

@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 
 from spd_data import SimEpisodeWriter, build_training_dataset, read_index, render_dataset
-from spd_data.training_format import TrainingFormatConfig, task_scene_model
+from spd_data._training_format import TrainingFormatConfig, task_scene_model
 from spd_sim import tasks
 from spd_sim.rates import CONTROL_DT_S
 

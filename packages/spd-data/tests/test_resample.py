@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from spd_data import read_real_episode, read_sim_episode
-from spd_data.errors import InvalidConfigError
-from spd_data.resample import grid_real_episode, grid_sim_episode, latest_index, resample, training_grid
+from spd_data._errors import InvalidConfigError
+from spd_data._resample import grid_real_episode, grid_sim_episode, latest_index, resample, training_grid
 
 
 def test_grid_runs_from_the_latest_start_to_the_earliest_end_at_30_hz():

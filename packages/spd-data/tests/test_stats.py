@@ -1,13 +1,13 @@
 import numpy as np
 
-from spd_data.stats import NormStats, dataset_table, format_table
+from spd_data._stats import NormStats, dataset_table, format_table
 from spd_sim.joints import MIRROR_PERM, MIRROR_SIGN
 
 
 def test_table_lists_scene_task_episodes_minutes_and_a_total(real_dataset):
     rows = dataset_table(real_dataset)
     assert [(r.scene, r.task, r.episodes) for r in rows] == [("kitchen", "pour", 2)]
-    from spd_data.training_format import read_index
+    from spd_data._training_format import read_index
 
     total_steps = sum(e.n_steps for e in read_index(real_dataset)[0])
     assert rows[0].minutes == total_steps / 30 / 60

@@ -4,8 +4,8 @@ import h5py
 import numpy as np
 import pytest
 
-from spd_data.errors import DatasetError
-from spd_data.training_format import (
+from spd_data._errors import DatasetError
+from spd_data._training_format import (
     TrainingFormatConfig,
     build_training_dataset,
     read_index,
@@ -48,7 +48,7 @@ def test_build_writes_sim_and_real_episodes_skips_bad_ones_and_indexes_them(
 
 
 def test_contact_cuts_split_a_sim_episode_into_spans(tmp_path, record_sim_episode):
-    from spd_data.contact_cuts import ContactCutConfig
+    from spd_data._contact_cuts import ContactCutConfig
 
     # contact toggles every 150 ticks (2.5 s): with a 1 s limit the 2.5 s contact-free runs are cut
     record_sim_episode(tmp_path / "src" / "long.h5", n_ticks=600, revert_at=None, contact_every=150)
@@ -99,7 +99,7 @@ def test_reading_a_folder_without_index_names_it(tmp_path):
 
 
 def test_jpeg_image_codec_stores_smaller_and_reads_back_close(tmp_path, make_real_episode):
-    from spd_data.loader import LoaderConfig, WindowDataset
+    from spd_data._loader import LoaderConfig, WindowDataset
 
     make_real_episode(tmp_path / "src", "r", duration_s=2.0)
     gz, jp = tmp_path / "gz", tmp_path / "jp"
@@ -129,7 +129,7 @@ def test_render_packs_episodes_of_one_scene_into_shared_batches_and_shards_agree
     rendering in two shards (one per GPU in a run) gives the same pixels as one unsharded render."""
     import shutil
 
-    from spd_data.render import CpuRenderer
+    from spd_data._render import CpuRenderer
 
     record_sim_episode(tmp_path / "src" / "sim0.h5", n_ticks=96)
     record_sim_episode(tmp_path / "src" / "sim1.h5", n_ticks=96, revert_at=None)

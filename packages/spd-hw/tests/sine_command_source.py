@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 
-from spd_hw.messages import ArmState, HandState, JointCommand
-from spd_hw.node import Node
+from spd_hw._messages import ArmState, HandState, JointCommand
+from spd_hw._node import Node
 from spd_sim import joints
 
 

@@ -1,6 +1,6 @@
 import json
 
-from spd_hw import bench
+from spd_hw import _bench as bench
 
 
 def test_bench_returns_one_json_dict_with_units_in_the_keys():

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 import spd_sim
-from spd_hw.camera import SimCamera, decode_jpeg, encode_jpeg, make_camera
-from spd_hw.errors import BackendUnavailable, SpdHwError, UnknownNameError
+from spd_hw._camera import SimCamera, decode_jpeg, encode_jpeg, make_camera
+from spd_hw._errors import BackendUnavailable, SpdHwError, UnknownNameError
 
 
 def test_sim_camera_renders_224_by_168_and_jpeg_round_trips():

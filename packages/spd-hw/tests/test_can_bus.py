@@ -1,7 +1,7 @@
 import pytest
 
-from spd_hw.can_bus import CanBusConfig, bus_load, check_bus_bandwidth, open_bus
-from spd_hw.errors import CanBusError
+from spd_hw._can_bus import CanBusConfig, bus_load, check_bus_bandwidth, open_bus
+from spd_hw._errors import CanBusError
 
 
 def test_six_motors_at_250_hz_use_about_40_percent_of_a_1_mbit_bus():

@@ -16,11 +16,11 @@ import h5py
 import numpy as np
 import pytest
 
-from spd_hw.command_source import CommandSource, resolve_entry
-from spd_hw.errors import ConfigError
-from spd_hw.messages import Safety
-from spd_hw.teleop import SIM_WATCHDOG, SimTeleopConfig, build_sim_graph, read_stats, start_sim_teleop
-from spd_hw.watchdog import FAULT_CODES, WatchdogConfig
+from spd_hw._command_source import CommandSource, resolve_entry
+from spd_hw._errors import ConfigError
+from spd_hw._messages import Safety
+from spd_hw._teleop import SIM_WATCHDOG, SimTeleopConfig, build_sim_graph, read_stats, start_sim_teleop
+from spd_hw._watchdog import FAULT_CODES, WatchdogConfig
 from spd_sim import joints
 
 MARGIN_S = 0.5
@@ -34,7 +34,7 @@ def test_a_command_source_entry_must_be_module_colon_function_or_a_kind():
     with pytest.raises(ConfigError, match="does not import"):
         resolve_entry("no_such_module_here:run")
     with pytest.raises(ConfigError, match="no function 'nope'"):
-        resolve_entry("spd_hw.leader:nope")
+        resolve_entry("spd_hw._leader:nope")
 
 
 def test_the_command_source_replaces_operator_and_leader_and_sees_every_observation(tmp_path):
@@ -131,7 +131,7 @@ def test_a_stalled_command_source_makes_the_arms_safe_within_the_bound(stalled_r
 
 
 def test_the_robot_graph_takes_a_command_source_in_place_of_webxr_glove_and_leader(tmp_path):
-    from spd_hw.teleop import RobotTeleopConfig, build_robot_graph
+    from spd_hw._teleop import RobotTeleopConfig, build_robot_graph
 
     cfg = RobotTeleopConfig(command_source=CommandSource(ENTRY, name="policy"))
     graph = build_robot_graph(cfg, tmp_path / "eps", str(tmp_path))

@@ -7,13 +7,13 @@ import can
 import numpy as np
 import pytest
 
-from spd_hw import dm_motor
-from spd_hw.arm_model import arm_model
-from spd_hw.arm_node import garbage_frames
-from spd_hw.dm_driver import DmArmDriver
-from spd_hw.dm_motor import MotorStatus
-from spd_hw.emulator import DmMotorEmulator, EmulatorConfig
-from spd_hw.errors import ConfigError, MotorFault
+from spd_hw import _dm_motor as dm_motor
+from spd_hw._arm_model import arm_model
+from spd_hw._arm_node import garbage_frames
+from spd_hw._dm_driver import DmArmDriver
+from spd_hw._dm_motor import MotorStatus
+from spd_hw._emulator import DmMotorEmulator, EmulatorConfig
+from spd_hw._errors import ConfigError, MotorFault
 
 
 @pytest.fixture(scope="module")

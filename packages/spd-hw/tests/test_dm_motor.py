@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from spd_hw import dm_motor
-from spd_hw.dm_motor import MOTOR_MODELS, MotorStatus
-from spd_hw.errors import UnknownNameError
+from spd_hw import _dm_motor as dm_motor
+from spd_hw._dm_motor import MOTOR_MODELS, MotorStatus
+from spd_hw._errors import UnknownNameError
 
 L4340 = MOTOR_MODELS["DM4340"]
 

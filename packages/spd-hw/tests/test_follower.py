@@ -7,14 +7,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from spd_hw import dm_motor
-from spd_hw.arm_model import ArmDynamics, arm_model, home_arm_q_rad
-from spd_hw.arm_node import ArmController
-from spd_hw.dm_driver import DmArmDriver
-from spd_hw.emulator import DmMotorEmulator
-from spd_hw.follower import ArmFollower, FollowerConfig
-from spd_hw.messages import Safety
-from spd_hw.watchdog import Watchdog, WatchdogConfig
+from spd_hw import _dm_motor as dm_motor
+from spd_hw._arm_model import ArmDynamics, arm_model, home_arm_q_rad
+from spd_hw._arm_node import ArmController
+from spd_hw._dm_driver import DmArmDriver
+from spd_hw._emulator import DmMotorEmulator
+from spd_hw._follower import ArmFollower, FollowerConfig
+from spd_hw._messages import Safety
+from spd_hw._watchdog import Watchdog, WatchdogConfig
 from spd_sim import joints
 
 MARGIN_S = 0.3
@@ -206,7 +206,7 @@ def test_a_motor_error_puts_the_arm_in_the_safe_state_and_reset_recovers(left_ar
 
 
 def _snapshot(q, dq=None, status=None, temps=None, unanswered=None, now=10**12):
-    from spd_hw.dm_driver import DriverState
+    from spd_hw._dm_driver import DriverState
 
     n = 6
     return DriverState(

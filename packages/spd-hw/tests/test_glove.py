@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from spd_hw.errors import BackendUnavailable, UnknownNameError
-from spd_hw.glove import make_glove
-from spd_hw.operator_replay import synthetic_operator_stream, write_operator_stream
+from spd_hw._errors import BackendUnavailable, UnknownNameError
+from spd_hw._glove import make_glove
+from spd_hw._operator_replay import synthetic_operator_stream, write_operator_stream
 
 
 def test_glove_replay_gives_the_recorded_keypoints(tmp_path):

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from spd_hw.errors import BackendUnavailable, UnknownNameError
-from spd_hw.hand import SimHandBackend, make_hand_backend
+from spd_hw._errors import BackendUnavailable, UnknownNameError
+from spd_hw._hand import SimHandBackend, make_hand_backend
 from spd_sim import joints
 
 

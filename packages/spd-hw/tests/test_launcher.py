@@ -6,9 +6,9 @@ import time
 
 import pytest
 
-from spd_hw.errors import ConfigError, UnknownNameError
-from spd_hw.launcher import GraphConfig, Launcher, ProcessSpec
-from spd_hw.nodes import entry
+from spd_hw._errors import ConfigError, UnknownNameError
+from spd_hw._launcher import GraphConfig, Launcher, ProcessSpec
+from spd_hw._nodes import entry
 
 
 def test_a_killed_process_is_restarted(tmp_path, wait_until):
@@ -69,7 +69,7 @@ def test_launcher_stops_the_graph_on_sigterm(tmp_path, wait_until):
     graph = GraphConfig(str(tmp_path), [ProcessSpec("hb", "heartbeat", {"rate_hz": 20})])
     (tmp_path / "g.json").write_text(graph.to_json())
     code = (
-        "import sys; from spd_hw.launcher import GraphConfig, Launcher;"
+        "import sys; from spd_hw._launcher import GraphConfig, Launcher;"
         "g = GraphConfig.from_json(open(sys.argv[1]).read()); l = Launcher(g); l.run(); print(l.stop_reason)"
     )
     proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "g.json")], stdout=subprocess.PIPE)
@@ -91,8 +91,8 @@ def test_unknown_kinds_and_policies_name_the_valid_choices():
 
 
 def test_the_robot_graph_is_one_config_that_round_trips_through_json(tmp_path):
-    from spd_hw.nodes import KINDS
-    from spd_hw.teleop import RobotTeleopConfig, build_robot_graph
+    from spd_hw._nodes import KINDS
+    from spd_hw._teleop import RobotTeleopConfig, build_robot_graph
 
     graph = build_robot_graph(RobotTeleopConfig(), tmp_path / "episodes", str(tmp_path))
     back = GraphConfig.from_json(graph.to_json())
@@ -109,7 +109,7 @@ def test_the_launcher_cli_runs_a_graph_file(tmp_path):
     graph = GraphConfig(str(tmp_path), [ProcessSpec("hb", "heartbeat", {"rate_hz": 20})])
     (tmp_path / "g.json").write_text(graph.to_json())
     out = subprocess.run(
-        [sys.executable, "-m", "spd_hw.launcher", str(tmp_path / "g.json"), "--duration-s", "1"],
+        [sys.executable, "-m", "spd_hw._launcher", str(tmp_path / "g.json"), "--duration-s", "1"],
         capture_output=True,
         timeout=60,
     )
@@ -118,7 +118,7 @@ def test_the_launcher_cli_runs_a_graph_file(tmp_path):
 
 
 def test_a_subscriber_keeps_receiving_from_a_restarted_publisher(tmp_path, wait_until):
-    from spd_hw.node import Node
+    from spd_hw._node import Node
 
     graph = GraphConfig(
         str(tmp_path), [ProcessSpec("hb", "heartbeat", {"rate_hz": 50})], restart_backoff_s=0.1

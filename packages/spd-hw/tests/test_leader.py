@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 import spd_sim
-from spd_hw.operator_replay import read_operator_stream, synthetic_operator_stream, write_operator_stream
+from spd_hw._operator_replay import read_operator_stream, synthetic_operator_stream, write_operator_stream
 from spd_sim import joints
 
 
@@ -23,7 +23,7 @@ def test_operator_streams_round_trip_through_hdf5(tmp_path):
 
 
 def test_a_broken_operator_stream_is_rejected(tmp_path):
-    from spd_hw.errors import SpdHwError
+    from spd_hw._errors import SpdHwError
 
     (tmp_path / "x.h5").write_bytes(b"not hdf5")
     with pytest.raises(SpdHwError, match="cannot read"):
@@ -31,8 +31,8 @@ def test_a_broken_operator_stream_is_rejected(tmp_path):
 
 
 def test_the_retargeter_seam_returns_56_targets_that_follow_the_wrist():
-    pytest.importorskip("spd_retarget.retargeter")
-    from spd_hw.leader import RetargeterSeam
+    pytest.importorskip("spd_retarget._retargeter")
+    from spd_hw._leader import RetargeterSeam
 
     seam = RetargeterSeam()
     s = synthetic_operator_stream(2.0)
@@ -47,14 +47,14 @@ def test_the_retargeter_seam_returns_56_targets_that_follow_the_wrist():
 
 
 def test_the_leader_process_drives_an_arm_through_spd_retarget(tmp_path):
-    pytest.importorskip("spd_retarget.retargeter")
+    pytest.importorskip("spd_retarget._retargeter")
     import json
     import time
     from pathlib import Path
 
-    from spd_hw.launcher import GraphConfig, Launcher, ProcessSpec
-    from spd_hw.messages import Safety
-    from spd_hw.node import Node
+    from spd_hw._launcher import GraphConfig, Launcher, ProcessSpec
+    from spd_hw._messages import Safety
+    from spd_hw._node import Node
 
     run_dir = str(tmp_path)
     graph = GraphConfig(
@@ -90,14 +90,14 @@ def test_the_leader_process_drives_an_arm_through_spd_retarget(tmp_path):
 
 
 def test_the_leader_retargets_webxr_wrists_with_the_pedal_clutch(tmp_path):
-    pytest.importorskip("spd_retarget.retargeter")
+    pytest.importorskip("spd_retarget._retargeter")
     import json
     import time
     from pathlib import Path
 
-    from spd_hw.launcher import GraphConfig, Launcher, ProcessSpec
-    from spd_hw.messages import JointCommand, PedalState, WristPoses
-    from spd_hw.node import Node
+    from spd_hw._launcher import GraphConfig, Launcher, ProcessSpec
+    from spd_hw._messages import JointCommand, PedalState, WristPoses
+    from spd_hw._node import Node
 
     run_dir = str(tmp_path)
     inputs = Node("inputs", run_dir)  # stands in for the webxr and pedal processes

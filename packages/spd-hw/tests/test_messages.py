@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from spd_hw import messages, wire
-from spd_hw.errors import MalformedMessage
+from spd_hw import _messages as messages
+from spd_hw import _wire as wire
+from spd_hw._errors import MalformedMessage
 
 
 def test_joint_command_round_trips_through_the_wire():

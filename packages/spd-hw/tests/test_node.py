@@ -3,8 +3,8 @@ import time
 import numpy as np
 import zmq
 
-from spd_hw import messages
-from spd_hw.node import Node
+from spd_hw import _messages as messages
+from spd_hw._node import Node
 
 
 def _wait(sub, n=1, timeout_s=5.0):

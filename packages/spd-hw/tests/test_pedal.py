@@ -3,8 +3,8 @@ import os
 import numpy as np
 import pytest
 
-from spd_hw.errors import BackendUnavailable
-from spd_hw.pedal import KeyboardPedal, make_pedal
+from spd_hw._errors import BackendUnavailable
+from spd_hw._pedal import KeyboardPedal, make_pedal
 
 
 def test_keyboard_pedal_toggles_record_and_clutch_and_pulses_reset():

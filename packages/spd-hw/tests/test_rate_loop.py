@@ -2,8 +2,8 @@ import itertools
 
 import pytest
 
-from spd_hw.errors import ConfigError
-from spd_hw.rate_loop import RateLoop
+from spd_hw._errors import ConfigError
+from spd_hw._rate_loop import RateLoop
 
 
 def test_loop_runs_the_requested_number_of_ticks_and_reports_stats():

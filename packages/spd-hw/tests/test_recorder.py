@@ -8,8 +8,8 @@ import h5py
 import numpy as np
 import pytest
 
-from spd_hw.errors import RecorderError, SpdHwError
-from spd_hw.recorder import STREAMS, EpisodeRecorder, preflight
+from spd_hw._errors import RecorderError, SpdHwError
+from spd_hw._recorder import STREAMS, EpisodeRecorder, preflight
 
 
 def _arm_sample(i):
@@ -100,7 +100,7 @@ def test_unwritable_paths_and_full_disks_fail_before_recording(tmp_path):
 
 _WRITER = """
 import sys, time, numpy as np
-from spd_hw.recorder import EpisodeRecorder
+from spd_hw._recorder import EpisodeRecorder
 rec = EpisodeRecorder(sys.argv[1], "ep", streams=("command", "cam_top"), min_free_bytes=0)
 print("ready", flush=True)
 while True:
@@ -150,7 +150,7 @@ def test_a_nearly_full_disk_stops_the_recording_cleanly_keeping_every_sample(tmp
 _LIMITED_WRITER = """
 import json, resource, signal, sys, time, numpy as np
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-from spd_hw.recorder import EpisodeRecorder
+from spd_hw._recorder import EpisodeRecorder
 rec = EpisodeRecorder(sys.argv[1], "ep", streams=("cam_top", "command"), min_free_bytes=0, flush_every_s=0.05)
 resource.setrlimit(resource.RLIMIT_FSIZE, (2_000_000, 2_000_000))  # writes past 2 MB fail: EFBIG
 rng = np.random.default_rng(0)

@@ -5,9 +5,9 @@ import time
 
 import numpy as np
 
-from spd_hw.launcher import GraphConfig, Launcher, ProcessSpec
-from spd_hw.messages import JointCommand, PedalState
-from spd_hw.node import Node
+from spd_hw._launcher import GraphConfig, Launcher, ProcessSpec
+from spd_hw._messages import JointCommand, PedalState
+from spd_hw._node import Node
 
 
 def test_the_pedal_starts_and_stops_episodes(tmp_path, wait_until):

@@ -4,7 +4,9 @@ and the WebXR page <-> the WebXR server."""
 import numpy as np
 import pytest
 
-from spd_hw import messages, recorder, webxr
+from spd_hw import _messages as messages
+from spd_hw import _recorder as recorder
+from spd_hw import _webxr as webxr
 
 
 def test_recorded_arm_and_hand_datasets_are_the_state_message_fields():
@@ -16,7 +18,7 @@ def test_recorded_arm_and_hand_datasets_are_the_state_message_fields():
 
 
 def test_recorder_streams_match_spd_data_real_episode_schema():
-    schema = pytest.importorskip("spd_data.schema")
+    schema = pytest.importorskip("spd_data._schema")
     assert schema.REAL_SCHEMA == recorder.SCHEMA and schema.REAL_SCHEMA_VERSION == recorder.SCHEMA_VERSION
     assert set(schema.REAL_STREAMS) == set(recorder.STREAMS)
     for name, spec in schema.REAL_STREAMS.items():

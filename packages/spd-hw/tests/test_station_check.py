@@ -7,11 +7,11 @@ import json
 import can
 import pytest
 
-from spd_hw import dm_motor
-from spd_hw.arm_model import arm_model
-from spd_hw.dm_driver import DmArmDriver
-from spd_hw.emulator import DmMotorEmulator, EmulatorConfig
-from spd_hw.station_check import (
+from spd_hw import _dm_motor as dm_motor
+from spd_hw._arm_model import arm_model
+from spd_hw._dm_driver import DmArmDriver
+from spd_hw._emulator import DmMotorEmulator, EmulatorConfig
+from spd_hw._station_check import (
     STATUSES,
     CanLink,
     CheckResult,

@@ -19,11 +19,12 @@ import h5py
 import numpy as np
 import pytest
 
-from spd_hw import messages, wire
-from spd_hw.messages import Safety, SimFault
-from spd_hw.node import Node
-from spd_hw.teleop import SIM_WATCHDOG, SimTeleopConfig, read_stats, start_sim_teleop
-from spd_hw.watchdog import FAULT_CODES, WatchdogConfig
+from spd_hw import _messages as messages
+from spd_hw import _wire as wire
+from spd_hw._messages import Safety, SimFault
+from spd_hw._node import Node
+from spd_hw._teleop import SIM_WATCHDOG, SimTeleopConfig, read_stats, start_sim_teleop
+from spd_hw._watchdog import FAULT_CODES, WatchdogConfig
 from spd_sim import joints
 
 MARGIN_S = 1.0
@@ -168,7 +169,7 @@ def test_streams_are_recorded_and_never_faster_than_their_rates(run):
 
 
 def test_jpeg_frames_decode_to_224_by_168_images(run):
-    from spd_hw.camera import decode_jpeg
+    from spd_hw._camera import decode_jpeg
 
     s = _stream(run["episodes"][0], "cam_top")
     img = decode_jpeg(s["jpeg"][len(s["jpeg"]) // 2])

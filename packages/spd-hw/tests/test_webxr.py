@@ -5,8 +5,8 @@ import time
 import numpy as np
 import pytest
 
-from spd_hw.errors import ConfigError
-from spd_hw.webxr import WebXrConfig, WebXrServer
+from spd_hw._errors import ConfigError
+from spd_hw._webxr import WebXrConfig, WebXrServer
 
 
 def test_non_loopback_hosts_need_a_token():

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import zmq
 
-from spd_hw import wire
-from spd_hw.errors import MalformedMessage, SpdHwError
+from spd_hw import _wire as wire
+from spd_hw._errors import MalformedMessage, SpdHwError
 
 
 def _frames():

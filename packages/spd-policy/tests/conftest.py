@@ -6,8 +6,8 @@ import pytest
 import torch
 from torch import nn
 
-from spd_policy.model import Policy, PolicyConfig
-from spd_policy.synthetic import SyntheticTask
+from spd_policy._model import Policy, PolicyConfig
+from spd_policy._synthetic import SyntheticTask
 
 # The models here are tiny: one thread avoids oversubscription on a shared 2-core machine (10x faster).
 torch.set_num_threads(1)

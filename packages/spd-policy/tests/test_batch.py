@@ -1,10 +1,10 @@
 import pytest
 import torch
 
-from spd_policy.batch import CAMERA_NAMES, IMAGE_HW, JOINT_DIM, PolicyBatch
-from spd_policy.errors import PolicyBatchError
-from spd_policy.model import PolicyConfig
-from spd_policy.synthetic import SyntheticTask
+from spd_policy._batch import CAMERA_NAMES, IMAGE_HW, JOINT_DIM, PolicyBatch
+from spd_policy._errors import PolicyBatchError
+from spd_policy._model import PolicyConfig
+from spd_policy._synthetic import SyntheticTask
 
 
 def _published_shape_batch(B: int = 1, T: int = 16) -> PolicyBatch:

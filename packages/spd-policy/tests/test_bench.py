@@ -2,8 +2,8 @@ import json
 
 import pytest
 
-from spd_policy import bench
-from spd_policy.model import PolicyConfig
+from spd_policy import _bench as bench
+from spd_policy._model import PolicyConfig
 
 
 def test_run_returns_a_json_dict_and_prints_nothing_when_quiet(capsys):

@@ -2,7 +2,7 @@ import pytest
 import torch
 from torch import nn
 
-from spd_policy.ema import Ema, ema_decay
+from spd_policy._ema import Ema, ema_decay
 
 
 def test_decay_for_a_twenty_step_half_life():

@@ -1,9 +1,9 @@
 import pytest
 import torch
 
-from spd_policy.inference import InferenceEngine
-from spd_policy.model import PolicyConfig
-from spd_policy.synthetic import SyntheticTask
+from spd_policy._inference import InferenceEngine
+from spd_policy._model import PolicyConfig
+from spd_policy._synthetic import SyntheticTask
 
 from .conftest import make_policy
 
@@ -90,7 +90,7 @@ def test_cuda_graph_engine_matches_the_full_forward_pass_on_gpu(monkeypatch):
 
 
 def test_ticks_faster_than_the_grid_are_refused(tiny_model):
-    from spd_policy.errors import SpdPolicyError
+    from spd_policy._errors import SpdPolicyError
 
     engine = InferenceEngine(tiny_model)
     p = torch.zeros(1, tiny_model.cfg.proprio_dim)

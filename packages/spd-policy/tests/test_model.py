@@ -3,8 +3,8 @@ import dataclasses
 import pytest
 import torch
 
-from spd_policy.model import Policy, PolicyConfig, TokenMeta, count_parameters, dense_mask
-from spd_policy.synthetic import SyntheticTask
+from spd_policy._model import Policy, PolicyConfig, TokenMeta, count_parameters, dense_mask
+from spd_policy._synthetic import SyntheticTask
 
 from .conftest import make_policy
 
@@ -173,7 +173,7 @@ def test_compiled_regions_trace_without_graph_breaks_and_change_nothing(tiny_cfg
     every gradient equal the eager model's; identical blocks share their compiled code."""
     from torch._dynamo.utils import counters
 
-    from spd_policy.model import compile_regions, strip_compiled
+    from spd_policy._model import compile_regions, strip_compiled
 
     ref_model, model = make_policy(tiny_cfg).train(), make_policy(tiny_cfg).train()
     counters.clear()

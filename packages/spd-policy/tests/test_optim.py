@@ -1,7 +1,7 @@
 import torch
 
-from spd_policy.model import Policy, PolicyConfig
-from spd_policy.optim import OptimConfig, build_optimizers, split_parameters
+from spd_policy._model import Policy, PolicyConfig
+from spd_policy._optim import OptimConfig, build_optimizers, split_parameters
 
 
 def test_muon_and_adamw_split_is_complete_and_disjoint():

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 import torch
 
-from spd_policy.checkpoint import latest_checkpoint, load_normalization
-from spd_policy.errors import CheckpointError, SpdPolicyError
-from spd_policy.inference import InferenceEngine
-from spd_policy.model import PolicyConfig
-from spd_policy.normalization import NORM_STATS_JSON, Normalization
-from spd_policy.runtime import PolicyRuntime
-from spd_policy.synthetic import SyntheticTask
-from spd_policy.train import TrainConfig, Trainer
+from spd_policy._checkpoint import latest_checkpoint, load_normalization
+from spd_policy._errors import CheckpointError, SpdPolicyError
+from spd_policy._inference import InferenceEngine
+from spd_policy._model import PolicyConfig
+from spd_policy._normalization import NORM_STATS_JSON, Normalization
+from spd_policy._runtime import PolicyRuntime
+from spd_policy._synthetic import SyntheticTask
+from spd_policy._train import TrainConfig, Trainer
 
 from .conftest import make_policy
 

@@ -1,5 +1,5 @@
 """The policy server answers a plain openpi-style client: websockets + msgpack, numpy arrays as openpi's
-msgpack_numpy encodes them (the encoder below is written out here, independent of spd_policy.serving)."""
+msgpack_numpy encodes them (the encoder below is written out here, independent of spd_policy._serving)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import msgpack
 import numpy as np
 import pytest
 
-from spd_policy.normalization import Normalization
-from spd_policy.runtime import PolicyRuntime
-from spd_policy.serving import PolicyServer, RemotePolicy, packb, unpackb
+from spd_policy._normalization import Normalization
+from spd_policy._runtime import PolicyRuntime
+from spd_policy._serving import PolicyServer, RemotePolicy, packb, unpackb
 
 from .conftest import make_policy
 
@@ -35,7 +35,7 @@ def openpi_unpack(obj):
 
 @pytest.fixture(scope="module")
 def runtime():
-    from spd_policy.model import PolicyConfig
+    from spd_policy._model import PolicyConfig
 
     return PolicyRuntime(make_policy(PolicyConfig.tiny()), Normalization.identity(56), checkpoint="untrained")
 

@@ -3,13 +3,13 @@ import csv
 import pytest
 import torch
 
-from spd_policy import finetune
-from spd_policy import train as train_mod
-from spd_policy.checkpoint import latest_checkpoint, load_model_weights, load_policy
-from spd_policy.errors import SpdPolicyError
-from spd_policy.model import Policy, PolicyConfig
-from spd_policy.synthetic import SyntheticTask
-from spd_policy.train import TrainConfig, Trainer
+from spd_policy import _finetune as finetune
+from spd_policy import _train as train_mod
+from spd_policy._checkpoint import latest_checkpoint, load_model_weights, load_policy
+from spd_policy._errors import SpdPolicyError
+from spd_policy._model import Policy, PolicyConfig
+from spd_policy._synthetic import SyntheticTask
+from spd_policy._train import TrainConfig, Trainer
 
 
 def _cfg(tmp_path, steps, **kw) -> TrainConfig:
@@ -161,7 +161,7 @@ def test_the_same_entry_point_trains_under_torchrun_ddp(tmp_path):
 
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port", "29531",
-           "-m", "spd_policy.train", "--tiny", "--steps", "2", "--batch-size", "4", "--device", "cpu", "--log-every", "1",
+           "-m", "spd_policy._train", "--tiny", "--steps", "2", "--batch-size", "4", "--device", "cpu", "--log-every", "1",
            "--run-dir", str(tmp_path), "--quiet"]  # fmt: skip
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]

@@ -5,8 +5,8 @@ import torch
 import torch.nn.functional as F
 from safetensors.torch import save_file
 
-from spd_policy.errors import WeightLoadingError
-from spd_policy.vision import DinoVisionTransformer, VisionConfig, build_encoder, load_dinov3_weights
+from spd_policy._errors import WeightLoadingError
+from spd_policy._vision import DinoVisionTransformer, VisionConfig, build_encoder, load_dinov3_weights
 
 
 def _tiny() -> VisionConfig:
@@ -143,7 +143,7 @@ def test_timm_provider_without_timm_says_how_to_install_it():
 
 
 def test_patch_embedding_is_the_strided_convolution():
-    from spd_policy.vision import PatchEmbed
+    from spd_policy._vision import PatchEmbed
 
     torch.manual_seed(0)
     pe = PatchEmbed(8, 32)
@@ -166,7 +166,7 @@ def test_preprocess_crops_and_normalises_and_returns_the_asked_dtype():
 
 def test_rope_leaves_the_class_and_register_tokens_unrotated():
     """The rotation runs over all tokens with sin 0, cos 1 on the prefix: the same as rotating only patches."""
-    from spd_policy.vision import _rotate_half
+    from spd_policy._vision import _rotate_half
 
     cfg = _tiny()
     enc = _randomised(cfg)

@@ -1,4 +1,4 @@
-from spd_retarget import bench
+from spd_retarget import _bench as bench
 
 
 def test_bench_returns_one_dict_of_named_quantities_with_units():

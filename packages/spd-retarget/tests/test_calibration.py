@@ -4,17 +4,17 @@ import numpy as np
 import pytest
 
 from spd_retarget import CalibrationError, CalibrationFileError
-from spd_retarget.calibration import (
+from spd_retarget._calibration import (
     calibration_path,
     calibration_samples_from_keypoints,
     fit_calibration,
     load_calibration,
     save_calibration,
 )
-from spd_retarget.keypoints import TIPS
-from spd_retarget.quaternion import mat_from_wxyz, random_wxyz
-from spd_retarget.reference_poses import robot_reference_fingertips
-from spd_retarget.synthetic_hand import CALIBRATION_POSES, palm_to_world, pose_keypoints_palm
+from spd_retarget._keypoints import TIPS
+from spd_retarget._quaternion import mat_from_wxyz, random_wxyz
+from spd_retarget._reference_poses import robot_reference_fingertips
+from spd_retarget._synthetic_hand import CALIBRATION_POSES, palm_to_world, pose_keypoints_palm
 
 
 def _known_map(rng):

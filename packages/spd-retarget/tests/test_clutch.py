@@ -1,7 +1,7 @@
 import numpy as np
 
-from spd_retarget.clutch import R_WORLD_WEBXR, WristClutch
-from spd_retarget.quaternion import mat_from_wxyz, quat_angle_rad, random_wxyz, wxyz_from_mat
+from spd_retarget._clutch import R_WORLD_WEBXR, WristClutch
+from spd_retarget._quaternion import mat_from_wxyz, quat_angle_rad, random_wxyz, wxyz_from_mat
 
 
 def _rot(axis, angle):

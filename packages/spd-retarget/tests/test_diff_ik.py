@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 from spd_retarget import SolverError, UnknownChoiceError
-from spd_retarget.diff_ik import BoxLimits, DiffIK
-from spd_retarget.fingertip_task import FingertipPositionsTask
-from spd_retarget.hand_model import fingertip_site_names, kinematic_hand_model
-from spd_retarget.wrist_ik import arm_submodel
+from spd_retarget._diff_ik import BoxLimits, DiffIK
+from spd_retarget._fingertip_task import FingertipPositionsTask
+from spd_retarget._hand_model import fingertip_site_names, kinematic_hand_model
+from spd_retarget._wrist_ik import arm_submodel
 
 
 def _problem(model, q, qp_path, tasks_fn):

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from spd_retarget import InvalidInputError, UnknownChoiceError
-from spd_retarget.hand_ik import HandIK, HandIKConfig
-from spd_retarget.hand_model import HandKinematics
+from spd_retarget._hand_ik import HandIK, HandIKConfig
+from spd_retarget._hand_model import HandKinematics
 from spd_sim import joints
 
 

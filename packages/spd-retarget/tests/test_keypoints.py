@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from spd_retarget import InvalidInputError, UnknownChoiceError
-from spd_retarget.hand_model import kinematic_hand_model
-from spd_retarget.keypoints import (
+from spd_retarget._hand_model import kinematic_hand_model
+from spd_retarget._keypoints import (
     MANUS_KEYPOINTS,
     XRHAND_JOINTS,
     fingertips_in_palm,
@@ -11,8 +11,8 @@ from spd_retarget.keypoints import (
     keypoints_valid,
     palm_frame,
 )
-from spd_retarget.quaternion import mat_from_wxyz, random_wxyz
-from spd_retarget.synthetic_hand import palm_to_world, pose_keypoints_palm
+from spd_retarget._quaternion import mat_from_wxyz, random_wxyz
+from spd_retarget._synthetic_hand import palm_to_world, pose_keypoints_palm
 
 
 def test_conventions_have_25_points_in_anatomical_order():

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from spd_retarget import InvalidInputError
-from spd_retarget.quaternion import (
+from spd_retarget._quaternion import (
     mat_from_wxyz,
     normalized_wxyz,
     quat_angle_rad,

@@ -1,7 +1,7 @@
 import numpy as np
 
-from spd_retarget.reference_poses import nominal_calibration, robot_reference_poses
-from spd_retarget.synthetic_hand import CALIBRATION_POSES
+from spd_retarget._reference_poses import nominal_calibration, robot_reference_poses
+from spd_retarget._synthetic_hand import CALIBRATION_POSES
 from spd_sim import joints
 
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from spd_retarget import HandInput, InvalidInputError, Retargeter, SyntheticOperator, UnknownChoiceError
-from spd_retarget.retargeter import RetargeterConfig
+from spd_retarget._retargeter import RetargeterConfig
 from spd_sim import home_qpos, joints
 
 
@@ -105,8 +105,8 @@ def test_bad_inputs_raise_named_errors(retargeter):
 
 def test_an_operator_pinch_makes_the_robot_thumb_and_finger_meet(retargeter):
     """End to end through palm frame, nominal calibration and hand IK: each pinch closes to < 5 mm."""
-    from spd_retarget.hand_model import HandKinematics
-    from spd_retarget.synthetic_hand import palm_to_world, pose_keypoints_palm
+    from spd_retarget._hand_model import HandKinematics
+    from spd_retarget._synthetic_hand import palm_to_world, pose_keypoints_palm
 
     retargeter.reset(home_qpos())
     for side in joints.SIDES:

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from spd_retarget import InvalidInputError
-from spd_retarget.smoothing import PoseSmoother, SmoothingConfig
+from spd_retarget._smoothing import PoseSmoother, SmoothingConfig
 
 Q = np.array([1.0, 0.0, 0.0, 0.0])
 

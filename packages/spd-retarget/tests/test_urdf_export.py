@@ -2,9 +2,9 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from spd_retarget.hand_model import fingertip_site_names, kinematic_hand_model
-from spd_retarget.quaternion import mat_from_wxyz, random_wxyz
-from spd_retarget.urdf_export import hand_urdf, rpy_from_mat
+from spd_retarget._hand_model import fingertip_site_names, kinematic_hand_model
+from spd_retarget._quaternion import mat_from_wxyz, random_wxyz
+from spd_retarget._urdf_export import hand_urdf, rpy_from_mat
 
 
 def _rpy_to_mat(r, p, y):

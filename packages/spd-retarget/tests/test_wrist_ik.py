@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from spd_retarget import UnknownChoiceError
-from spd_retarget.wrist_ik import WristIK, WristIKConfig, arm_submodel, pose_error
+from spd_retarget._wrist_ik import WristIK, WristIKConfig, arm_submodel, pose_error
 from spd_sim import WRIST_SITES, joint_qpos_adr, joints, robot_model
 
 

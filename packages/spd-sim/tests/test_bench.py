@@ -5,7 +5,7 @@ import sys
 
 def test_bench_sim_prints_one_json_object_with_named_units():
     r = subprocess.run(
-        [sys.executable, "-m", "spd_sim.bench", "--scenes", "jenga", "--seconds", "0.3", "--quiet"],
+        [sys.executable, "-m", "spd_sim._bench", "--scenes", "jenga", "--seconds", "0.3", "--quiet"],
         capture_output=True,
         text=True,
         check=True,

@@ -5,8 +5,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from spd_sim import joints, motion
-from spd_sim.contacts import (
+from spd_sim import _motion as motion
+from spd_sim import joints
+from spd_sim._contacts import (
     NO_OBJECT,
     NO_SIDE,
     contact_index,
@@ -14,10 +15,10 @@ from spd_sim.contacts import (
     hands_touching,
     touching_bodies,
 )
-from spd_sim.errors import UnknownNameError
-from spd_sim.robot import FINGERTIP_SITES, PALM_BODIES
-from spd_sim.scene import Scene
-from spd_sim.tasks import build_scene
+from spd_sim._errors import UnknownNameError
+from spd_sim._robot import FINGERTIP_SITES, PALM_BODIES
+from spd_sim._scene import Scene
+from spd_sim._tasks import build_scene
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from spd_sim import joints, robot
+from spd_sim import _robot as robot
+from spd_sim import joints
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from spd_sim import joints, physics, rates, robot
+from spd_sim import _physics as physics
+from spd_sim import _robot as robot
+from spd_sim import joints, rates
 
 
 @pytest.fixture(scope="module")

@@ -5,14 +5,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from spd_sim import rubrics
-from spd_sim.assets import cups, dishes, jenga, mugs
-from spd_sim.errors import UnknownNameError
-from spd_sim.robot import FINGERTIP_SITES
-from spd_sim.rubrics import RUBRICS, make_rubric
-from spd_sim.sampling import Sampler
-from spd_sim.scene import Scene
-from spd_sim.tasks import get, list_tasks, reset_task
+from spd_sim import _rubrics as rubrics
+from spd_sim._assets import cups, dishes, jenga, mugs
+from spd_sim._errors import UnknownNameError
+from spd_sim._robot import FINGERTIP_SITES
+from spd_sim._rubrics import RUBRICS, make_rubric
+from spd_sim._sampling import Sampler
+from spd_sim._scene import Scene
+from spd_sim._tasks import get, list_tasks, reset_task
 
 
 def place(scene: Scene, body: str, pos: np.ndarray, quat: np.ndarray | None = None) -> None:
@@ -352,7 +352,7 @@ def test_spelling_word_fills_doubled_letters_with_distinct_blocks(monkeypatch):
 
 
 def test_task_scorer_success_is_the_tasks_success_stage_and_names_scorable_tasks():
-    from spd_sim.scoring import scorable_tasks, task_scorer
+    from spd_sim._scoring import scorable_tasks, task_scorer
 
     scene, _ = reset_task("jenga_tower_extract", seed=0)
     scorer = task_scorer("jenga_tower_extract", scene)

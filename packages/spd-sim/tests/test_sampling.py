@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from spd_sim.errors import InvalidTaskSample
-from spd_sim.sampling import SAMPLE_SCHEMA_VERSION, Sampler, TaskSample
+from spd_sim._errors import InvalidTaskSample
+from spd_sim._sampling import SAMPLE_SCHEMA_VERSION, Sampler, TaskSample
 
 
 def draw_all(sampler: Sampler) -> list:

@@ -7,17 +7,18 @@ import mujoco
 import numpy as np
 import pytest
 
-from spd_sim import joints, motion
-from spd_sim.assets import blocks, bottles, cups, dishes, mugs
-from spd_sim.contacts import hand_object_contacts, touching_bodies, touching_geoms
-from spd_sim.errors import UnknownNameError
-from spd_sim.physics import DEFAULT_PHYSICS
+from spd_sim import _motion as motion
+from spd_sim import joints
+from spd_sim._assets import blocks, bottles, cups, dishes, mugs
+from spd_sim._contacts import hand_object_contacts, touching_bodies, touching_geoms
+from spd_sim._errors import UnknownNameError
+from spd_sim._physics import DEFAULT_PHYSICS
+from spd_sim._robot import home_qpos
+from spd_sim._sampling import Sampler
+from spd_sim._scene import Scene, SceneConfig
+from spd_sim._scenes.registry import SCENES, scene_builder, scene_names
+from spd_sim._tasks import build_scene, reset_task
 from spd_sim.rates import CONTROL_HZ
-from spd_sim.robot import home_qpos
-from spd_sim.sampling import Sampler
-from spd_sim.scene import Scene, SceneConfig
-from spd_sim.scenes.registry import SCENES, scene_builder, scene_names
-from spd_sim.tasks import build_scene, reset_task
 
 LAYOUTS = [
     ("bottles", {}),

@@ -11,13 +11,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from spd_sim.assets import blocks
-from spd_sim.errors import InvalidTaskSample, UnknownNameError
-from spd_sim.robot import home_qpos
-from spd_sim.rubrics import RUBRICS, make_rubric
-from spd_sim.sampling import SAMPLE_SCHEMA_VERSION, TaskSample
-from spd_sim.scenes.spelling_blocks import WORDS
-from spd_sim.tasks import get, list_tasks, reconstruct, reset_task
+from spd_sim._assets import blocks
+from spd_sim._errors import InvalidTaskSample, UnknownNameError
+from spd_sim._robot import home_qpos
+from spd_sim._rubrics import RUBRICS, make_rubric
+from spd_sim._sampling import SAMPLE_SCHEMA_VERSION, TaskSample
+from spd_sim._scenes.spelling_blocks import WORDS
+from spd_sim._tasks import get, list_tasks, reconstruct, reset_task
 
 DATASET_TASKS = {
     "bottles": ["bottles_toss_in_bin"],
@@ -172,7 +172,7 @@ def test_sort_tasks_get_both_vowels_and_consonants():
 _CHILD = """
 import hashlib, json, sys
 import numpy as np
-from spd_sim.tasks import reset_task
+from spd_sim._tasks import reset_task
 fields = {fields!r}
 for name in {names!r}:
     scene, sample = reset_task(name, seed=5)

@@ -6,8 +6,9 @@ import time
 import numpy as np
 import pytest
 
-from spd_sim import body_meshes, tasks
-from spd_sim.viser_view import serve_scene
+from spd_sim import _body_meshes as body_meshes
+from spd_sim import _tasks as tasks
+from spd_sim._viser_view import serve_scene
 
 
 def test_every_robot_body_has_geometry_to_draw_even_without_visual_meshes():

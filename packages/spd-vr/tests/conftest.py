@@ -13,9 +13,9 @@ os.environ.setdefault("MENAGERIE_ROOT", "/work/shared/menagerie")
 
 import contextlib
 
-from spd_retarget.retargeter import Retargeter
+from spd_retarget._retargeter import Retargeter
 from spd_vr import Collection, CollectionConfig, ServerConfig, SimLoop, SimServer
-from spd_vr.messages import MsgType, PosesMessage
+from spd_vr._messages import MsgType, PosesMessage
 
 
 @pytest.fixture(scope="session")
@@ -118,7 +118,7 @@ def headset():
 @pytest.fixture(scope="session")
 def jenga_episode(tmp_path_factory):
     """(EpisodeResult, path) of the scripted operator's Jenga push, seed 0, recorded through SimEpisodeWriter."""
-    from spd_vr.scripted import run_episode
+    from spd_vr._scripted import run_episode
 
     out = tmp_path_factory.mktemp("scripted")
     result = run_episode("jenga_tower_extract", 0, out)

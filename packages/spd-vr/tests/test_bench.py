@@ -1,6 +1,6 @@
 """The benchmark runs end to end and reports every figure it documents (numbers are not asserted)."""
 
-from spd_vr import bench
+from spd_vr import _bench as bench
 
 
 def test_bench_reports_tick_time_frame_size_and_latency_per_scene():

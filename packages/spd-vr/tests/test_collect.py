@@ -6,8 +6,8 @@ import numpy as np
 
 from spd_data import read_sim_episode
 from spd_sim import WRIST_SITES
-from spd_vr.collect import main
-from spd_vr.debug_view import ViserDebugView
+from spd_vr._collect import main
+from spd_vr._debug_view import ViserDebugView
 
 
 def test_main_runs_a_session_and_leaves_its_episode_readable(tmp_path, free_port, capsys):

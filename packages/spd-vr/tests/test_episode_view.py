@@ -8,7 +8,7 @@ import numpy as np
 def test_scrubbing_restores_the_recorded_state_and_renders_the_cameras(jenga_episode, free_port):
     import viser
 
-    from spd_vr.episode_view import EpisodeViewer
+    from spd_vr._episode_view import EpisodeViewer
 
     _, path = jenga_episode
     server = viser.ViserServer(host="127.0.0.1", port=free_port, verbose=False)

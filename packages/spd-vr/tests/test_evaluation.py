@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from spd_vr.evaluation import EvalConfig, plot_stages, summarize, write_table
-from spd_vr.policy_rollout import RolloutResult
+from spd_vr._evaluation import EvalConfig, plot_stages, summarize, write_table
+from spd_vr._policy_rollout import RolloutResult
 
 JENGA_STAGES = ("pushed out", "pulled free", "on top")
 

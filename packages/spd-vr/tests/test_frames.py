@@ -1,9 +1,9 @@
-"""Frames: WebXR (y up, x-y-z-w) <-> MuJoCo world (z up, w-x-y-z), defined once in `spd_vr.frames`."""
+"""Frames: WebXR (y up, x-y-z-w) <-> MuJoCo world (z up, w-x-y-z), defined once in `spd_vr._frames`."""
 
 import numpy as np
 
-from spd_retarget.quaternion import mat_from_wxyz, xyzw_to_wxyz
-from spd_vr.frames import R_XR_WORLD, WorldPlacement
+from spd_retarget._quaternion import mat_from_wxyz, xyzw_to_wxyz
+from spd_vr._frames import R_XR_WORLD, WorldPlacement
 
 
 def test_axes_map_as_documented():

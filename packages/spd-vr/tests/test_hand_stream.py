@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from spd_retarget.keypoints import keypoints_in_palm
-from spd_retarget.synthetic_hand import SyntheticOperator, pose_keypoints_palm
-from spd_vr.frames import WorldPlacement
-from spd_vr.hand_stream import RecordedHandStream, message_from_wrists_world, synthetic_message
-from spd_vr.messages import HandsMessage
+from spd_retarget._keypoints import keypoints_in_palm
+from spd_retarget._synthetic_hand import SyntheticOperator, pose_keypoints_palm
+from spd_vr._frames import WorldPlacement
+from spd_vr._hand_stream import RecordedHandStream, message_from_wrists_world, synthetic_message
+from spd_vr._messages import HandsMessage
 
 
 def test_synthetic_frames_are_valid_wire_frames():

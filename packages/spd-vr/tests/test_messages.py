@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from spd_vr import messages as m
-from spd_vr.errors import MessageRejected
-from spd_vr.pedal import PedalKeys
+from spd_vr import _messages as m
+from spd_vr._errors import MessageRejected
+from spd_vr._pedal import PedalKeys
 
 CLIENT = Path(__file__).resolve().parents[1] / "client"
 STATIC = Path(__file__).resolve().parents[1] / "src" / "spd_vr" / "static"
@@ -128,7 +128,7 @@ def test_client_text_messages_are_validated():
 
 def test_generated_js_constants_match_messages_py():
     path = CLIENT / "src" / "protocol.generated.js"
-    assert path.read_text() == m.js_constants(), "run `python -m spd_vr.messages` and rebuild the client"
+    assert path.read_text() == m.js_constants(), "run `python -m spd_vr._messages` and rebuild the client"
 
 
 def test_js_pedal_keys_match_python_pedal_keys():

@@ -2,8 +2,8 @@
 
 import pytest
 
-from spd_vr.errors import MessageRejected
-from spd_vr.pedal import PedalKeys, resolve
+from spd_vr._errors import MessageRejected
+from spd_vr._pedal import PedalKeys, resolve
 
 
 def test_buttons_while_running():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from spd_vr.scripted.bottles import choose_bottle, clamp_rotation, hand_footprints_xy
+from spd_vr._scripted.bottles import choose_bottle, clamp_rotation, hand_footprints_xy
 
 SEED = 2
 """A placement where the clamp lifts a flask over the bin's rim and drops it in (seeds 0-19: see apps/README)."""
@@ -12,7 +12,7 @@ SEED = 2
 
 def test_the_bottle_clamp_puts_a_bottle_in_the_bin_and_records_a_valid_episode(tmp_path):
     from spd_data import read_sim_episode, validate_episode
-    from spd_vr.scripted import run_episode
+    from spd_vr._scripted import run_episode
 
     result = run_episode("bottles_toss_in_bin", SEED, tmp_path)
     assert result.score >= 1, result
@@ -43,7 +43,7 @@ def test_hand_footprints_lie_on_either_side_of_the_bottle():
 
 def test_the_chosen_bottle_has_no_neighbour_in_the_hands_way_when_one_is_free():
     from spd_sim import tasks
-    from spd_vr.scripted.operator import Operator
+    from spd_vr._scripted.operator import Operator
 
     scene, _ = tasks.reset_task("bottles_toss_in_bin", seed=SEED)
     op = Operator(scene, np.random.default_rng(0))
@@ -60,8 +60,8 @@ def test_the_chosen_bottle_has_no_neighbour_in_the_hands_way_when_one_is_free():
 
 def test_choose_bottle_skips_tried_bottles_and_runs_out():
     from spd_sim import tasks
-    from spd_vr.scripted.bottles import standing
-    from spd_vr.scripted.operator import Operator
+    from spd_vr._scripted.bottles import standing
+    from spd_vr._scripted.operator import Operator
 
     scene, _ = tasks.reset_task("bottles_toss_in_bin", seed=SEED)
     op = Operator(scene, np.random.default_rng(0))

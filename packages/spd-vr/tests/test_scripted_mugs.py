@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spd_vr.scripted.mugs import Claw, tips_shape
+from spd_vr._scripted.mugs import Claw, tips_shape
 
 
 @pytest.fixture(scope="module")
 def mug_episode(tmp_path_factory):
-    from spd_vr.scripted import run_episode
+    from spd_vr._scripted import run_episode
 
     out = tmp_path_factory.mktemp("mugs")
     result = run_episode("mugs_hang_mug", seed=0, out_dir=out)
@@ -39,8 +39,8 @@ def test_the_mug_is_lifted_and_handed_over_by_the_rubric_and_records_a_valid_epi
 
 
 def test_fingertip_shapes_reach_their_targets_through_the_nominal_calibration():
-    from spd_retarget.keypoints import TIPS
-    from spd_retarget.reference_poses import nominal_calibration
+    from spd_retarget._keypoints import TIPS
+    from spd_retarget._reference_poses import nominal_calibration
 
     targets = np.array(
         [[0.05, 0.02, 0.095], [0.05, 0.025, 0.16], [0.05, 0.0, 0.17], [0.05, -0.02, 0.16], [0.0, -0.04, 0.17]]
@@ -68,9 +68,9 @@ def test_claw_puts_the_fingers_on_the_far_wall_and_tucks_fingers_beside_the_mug(
 
 def test_hook_plans_square_the_handle_to_the_hook_and_keep_the_mug_off_the_pole():
     from spd_sim import tasks
-    from spd_sim.assets import mugs as mug_assets
-    from spd_vr.scripted.mugs import _handle_inside_m, _mug_view, hook_plans
-    from spd_vr.scripted.operator import Operator
+    from spd_sim._assets import mugs as mug_assets
+    from spd_vr._scripted.mugs import _handle_inside_m, _mug_view, hook_plans
+    from spd_vr._scripted.operator import Operator
 
     scene, _ = tasks.reset_task("mugs_hang_mug", seed=0)
     op = Operator(scene, np.random.default_rng(0))

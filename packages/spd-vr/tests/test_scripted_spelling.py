@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from spd_vr.scripted.spelling import (
+from spd_vr._scripted.spelling import (
     PushConfig,
     WordConfig,
     _clear_of,
@@ -20,7 +20,7 @@ arm, with the back of the fingers."""
 
 def test_the_flat_hand_pushes_the_first_letter_onto_its_mark_and_records_a_valid_episode(tmp_path):
     from spd_data import read_sim_episode, validate_episode
-    from spd_vr.scripted import run_episode
+    from spd_vr._scripted import run_episode
 
     result = run_episode("spelling_blocks_spelling", SEED, tmp_path)
     assert result.score == 2, result
@@ -82,9 +82,9 @@ goes straight to its slot, left to right."""
 
 
 def test_the_word_script_spells_the_whole_word_on_its_slots():
-    from spd_sim.rubrics import SpellingWord, make_rubric
-    from spd_vr.scripted import run_episode
-    from spd_vr.scripted.spelling import spelling_word
+    from spd_sim._rubrics import SpellingWord, make_rubric
+    from spd_vr._scripted import run_episode
+    from spd_vr._scripted.spelling import spelling_word
 
     rubrics: list[SpellingWord] = []
 

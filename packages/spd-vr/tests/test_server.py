@@ -8,10 +8,10 @@ import urllib.request
 import mujoco
 import numpy as np
 
-from spd_retarget.synthetic_hand import SyntheticOperator
+from spd_retarget._synthetic_hand import SyntheticOperator
 from spd_sim import PALM_BODIES
-from spd_vr.hand_stream import synthetic_message
-from spd_vr.messages import HANDS_BYTES, HandsMessage, MeshMessage, MsgType, PoseFlags
+from spd_vr._hand_stream import synthetic_message
+from spd_vr._messages import HANDS_BYTES, HandsMessage, MeshMessage, MsgType, PoseFlags
 
 
 def _tick(server, n: int = 1) -> None:

@@ -131,7 +131,7 @@ def open_episode_file(path) -> h5py.File:
     """Open an episode's HDF5 file for reading, or raise `EpisodeFormatError` naming the file and why."""
     from pathlib import Path
 
-    from spd_data.errors import EpisodeFormatError
+    from spd_data._errors import EpisodeFormatError
 
     path = Path(path)
     if not path.is_file():

@@ -1,48 +1,48 @@
 """spd_policy: the causal flow-matching transformer, its training and its rolling-KV-cache inference.
 
 See this package's README.md for the batch layout, the model and the benchmark notes. The policy server
-(`spd_policy.serving`, the `serve` extra) is not imported here.
+(`spd_policy._serving`, the `serve` extra) is not imported here.
 """
 
-from spd_policy.batch import CAMERA_NAMES as CAMERA_NAMES
-from spd_policy.batch import CONTROL_RATE_HZ as CONTROL_RATE_HZ
-from spd_policy.batch import IMAGE_EVERY_STEPS as IMAGE_EVERY_STEPS
-from spd_policy.batch import IMAGE_HW as IMAGE_HW
-from spd_policy.batch import JOINT_DIM as JOINT_DIM
-from spd_policy.batch import PolicyBatch as PolicyBatch
-from spd_policy.checkpoint import load_model_weights as load_model_weights
-from spd_policy.checkpoint import load_normalization as load_normalization
-from spd_policy.checkpoint import load_policy as load_policy
-from spd_policy.checkpoint import resolve_checkpoint as resolve_checkpoint
-from spd_policy.ema import Ema as Ema
-from spd_policy.ema import ema_decay as ema_decay
-from spd_policy.errors import CheckpointError as CheckpointError
-from spd_policy.errors import PolicyBatchError as PolicyBatchError
-from spd_policy.errors import SpdPolicyError as SpdPolicyError
-from spd_policy.errors import UnknownChoiceError as UnknownChoiceError
-from spd_policy.errors import WeightLoadingError as WeightLoadingError
-from spd_policy.inference import InferenceEngine as InferenceEngine
-from spd_policy.model import Policy as Policy
-from spd_policy.model import PolicyConfig as PolicyConfig
-from spd_policy.model import count_parameters as count_parameters
-from spd_policy.normalization import Normalization as Normalization
-from spd_policy.optim import OptimConfig as OptimConfig
-from spd_policy.optim import build_optimizers as build_optimizers
-from spd_policy.optim import split_parameters as split_parameters
-from spd_policy.runtime import PolicyRuntime as PolicyRuntime
-from spd_policy.synthetic import SyntheticTask as SyntheticTask
-from spd_policy.vision import VisionConfig as VisionConfig
-from spd_policy.vision import build_encoder as build_encoder
-from spd_policy.vision import load_dinov3_weights as load_dinov3_weights
+from spd_policy._batch import CAMERA_NAMES as CAMERA_NAMES
+from spd_policy._batch import CONTROL_RATE_HZ as CONTROL_RATE_HZ
+from spd_policy._batch import IMAGE_EVERY_STEPS as IMAGE_EVERY_STEPS
+from spd_policy._batch import IMAGE_HW as IMAGE_HW
+from spd_policy._batch import JOINT_DIM as JOINT_DIM
+from spd_policy._batch import PolicyBatch as PolicyBatch
+from spd_policy._checkpoint import load_model_weights as load_model_weights
+from spd_policy._checkpoint import load_normalization as load_normalization
+from spd_policy._checkpoint import load_policy as load_policy
+from spd_policy._checkpoint import resolve_checkpoint as resolve_checkpoint
+from spd_policy._ema import Ema as Ema
+from spd_policy._ema import ema_decay as ema_decay
+from spd_policy._errors import CheckpointError as CheckpointError
+from spd_policy._errors import PolicyBatchError as PolicyBatchError
+from spd_policy._errors import SpdPolicyError as SpdPolicyError
+from spd_policy._errors import UnknownChoiceError as UnknownChoiceError
+from spd_policy._errors import WeightLoadingError as WeightLoadingError
+from spd_policy._inference import InferenceEngine as InferenceEngine
+from spd_policy._model import Policy as Policy
+from spd_policy._model import PolicyConfig as PolicyConfig
+from spd_policy._model import count_parameters as count_parameters
+from spd_policy._normalization import Normalization as Normalization
+from spd_policy._optim import OptimConfig as OptimConfig
+from spd_policy._optim import build_optimizers as build_optimizers
+from spd_policy._optim import split_parameters as split_parameters
+from spd_policy._runtime import PolicyRuntime as PolicyRuntime
+from spd_policy._synthetic import SyntheticTask as SyntheticTask
+from spd_policy._vision import VisionConfig as VisionConfig
+from spd_policy._vision import build_encoder as build_encoder
+from spd_policy._vision import load_dinov3_weights as load_dinov3_weights
 
 __version__ = "0.1.0"
 
 
 def __getattr__(name: str):
-    # TrainConfig and Trainer load lazily, so that `python -m spd_policy.train` (torchrun) runs the module
+    # TrainConfig and Trainer load lazily, so that `python -m spd_policy._train` (torchrun) runs the module
     # fresh instead of over a copy imported by this package.
     if name in ("TrainConfig", "Trainer"):
-        from spd_policy import train as _train
+        from spd_policy import _train as _train
 
         return getattr(_train, name)
     raise AttributeError(f"module 'spd_policy' has no attribute {name!r}")

@@ -13,7 +13,7 @@ command vector can be written to `MjData.ctrl[:56]` as is.
 
 Mirror map: `mirror_joints(q)` swaps the two sides and flips the sign of the joints whose axis reverses under
 the reflection y -> -y of the world (the robot's left/right symmetry plane is the world x-z plane). The signs
-are derived from the compiled model's joint axes (see `spd_sim.robot`) and checked by a test; they are stored
+are derived from the compiled model's joint axes (see `spd_sim._robot`) and checked by a test; they are stored
 here as data so that packages without MuJoCo (spd-data's loader, spd-policy) can use them.
 """
 

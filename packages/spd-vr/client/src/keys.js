@@ -1,4 +1,4 @@
-// Keyboard fallback for the foot pedal: the same keys as spd_vr.pedal.PedalKeys (checked by a test).
+// Keyboard fallback for the foot pedal: the same keys as spd_vr._pedal.PedalKeys (checked by a test).
 export const PEDAL_KEYS = {
   checkpoint: ['1', 'c'],
   pause: ['2', 'p', ' '],

@@ -4,33 +4,33 @@
     server = SimServer(SimLoop(collection), ServerConfig(port=8765))
     server.start(); print(server.url)     # open it in the headset (see README.md)
 
-The package API is what this module re-exports; `spd collect` runs `spd_vr.collect.main(argv)`. Besides the
-headset: the scripted operator (`spd_vr.scripted`), a policy's closed loop in sim (`rollout`, `evaluate`) and
-the episode debugger (`spd_vr.episode_view`).
+The package API is what this module re-exports; `spd collect` runs `spd_vr._collect.main(argv)`. Besides the
+headset: the scripted operator (`spd_vr._scripted`), a policy's closed loop in sim (`rollout`, `evaluate`) and
+the episode debugger (`spd_vr._episode_view`).
 """
 
 __version__ = "0.1.0"
 
-from spd_vr.collection import Collection as Collection
-from spd_vr.collection import CollectionConfig as CollectionConfig
-from spd_vr.collection import Outcome as Outcome
-from spd_vr.errors import InvalidConfigError as InvalidConfigError
-from spd_vr.errors import MessageRejected as MessageRejected
-from spd_vr.errors import SpdVrError as SpdVrError
-from spd_vr.evaluation import EvalConfig as EvalConfig
-from spd_vr.evaluation import EvalReport as EvalReport
-from spd_vr.evaluation import evaluate as evaluate
-from spd_vr.frames import WorldPlacement as WorldPlacement
-from spd_vr.messages import HandsMessage as HandsMessage
-from spd_vr.messages import MeshMessage as MeshMessage
-from spd_vr.messages import PosesMessage as PosesMessage
-from spd_vr.pedal import PedalKeys as PedalKeys
-from spd_vr.policy_rollout import RolloutResult as RolloutResult
-from spd_vr.policy_rollout import rollout as rollout
-from spd_vr.server import ServerConfig as ServerConfig
-from spd_vr.server import SimServer as SimServer
-from spd_vr.sim_loop import SimLoop as SimLoop
-from spd_vr.sim_loop import SimLoopConfig as SimLoopConfig
+from spd_vr._collection import Collection as Collection
+from spd_vr._collection import CollectionConfig as CollectionConfig
+from spd_vr._collection import Outcome as Outcome
+from spd_vr._errors import InvalidConfigError as InvalidConfigError
+from spd_vr._errors import MessageRejected as MessageRejected
+from spd_vr._errors import SpdVrError as SpdVrError
+from spd_vr._evaluation import EvalConfig as EvalConfig
+from spd_vr._evaluation import EvalReport as EvalReport
+from spd_vr._evaluation import evaluate as evaluate
+from spd_vr._frames import WorldPlacement as WorldPlacement
+from spd_vr._messages import HandsMessage as HandsMessage
+from spd_vr._messages import MeshMessage as MeshMessage
+from spd_vr._messages import PosesMessage as PosesMessage
+from spd_vr._pedal import PedalKeys as PedalKeys
+from spd_vr._policy_rollout import RolloutResult as RolloutResult
+from spd_vr._policy_rollout import rollout as rollout
+from spd_vr._server import ServerConfig as ServerConfig
+from spd_vr._server import SimServer as SimServer
+from spd_vr._sim_loop import SimLoop as SimLoop
+from spd_vr._sim_loop import SimLoopConfig as SimLoopConfig
 
 __all__ = [
     "Collection",

@@ -1,0 +1,455 @@
+"""`spd bench data --json`: loader throughput, render throughput and training-format size, one JSON object.
+
+    uv run python -m spd_data._bench                         all parts, progress on stderr
+    uv run python -m spd_data._bench --quiet --skip-loader --render-backend warp --warp-device cuda:0 --nworld 512
+
+Parts (each in this process, so ratios compare like with like):
+* render: `CpuRenderer` (mujoco.Renderer) and, if mujoco-warp is installed, `WarpBatchRenderer` on a real
+  spd-sim scene (default `jenga_tower`, seed 0), 224 x 168, 3 cameras, RGB + instance masks. A "frame" is
+  one camera image with its mask.
+* storage: a training episode of `--seconds` of that scene with images at every step (gzip-1 chunks of
+  rendered frames; the frames cycle through `--render-states` distinct rendered states), bytes per hour by
+  dataset and the scaling to 75 h.
+* loader: 256-step windows, batch 8, images every 8th step, through `make_loader` with 2 workers against the
+  serial baseline (0 workers) and against what training consumes (`--train-batch` samples per step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HOURS_PUBLISHED = 75.0
+STEPS_PUBLISHED = 8.1e6
+FRAMES_PUBLISHED = 24e6
+
+
+def _pct(x_ms: list[float]) -> dict[str, float]:
+    a = np.asarray(x_ms)
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "n": int(a.size)}
+
+
+def _log(quiet: bool, msg: str) -> None:
+    if not quiet:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def _scene(name: str):
+    from spd_sim import tasks
+
+    scene, sample = tasks.reset_task(name, seed=0)
+    return scene, sample
+
+
+def _states(model, data, n: int, seed: int = 0) -> np.ndarray:
+    """n integration states of the scene: robot joints spread around home, objects where the task put them."""
+    import mujoco
+
+    import spd_sim
+
+    rng = np.random.default_rng(seed)
+    adr = spd_sim.joint_qpos_adr(model)
+    out = np.empty((n, mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION)))
+    q0 = data.qpos.copy()
+    for i in range(n):
+        data.qpos[:] = q0
+        data.qpos[adr] = spd_sim.joints.clip_to_limits(spd_sim.home_qpos() + rng.normal(0, 0.15, 56))
+        mujoco.mj_forward(model, data)
+        mujoco.mj_getState(model, data, out[i], mujoco.mjtState.mjSTATE_INTEGRATION)
+    data.qpos[:] = q0
+    return out
+
+
+def bench_render_cpu(
+    model, states: np.ndarray, quiet: bool
+) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray]]:
+    from spd_data._render import CpuRenderer
+
+    r = CpuRenderer(model)
+    r.render_batch(states[:1])  # warm-up (GL context, textures)
+    times, rgbs, masks = [], [], []
+    for s in states:
+        t0 = time.perf_counter()
+        rgb, mask = r.render_batch(s[None])
+        times.append((time.perf_counter() - t0) * 1e3)
+        rgbs.append(rgb[0])
+        masks.append(mask[0])
+    r.close()
+    k = rgbs[0].shape[0]
+    total_s = sum(times) / 1e3
+    res = {
+        "backend": "mujoco.Renderer (OpenGL, MUJOCO_GL=" + os.environ.get("MUJOCO_GL", "") + ")",
+        "frames_per_s": len(states) * k / total_s,
+        "state_ms": _pct(times),
+        "cameras": k,
+        "resolution": "224x168",
+    }
+    _log(quiet, f"render cpu: {res['frames_per_s']:.1f} frames/s (RGB + mask, {k} cameras per state)")
+    return res, (np.stack(rgbs), np.stack(masks))
+
+
+def bench_render_warp(
+    model, states: np.ndarray, nworld: int, device: str | None, batches: int, quiet: bool
+) -> dict[str, Any]:
+    import warp
+
+    warp.config.quiet = True  # Warp prints to stdout, which carries only the JSON object
+    from spd_data._render import WarpBatchRenderer
+
+    t0 = time.perf_counter()
+    r = WarpBatchRenderer(model, nworld=nworld, device=device)
+    batch = states[np.arange(nworld) % len(states)]
+    rgb, masks = r.render_batch(batch)  # compiles kernels
+    setup_s = time.perf_counter() - t0
+    times = []
+    for _ in range(batches):
+        t0 = time.perf_counter()
+        r.render_batch(batch)
+        times.append((time.perf_counter() - t0) * 1e3)
+    k = len(r.config.cameras)
+    import warp as wp
+
+    res = {
+        "backend": "mujoco_warp batch renderer",
+        "device": str(wp.get_device(device)) + " " + (wp.get_device(device).name or ""),
+        "nworld": nworld,
+        "frames_per_s": nworld * k / (float(np.median(times)) / 1e3),
+        "batch_ms": _pct(times),
+        "setup_s": setup_s,
+        "includes": "host->device qpos copy, kinematics, camlight, BVH refit, render, device->host RGB + masks",
+    }
+    _log(quiet, f"render warp ({res['device']}, nworld {nworld}): {res['frames_per_s']:.1f} frames/s")
+    n = len(states)
+    return res, (rgb[:n], masks[:n])
+
+
+def build_bench_dataset(
+    root: Path, scene, sample, seconds: float, frames: tuple[np.ndarray, np.ndarray], codec: str, quiet: bool
+) -> Path:
+    """A training dataset of one sim episode of `seconds` with every step's images filled from `frames`."""
+    import json
+
+    import h5py
+    import mujoco
+
+    from spd_data._render import instance_map
+    from spd_data._sim_episode import SimEpisodeWriter
+    from spd_data._training_format import (
+        TrainingFormatConfig,
+        build_training_dataset,
+        rebuild_index,
+        write_images,
+    )
+    from spd_sim import home_qpos
+
+    model, data = scene.model, scene.data
+    adr = scene.qpos_adr
+    src = root / "src"
+    n_ticks = int(seconds * 60)
+    rng = np.random.default_rng(0)
+    home = home_qpos()
+    with SimEpisodeWriter(src / "bench.h5", model, json.loads(sample.to_json())) as w:
+        for i in range(n_ticks):
+            cmd = home + 0.1 * np.sin(2 * np.pi * 0.2 * i / 60 + rng.uniform(0, 0.01, 56))
+            w.append(10**9 + i * 16_666_667, cmd, data, (i // 300 % 2 == 0, False))
+            data.qpos[adr] = cmd  # kinematic playback: the bench measures data handling, not physics
+            data.time += 1 / 60
+            mujoco.mj_kinematics(model, data)
+    ds = root / "ds"
+    build_training_dataset(src, ds, TrainingFormatConfig(image_stride=1, image_codec=codec))
+    rgb, masks = frames
+    files = sorted((ds / "episodes").glob("*.h5"))
+    for p in files:
+        with h5py.File(p, "r+") as f:
+            n = f["images"].shape[0]
+            for i in range(n):
+                write_images(f, i, rgb[i % len(rgb)])
+                f["masks"][i] = masks[i % len(masks)]
+            f["rendered"][:] = True
+            f.attrs["instances_json"] = json.dumps(instance_map(model).to_json())
+    rebuild_index(ds)
+    _log(quiet, f"bench dataset ({codec}): {len(files)} training episode(s) from {n_ticks} ticks")
+    return ds
+
+
+def bench_render_dataset(
+    root: Path,
+    scene,
+    sample,
+    episodes: int,
+    seconds: float,
+    backend: str,
+    nworld: int,
+    device_sets: list[list[str]],
+    quiet: bool,
+) -> dict[str, Any]:
+    """`render_dataset_sharded` end to end (model rebuild from the task sample, batches across episodes,
+    HDF5 writes, one process per device) on `episodes` recorded episodes of `seconds` each, images every
+    8th step; once per device set, each on a fresh copy of the unrendered dataset."""
+    import json
+    import shutil
+
+    import mujoco
+
+    from spd_data._sim_episode import SimEpisodeWriter
+    from spd_data._training_format import TrainingFormatConfig, build_training_dataset, render_dataset_sharded
+    from spd_sim import home_qpos
+
+    model, data = scene.model, scene.data
+    adr = scene.qpos_adr
+    q0 = data.qpos.copy()
+    src = root / "src"
+    n_ticks = int(seconds * 60)
+    home = home_qpos()
+    for e in range(episodes):
+        rng = np.random.default_rng(e)
+        data.qpos[:] = q0
+        with SimEpisodeWriter(src / f"ep{e:03d}.h5", model, json.loads(sample.to_json())) as w:
+            phase = rng.uniform(0, 2 * np.pi, 56)
+            for i in range(n_ticks):
+                cmd = home + 0.15 * np.sin(2 * np.pi * 0.2 * i / 60 + phase)
+                w.append(10**9 + i * 16_666_667, cmd, data, (True, False))
+                data.qpos[adr] = cmd
+                data.time += 1 / 60
+                mujoco.mj_kinematics(model, data)
+    clean = root / "ds_clean"
+    build_training_dataset(src, clean, TrainingFormatConfig(image_stride=8))
+    out: dict[str, Any] = {"episodes": episodes, "seconds_per_episode": seconds, "backend": backend}
+    for devices in device_sets:
+        ds = root / f"ds_{len(devices)}"
+        shutil.copytree(clean, ds)
+        t0 = time.perf_counter()
+        frames = render_dataset_sharded(ds, devices, backend=backend, nworld=nworld) * 3
+        wall = time.perf_counter() - t0
+        out[f"devices_{len(devices)}"] = {
+            "devices": devices,
+            "frames": frames,
+            "wall_s": wall,
+            "frames_per_s": frames / wall,
+            "includes": "process start, scene rebuild, Warp setup (kernels cached), render, HDF5 writes",
+        }
+        _log(
+            quiet,
+            f"render_dataset on {devices}: {frames / wall:.1f} frames/s ({frames} frames, {wall:.1f} s)",
+        )
+        shutil.rmtree(ds)
+    if len(device_sets) > 1:
+        one, many = out[f"devices_{len(device_sets[0])}"], out[f"devices_{len(device_sets[-1])}"]
+        n = len(device_sets[-1]) / len(device_sets[0])
+        out["scaling_efficiency"] = many["frames_per_s"] / (n * one["frames_per_s"])
+    return out
+
+
+def bench_storage(ds: Path) -> dict[str, Any]:
+    import h5py
+
+    sizes = {"images": 0, "masks": 0, "lowdim": 0}
+    raw = {"images": 0, "masks": 0}
+    steps = 0
+    for p in sorted((ds / "episodes").glob("*.h5")):
+        with h5py.File(p, "r") as f:
+            steps += f["t_ns"].shape[0]
+            for name in f:
+                obj = f[name]
+                if not isinstance(obj, h5py.Dataset):
+                    continue
+                key = name if name in ("images", "masks") else "lowdim"
+                if h5py.check_vlen_dtype(obj.dtype) is not None:  # JPEG bytes live in the global heap
+                    sizes[key] += sum(int(x.size) for row in obj[:] for x in row)
+                else:
+                    sizes[key] += obj.id.get_storage_size()
+                if name == "images":
+                    raw[name] += obj.shape[0] * obj.shape[1] * 168 * 224 * 3
+                elif name == "masks":
+                    raw[name] += obj.size * obj.dtype.itemsize
+    hours = steps / 30 / 3600
+    per_h = {k: v / hours for k, v in sizes.items()}
+    total_h = sum(per_h.values())
+    stride8_h = per_h["lowdim"] + (per_h["images"] + per_h["masks"]) / 8
+    return {
+        "steps": steps,
+        "bytes_per_hour": {k: round(v) for k, v in per_h.items()},
+        "bytes_per_hour_total": round(total_h),
+        "bytes_per_hour_total_image_stride_8": round(stride8_h),
+        "image_compression_ratio": raw["images"] / max(sizes["images"], 1),
+        "mask_compression_ratio": raw["masks"] / max(sizes["masks"], 1),
+        "published_75h_tb_image_stride_1": total_h * HOURS_PUBLISHED / 1e12,
+        "published_75h_tb_image_stride_8": stride8_h * HOURS_PUBLISHED / 1e12,
+        "published_75h_steps": STEPS_PUBLISHED,
+        "published_75h_camera_frames": FRAMES_PUBLISHED,
+        "note": "sim renders of the robot-and-Jenga scene; real camera frames compress less under gzip",
+    }
+
+
+def bench_loader(
+    ds: Path, batches: int, train_batch: int, workers_list: list[int], quiet: bool
+) -> dict[str, Any]:
+    import torch
+
+    from spd_data._loader import LoaderConfig, WindowDataset, make_loader
+
+    out: dict[str, Any] = {"window_steps": 256, "batch_size": 8, "images_per_sample": 32 * 3}
+    # in-process per-sample latency
+    wds = WindowDataset(ds, LoaderConfig())
+    draws = [(0, int(s)) for s in np.random.default_rng(0).choice(wds.starts(0), 20)]
+    t_sample = []
+    for d in draws:
+        t0 = time.perf_counter()
+        wds[d]
+        t_sample.append((time.perf_counter() - t0) * 1e3)
+    out["sample_ms_in_process"] = _pct(t_sample)
+    for workers in workers_list:
+        cfg = LoaderConfig(
+            batch_size=8, num_workers=workers, samples_per_epoch=8 * (batches + 2), seed=workers
+        )
+        loader = make_loader(ds, cfg)
+        it = iter(loader)
+        next(it)
+        next(it)  # warm-up: workers started, first files open
+        times = []
+        t_all = time.perf_counter()
+        for _ in range(batches):
+            t0 = time.perf_counter()
+            b = next(it)
+            times.append((time.perf_counter() - t0) * 1e3)
+        dt = time.perf_counter() - t_all
+        out[f"samples_per_s_{workers}_workers"] = batches * 8 / dt
+        out[f"batch_ms_{workers}_workers"] = _pct(times)
+        del it, loader
+        _log(quiet, f"loader {workers} workers: {batches * 8 / dt:.1f} samples/s")
+        if workers == workers_list[-1]:
+            out["batch_pinned"] = bool(b["images"].is_pinned()) if torch.cuda.is_available() else None
+    assert b["images"].dtype == torch.uint8
+    base = workers_list[0]
+    for w in workers_list[1:]:
+        out[f"ratio_{w}_workers_vs_{base}"] = (
+            out[f"samples_per_s_{w}_workers"] / out[f"samples_per_s_{base}_workers"]
+        )
+    out["train_batch"] = train_batch
+    for w in workers_list:
+        out[f"train_steps_per_s_sustained_{w}_workers"] = out[f"samples_per_s_{w}_workers"] / train_batch
+    out["cpu_cores"] = os.cpu_count()
+    return out
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send everything written to fd 1 (Warp's and OpenGL's chatter too) to stderr while measuring, so that
+    stdout carries only the JSON object."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def run(argv: list[str]) -> dict[str, Any]:
+    with _stdout_to_stderr():
+        return _run(argv)
+
+
+def _run(argv: list[str]) -> dict[str, Any]:
+    p = argparse.ArgumentParser(prog="spd bench data")
+    p.add_argument("--quiet", "--json", action="store_true", help="no progress on stderr (--json: same)")
+    p.add_argument("--scene-task", default="jenga_tower", help="spd-sim task whose scene is rendered")
+    p.add_argument("--render-states", type=int, default=12, help="states rendered on the CPU")
+    p.add_argument("--render-backend", choices=("cpu", "warp", "both"), default="both")
+    p.add_argument("--warp-device", default=None, help="Warp device (default: Warp's default)")
+    p.add_argument("--nworld", type=int, default=16, help="worlds per Warp batch")
+    p.add_argument("--warp-batches", type=int, default=5)
+    p.add_argument("--seconds", type=float, default=60.0, help="length of the bench episode [s]")
+    p.add_argument("--batches", type=int, default=10, help="loader batches timed")
+    p.add_argument("--train-batch", type=int, default=64, help="samples a training step consumes")
+    p.add_argument("--skip-loader", action="store_true")
+    p.add_argument("--codecs", default="gzip,jpeg", help="image codecs of the storage/loader parts")
+    p.add_argument("--workers", default="0,2", help="loader worker counts timed (the first is the baseline)")
+    p.add_argument("--workdir", default=None)
+    p.add_argument(
+        "--dataset-episodes",
+        type=int,
+        default=0,
+        help="render_dataset end to end on this many episodes (0: skip)",
+    )
+    p.add_argument("--dataset-seconds", type=float, default=30.0, help="length of each of those episodes [s]")
+    p.add_argument(
+        "--dataset-devices",
+        default=None,
+        help="comma-separated devices for render_dataset (default: the --warp-device, or cpu); with several, "
+        "it runs on the first alone and then on all (scaling efficiency)",
+    )
+    a = p.parse_args(argv)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    result: dict[str, Any] = {
+        "machine": {
+            "cpu_cores": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+        },
+        "scene_task": a.scene_task,
+    }
+    scene, sample = _scene(a.scene_task)
+    result["scene"] = {"nq": scene.model.nq, "ngeom": scene.model.ngeom, "nbody": scene.model.nbody}
+    states = _states(scene.model, scene.data, a.render_states)
+    frames = None
+    if a.render_backend in ("cpu", "both"):
+        result["render_cpu"], frames = bench_render_cpu(scene.model, states, a.quiet)
+    if a.render_backend in ("warp", "both"):
+        try:
+            result["render_warp"], warp_frames = bench_render_warp(
+                scene.model, states, a.nworld, a.warp_device, a.warp_batches, a.quiet
+            )
+            frames = frames if frames is not None else warp_frames
+            if "render_cpu" in result:
+                result["render_warp"]["ratio_vs_cpu"] = (
+                    result["render_warp"]["frames_per_s"] / result["render_cpu"]["frames_per_s"]
+                )
+        except ImportError as e:
+            result["render_warp"] = {"skipped": str(e)}
+    if a.dataset_episodes > 0:
+        backend = "cpu" if a.render_backend == "cpu" else "warp"
+        devices = (a.dataset_devices or a.warp_device or "cpu").split(",")
+        sets = [devices[:1], devices] if len(devices) > 1 else [devices]
+        with tempfile.TemporaryDirectory(dir=a.workdir) as tmp:
+            result["render_dataset"] = bench_render_dataset(
+                Path(tmp),
+                scene,
+                sample,
+                a.dataset_episodes,
+                a.dataset_seconds,
+                backend,
+                a.nworld,
+                sets,
+                a.quiet,
+            )
+    if not a.skip_loader:
+        for codec in a.codecs.split(","):
+            with tempfile.TemporaryDirectory(dir=a.workdir) as tmp:
+                ds = build_bench_dataset(Path(tmp), scene, sample, a.seconds, frames, codec, a.quiet)
+                result[f"storage_{codec}"] = bench_storage(ds)
+                workers = [int(w) for w in a.workers.split(",")]
+                result[f"loader_{codec}"] = bench_loader(ds, a.batches, a.train_batch, workers, a.quiet)
+    return result
+
+
+def main() -> int:
+    import json
+
+    print(json.dumps(run(sys.argv[1:]), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,203 @@
+"""Resampling of every stream onto the 30 Hz training grid from each stream's own recorded timestamps.
+
+The rule (documented in README.md, tested in tests/test_resample.py):
+
+* Grid: `t_k = t_start + floor(k * 1e9 / 30)` ns for k = 0 .. K-1, from the latest stream start to the
+  earliest stream end (every grid time has a sample at or before it in every stream).
+* `hold` (default; commands, camera frames, contact flags): the latest sample at or before `t_k`. A command
+  holds until the next one and a frame is what a camera last delivered, so this is exact, not an estimate.
+* `linear_causal` (joint measurements `q_rad`): the line through the latest two samples at or before `t_k`,
+  evaluated at `t_k` (causal first-order extrapolation over less than one sample period). It uses no future
+  sample, removes hold's lag bias of ~v*dt/2 on moving joints (up to 8.3 ms of staleness at 120 Hz) and is
+  used only where the two samples are 0.5 to `max_gap_periods` nominal periods apart and the latest is at
+  most 1.5 periods old (else hold), so a dropout or a doubled stamp never amplifies noise.
+* Time comes only from `t_ns`; sample indices are never used as time. `tolerance_ns` (0 for real streams)
+  lets a sample stamped up to that much after `t_k` count as at `t_k`: sim ticks stamped k * 16_666_667 ns
+  land 1 ns after the 30 Hz grid, which is timestamp rounding, not latency.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+import numpy as np
+
+from spd_data._errors import InvalidConfigError
+from spd_sim.rates import TRAIN_HZ
+
+Method = Literal["hold", "linear_causal"]
+METHODS: tuple[str, ...] = ("hold", "linear_causal")
+
+
+def training_grid(
+    starts_ns: list[int] | np.ndarray, ends_ns: list[int] | np.ndarray, hz: int = TRAIN_HZ
+) -> np.ndarray:
+    """(K,) int64 grid times [ns] from max(starts) to min(ends) inclusive at `hz`; empty if they don't overlap."""
+    start, end = int(np.max(starts_ns)), int(np.min(ends_ns))
+    if end < start:
+        return np.zeros(0, np.int64)
+    n = (end - start) * hz // 10**9 + 1
+    k = np.arange(n, dtype=np.int64)
+    return start + (k * 10**9) // hz
+
+
+def latest_index(t_ns: np.ndarray, grid_ns: np.ndarray, tolerance_ns: int = 0) -> np.ndarray:
+    """(K,) index of the latest sample with `t_ns <= grid + tolerance_ns`; raises if a grid time precedes
+    every sample."""
+    idx = np.searchsorted(t_ns, np.asarray(grid_ns) + tolerance_ns, side="right") - 1
+    if idx.size and idx[0] < 0:
+        raise InvalidConfigError(
+            f"grid time {int(grid_ns[0])} ns precedes the stream's first sample {int(t_ns[0])} ns"
+        )
+    return idx
+
+
+def resample(
+    t_ns: np.ndarray,
+    values: np.ndarray,
+    grid_ns: np.ndarray,
+    method: Method = "hold",
+    *,
+    tolerance_ns: int = 0,
+    nominal_period_ns: float | None = None,
+    max_gap_periods: float = 2.0,
+) -> np.ndarray:
+    """Resample (N, ...) `values` stamped `t_ns` (N,) onto `grid_ns` (K,) -> (K, ...) by `method`."""
+    if method not in METHODS:
+        raise InvalidConfigError(f"unknown resampling method {method!r}; valid methods: {', '.join(METHODS)}")
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    values = np.asarray(values)
+    if values.shape[0] != t_ns.shape[0]:
+        raise InvalidConfigError(f"{values.shape[0]} values for {t_ns.shape[0]} timestamps")
+    i = latest_index(t_ns, grid_ns, tolerance_ns)
+    held = values[i]
+    if method == "hold":
+        return held
+    prev = np.maximum(i - 1, 0)
+    dt_ns = (t_ns[i] - t_ns[prev]).astype(np.float64)
+    if nominal_period_ns is None:
+        nominal_period_ns = float(np.median(np.diff(t_ns))) if t_ns.size > 1 else 1.0
+    since_ns = (np.asarray(grid_ns) - t_ns[i]).astype(np.float64)
+    # extrapolate only from a regular pair of recent samples: no dropout, no near-duplicate stamps
+    ok = (
+        (i > 0)
+        & (dt_ns >= 0.5 * nominal_period_ns)
+        & (dt_ns < max_gap_periods * nominal_period_ns)
+        & (since_ns <= 1.5 * nominal_period_ns)
+    )
+    frac = np.where(ok, since_ns / np.where(ok, dt_ns, 1.0), 0.0)
+    frac = frac.reshape(frac.shape + (1,) * (values.ndim - 1))
+    out = held.astype(np.float64) + frac * (held.astype(np.float64) - values[prev].astype(np.float64))
+    return out.astype(values.dtype) if np.issubdtype(values.dtype, np.floating) else out
+
+
+SIM_TOLERANCE_NS = 1_000_000
+"""Timestamp rounding allowed on sim ticks (1 ms, far below a 16.7 ms tick): see the module docstring."""
+
+JOINT_METHOD: Method = "linear_causal"
+"""Method for measured joint streams (arm and hand `q_rad`)."""
+
+
+@dataclasses.dataclass
+class GridEpisode:
+    """One episode on the 30 Hz grid. T grid steps."""
+
+    episode_id: str
+    source_kind: str
+    """"sim" or "real"."""
+    source_path: str
+    t_ns: np.ndarray
+    """(T,) int64 grid times [ns]."""
+    q_rad: np.ndarray
+    """(T, 56) float64 measured joint positions [rad] (proprioception)."""
+    command: np.ndarray
+    """(T, 56) float64 command in effect at each step [rad] (the action)."""
+    contact: np.ndarray | None
+    """(T, 2) bool per hand (left, right), or None where not recorded (real episodes)."""
+    source_index: dict[str, np.ndarray]
+    """sim: {"tick": (T,) row of the sim episode}; real: {camera name: (T,) frame index of its stream}."""
+    scene: str = ""
+    task: str = ""
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.t_ns.shape[0])
+
+    def slice(self, start: int, stop: int, episode_id: str) -> GridEpisode:
+        """Steps [start, stop) as a new episode."""
+        return dataclasses.replace(
+            self,
+            episode_id=episode_id,
+            t_ns=self.t_ns[start:stop],
+            q_rad=self.q_rad[start:stop],
+            command=self.command[start:stop],
+            contact=None if self.contact is None else self.contact[start:stop],
+            source_index={k: v[start:stop] for k, v in self.source_index.items()},
+        )
+
+
+def _scene_task(sample: dict) -> tuple[str, str]:
+    return str(sample.get("scene", "")), str(sample.get("task", ""))
+
+
+def grid_sim_episode(episode, hz: int = TRAIN_HZ) -> GridEpisode:
+    """A `SimEpisode` on the 30 Hz grid: rows by hold from their tick timestamps (1 ms rounding allowed)."""
+    t = episode.t_ns
+    grid = training_grid([t[0]], [t[-1] + SIM_TOLERANCE_NS], hz)
+    grid = grid[grid <= t[-1] + SIM_TOLERANCE_NS]
+    tick = latest_index(t, grid, SIM_TOLERANCE_NS)
+    scene, task = _scene_task(episode.task_sample)
+    return GridEpisode(
+        episode_id=episode.episode_id,
+        source_kind="sim",
+        source_path=str(episode.path),
+        t_ns=grid,
+        q_rad=episode.robot_q_rad()[tick],
+        command=episode.command[tick],
+        contact=episode.contact[tick],
+        source_index={"tick": tick},
+        scene=scene,
+        task=task,
+    )
+
+
+def grid_real_episode(episode, hz: int = TRAIN_HZ, joint_method: Method = JOINT_METHOD) -> GridEpisode:
+    """A `RealEpisode` on the 30 Hz grid: joints by `joint_method`, commands and frames by hold."""
+    from spd_data._schema import CAMERA_STREAMS, REAL_STREAMS
+    from spd_sim import joints
+
+    streams = episode.streams
+    grid = training_grid([s.t_ns[0] for s in streams.values()], [s.t_ns[-1] for s in streams.values()], hz)
+    if grid.size == 0:
+        from spd_data._errors import EpisodeFormatError
+
+        raise EpisodeFormatError(episode.path, "streams do not overlap in time")
+    q = np.zeros((grid.size, joints.NUM_JOINTS))
+    for part, sl in joints.SLICES.items():
+        s = streams[part]
+        q[:, sl] = resample(
+            s.t_ns,
+            s.data["q_rad"],
+            grid,
+            joint_method,
+            nominal_period_ns=1e9 / REAL_STREAMS[part].nominal_rate_hz,
+        )
+    cmd = streams["command"]
+    frames = {
+        cam: latest_index(streams[stream].t_ns, grid)
+        for cam, stream in CAMERA_STREAMS.items()
+        if stream in streams
+    }
+    return GridEpisode(
+        episode_id=episode.episode_id,
+        source_kind="real",
+        source_path=str(episode.path),
+        t_ns=grid,
+        q_rad=q,
+        command=resample(cmd.t_ns, cmd.data["command"], grid, "hold"),
+        contact=None,
+        source_index=frames,
+        scene=str(episode.metadata.get("scene", "")),
+        task=str(episode.metadata.get("task", "")),
+    )

@@ -1,0 +1,126 @@
+"""The versioned schemas of SPD's episode formats, defined once: names, versions, streams and datasets.
+
+Two formats (see README.md for the full layout):
+
+* `spd.sim_episode` v1: one HDF5 file per sim episode, written by `SimEpisodeWriter` (spd-vr), one row per
+  60 Hz control tick.
+* `spd.real_episode` v1: one folder per real episode, `<root>/<episode_id>/`, one HDF5 file per stream
+  (`<stream>.h5`) with its own `t_ns` and data datasets, `episode.json` metadata and a `COMPLETE` marker
+  file written last (spd-hw's recorder, or `RealEpisodeWriter`).
+
+A reader meeting another version looks for a migration in `MIGRATIONS` (schema, from_version) -> function;
+without one it raises `SchemaVersionError` naming both versions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, Literal
+
+import numpy as np
+
+from spd_sim.joints import NUM_ARM_JOINTS, NUM_HAND_JOINTS, NUM_JOINTS
+
+SIM_SCHEMA = "spd.sim_episode"
+SIM_SCHEMA_VERSION = 1
+REAL_SCHEMA = "spd.real_episode"
+REAL_SCHEMA_VERSION = 1
+TRAINING_SCHEMA = "spd.training"
+TRAINING_SCHEMA_VERSION = 1
+
+COMPLETE_MARKER = "COMPLETE"
+"""Name of the real episode's completion marker file (written last, empty)."""
+EPISODE_JSON = "episode.json"
+
+EVENT_KINDS: tuple[str, ...] = ("checkpoint", "pause", "resume", "revert", "skip")
+"""Operator events recorded in a sim episode. `revert` restores a checkpoint: the next row is a reset row."""
+
+StreamKind = Literal["camera", "arm", "hand", "command"]
+
+
+@dataclasses.dataclass(frozen=True)
+class DatasetSpec:
+    """One data dataset of a stream: trailing shape (after the N rows) and dtype; `vlen` for JPEG bytes."""
+
+    tail: tuple[int, ...]
+    dtype: str
+    required: bool = True
+    vlen: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class StreamSpec:
+    """One stream of a real episode: its kind, nominal rate (the recorded `t_ns` rules) and data datasets."""
+
+    kind: StreamKind
+    nominal_rate_hz: float
+    datasets: dict[str, DatasetSpec]
+
+
+def _joint_datasets(n: int) -> dict[str, DatasetSpec]:
+    return {
+        "q_rad": DatasetSpec((n,), "float64"),
+        "dq_rad_s": DatasetSpec((n,), "float64", required=False),
+        "tau_nm": DatasetSpec((n,), "float64", required=False),
+    }
+
+
+_CAMERA = {"jpeg": DatasetSpec((), "uint8", vlen=True)}
+REAL_STREAMS: dict[str, StreamSpec] = {
+    "cam_top": StreamSpec("camera", 30.0, _CAMERA),
+    "cam_left_wrist": StreamSpec("camera", 30.0, _CAMERA),
+    "cam_right_wrist": StreamSpec("camera", 30.0, _CAMERA),
+    "left_arm": StreamSpec("arm", 120.0, _joint_datasets(NUM_ARM_JOINTS)),
+    "right_arm": StreamSpec("arm", 120.0, _joint_datasets(NUM_ARM_JOINTS)),
+    "left_hand": StreamSpec("hand", 120.0, _joint_datasets(NUM_HAND_JOINTS)),
+    "right_hand": StreamSpec("hand", 120.0, _joint_datasets(NUM_HAND_JOINTS)),
+    "command": StreamSpec("command", 60.0, {"command": DatasetSpec((NUM_JOINTS,), "float64")}),
+}
+"""Every stream of a real episode; all are required. Camera streams are in `CAMERA_NAMES` order."""
+
+CAMERA_STREAMS: dict[str, str] = {
+    "top": "cam_top",
+    "left_wrist": "cam_left_wrist",
+    "right_wrist": "cam_right_wrist",
+}
+"""spd_sim camera name -> real episode stream name."""
+
+SIM_ROW_DATASETS: tuple[str, ...] = ("t_ns", "command", "state", "warmstart", "contact", "reset")
+"""Per-tick datasets of a sim episode (all (N, ...)); `events` is a separate table."""
+
+EVENT_DTYPE = np.dtype([("t_ns", "<i8"), ("tick", "<i8"), ("kind", "S16"), ("detail_json", "S240")])
+"""Row type of a sim episode's `events` table (fixed size, so that SWMR appends need no heap)."""
+
+Migration = Callable[[dict[str, Any]], dict[str, Any]]
+MIGRATIONS: dict[tuple[str, int], Migration] = {}
+"""(schema, from_version) -> function taking and returning the reader's raw field mapping, one version up.
+
+Empty at version 1: the first published versions. Add one entry per version bump next to the bump.
+"""
+
+
+def check_version(path: str, schema: str, found: int, supported: int) -> None:
+    """Raise `SchemaVersionError` (naming both versions) unless `found` is `supported` or migrates to it."""
+    from spd_data._errors import SchemaVersionError
+
+    if found == supported:
+        return
+    if found > supported or any((schema, v) not in MIGRATIONS for v in range(found, supported)):
+        raise SchemaVersionError(path, schema, found, supported)
+
+
+def migrate(raw: dict[str, Any], schema: str, found: int, supported: int, path: str) -> dict[str, Any]:
+    """Apply migrations from `found` up to `supported`; raise `SchemaVersionError` if one is missing."""
+    from spd_data._errors import SchemaVersionError
+
+    version = found
+    while version < supported:
+        step = MIGRATIONS.get((schema, version))
+        if step is None:
+            raise SchemaVersionError(path, schema, found, supported)
+        raw = step(raw)
+        version += 1
+    if version != supported:
+        raise SchemaVersionError(path, schema, found, supported)
+    return raw

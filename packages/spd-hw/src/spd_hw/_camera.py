@@ -1,0 +1,228 @@
+"""Cameras: RealSense D405, OpenCV capture and a sim camera, JPEG-encoded with OpenCV, and the camera process.
+
+Backends (`CAMERA_BACKENDS`), each `read() -> (rgb (H, W, 3) uint8, capture_t_ns)`:
+    sim        renders one of spd-sim's cameras (`spd_sim.CAMERA_NAMES`) with `mujoco.Renderer` at 224x168;
+               the robot pose comes from the arm and hand state topics (`set_robot_q`). MUJOCO_GL defaults to
+               `egl` (headless) when unset.
+    opencv     `cv2.VideoCapture(device)` (a V4L2 index or a path/URL).
+    realsense  pyrealsense2 (optional extra `spd-hw[realsense]`), colour stream of the camera `serial`.
+The camera process publishes `cam_<camera>` (`CameraFrame`: JPEG bytes + capture time) at 30 fps.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import os
+import time
+
+import numpy as np
+
+from spd_hw._errors import BackendUnavailable, ConfigError, SpdHwError, UnknownNameError
+from spd_hw._launcher import GraphConfig
+from spd_hw._messages import ArmState, CameraFrame, HandState
+from spd_hw._node import Node
+from spd_sim import joints
+from spd_sim.rates import CAMERA_FPS
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+_log = logging.getLogger(__name__)
+
+WIDTH_PX, HEIGHT_PX = 224, 168
+JPEG_QUALITY = 90
+
+
+def encode_jpeg(rgb: np.ndarray, quality: int = JPEG_QUALITY) -> np.ndarray:
+    """(H, W, 3) RGB uint8 -> JPEG bytes as a (n,) uint8 array."""
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise SpdHwError(f"JPEG encoding failed for an image of shape {rgb.shape}")
+    return buf.reshape(-1)
+
+
+def decode_jpeg(jpeg: np.ndarray) -> np.ndarray:
+    """JPEG bytes -> (H, W, 3) RGB uint8."""
+    import cv2
+
+    bgr = cv2.imdecode(np.asarray(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise SpdHwError("not a decodable JPEG")
+    return bgr[..., ::-1]
+
+
+def _render_model():
+    """spd-sim's robot plus what a camera needs and the bare robot lacks: lights and a table-top plane
+    (visual only: no collisions, no physics)."""
+    import mujoco
+
+    import spd_sim
+
+    spec = spd_sim.robot_spec()
+    spec.worldbody.add_light(
+        pos=[0.3, 0.0, 1.5], dir=[0.0, 0.0, -1.0], diffuse=[0.7, 0.7, 0.7], castshadow=False
+    )
+    spec.worldbody.add_light(
+        pos=[1.2, 0.0, 1.0], dir=[-0.7, 0.0, -0.7], diffuse=[0.4, 0.4, 0.4], castshadow=False
+    )
+    spec.worldbody.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0.6, 0.8, 0.01],
+        pos=[0.4, 0.0, 0.0],
+        rgba=[0.55, 0.5, 0.45, 1],
+        contype=0,
+        conaffinity=0,
+    )
+    spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
+    spec.visual.quality.offsamples = 0  # no MSAA: a third of the cost under software rendering
+    return spec.compile()
+
+
+class SimCamera:
+    """Render spd-sim camera `camera` of the bimanual robot at the pose set by `set_robot_q`."""
+
+    def __init__(self, camera: str, width_px: int = WIDTH_PX, height_px: int = HEIGHT_PX):
+        import mujoco
+
+        import spd_sim
+
+        if camera not in spd_sim.CAMERA_NAMES:
+            raise UnknownNameError("camera", camera, spd_sim.CAMERA_NAMES)
+        self.mujoco = mujoco
+        self.model = _render_model()
+        self.data = mujoco.MjData(self.model)
+        self.scene_option = mujoco.MjvOption()
+        # Visual groups, plus collision geoms where a body has no visual geom (Menagerie's offline stand-ins).
+        from spd_sim._body_meshes import render_geom_groups
+
+        self.scene_option.geomgroup[:] = render_geom_groups(self.model)
+        self.qpos_adr = spd_sim.joint_qpos_adr(self.model)
+        self.set_robot_q(spd_sim.home_qpos())
+        self.renderer = mujoco.Renderer(self.model, height_px, width_px)
+        self.camera = camera
+
+    def set_robot_q(self, q56_rad: np.ndarray) -> None:
+        self.data.qpos[self.qpos_adr] = q56_rad
+        self.mujoco.mj_kinematics(self.model, self.data)
+        self.mujoco.mj_camlight(self.model, self.data)
+
+    def read(self) -> tuple[np.ndarray, int]:
+        self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.scene_option)
+        t_ns = time.monotonic_ns()
+        return self.renderer.render(), t_ns
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+class OpenCvCamera:
+    def __init__(
+        self, camera: str, device: int | str = 0, width_px: int = WIDTH_PX, height_px: int = HEIGHT_PX
+    ):
+        import cv2
+
+        self.cv2 = cv2
+        self.cap = cv2.VideoCapture(device)
+        if not self.cap.isOpened():
+            raise SpdHwError(f"camera {camera!r}: OpenCV cannot open device {device!r}")
+        self.size = (width_px, height_px)
+
+    def read(self) -> tuple[np.ndarray, int]:
+        ok, bgr = self.cap.read()
+        t_ns = time.monotonic_ns()
+        if not ok:
+            raise SpdHwError("OpenCV capture returned no frame")
+        if (bgr.shape[1], bgr.shape[0]) != self.size:
+            bgr = self.cv2.resize(bgr, self.size, interpolation=self.cv2.INTER_AREA)
+        return bgr[..., ::-1], t_ns
+
+    def close(self) -> None:
+        self.cap.release()
+
+
+class RealSenseCamera:
+    """RealSense D405 colour stream (848x480 at 30 fps, resized to 224x168)."""
+
+    def __init__(
+        self, camera: str, serial: str | None = None, width_px: int = WIDTH_PX, height_px: int = HEIGHT_PX
+    ):
+        try:
+            rs = importlib.import_module("pyrealsense2")
+        except ImportError as e:
+            raise BackendUnavailable(
+                "camera backend 'realsense' needs pyrealsense2: install the extra `spd-hw[realsense]`, "
+                "or use backend 'opencv' or 'sim'"
+            ) from e
+        import cv2
+
+        self.cv2 = cv2
+        self.pipeline = rs.pipeline()
+        cfg = rs.config()
+        if serial:
+            cfg.enable_device(serial)
+        cfg.enable_stream(rs.stream.color, 848, 480, rs.format.rgb8, CAMERA_FPS)
+        self.pipeline.start(cfg)
+        self.size = (width_px, height_px)
+
+    def read(self) -> tuple[np.ndarray, int]:
+        frames = self.pipeline.wait_for_frames()
+        t_ns = time.monotonic_ns()
+        rgb = np.asanyarray(frames.get_color_frame().get_data())
+        return self.cv2.resize(rgb, self.size, interpolation=self.cv2.INTER_AREA), t_ns
+
+    def close(self) -> None:
+        self.pipeline.stop()
+
+
+CAMERA_BACKENDS = {"sim": SimCamera, "opencv": OpenCvCamera, "realsense": RealSenseCamera}
+
+
+def make_camera(backend: str, camera: str, **kwargs):
+    if backend not in CAMERA_BACKENDS:
+        raise UnknownNameError("camera backend", backend, CAMERA_BACKENDS)
+    return CAMERA_BACKENDS[backend](camera, **kwargs)
+
+
+def run_camera_node(name: str, params: dict, graph: GraphConfig) -> int:
+    camera = params["camera"]
+    backend_name = params.get("backend", "sim")
+    node = Node(name, graph.run_dir)
+    node.install_signal_handlers()
+    node.bind()
+    cam = make_camera(backend_name, camera, **params.get("backend_args", {}))
+    rate = float(params.get("fps", CAMERA_FPS))
+    if not 0 < rate <= 120:
+        raise ConfigError(f"camera fps must be within (0, 120], got {rate}")
+    state_subs = []
+    if backend_name == "sim":
+        # The sim camera shows the robot where the arm and hand processes say it is.
+        for side in joints.SIDES:
+            for kind, cls, sl in (
+                ("arm", ArmState, joints.arm_slice(side)),
+                ("hand", HandState, joints.hand_slice(side)),
+            ):
+                publisher = params.get(f"{side}_{kind}")
+                if publisher:
+                    topic = ArmState.topic(side) if kind == "arm" else HandState.topic(side)
+                    state_subs.append((node.subscribe(publisher, [topic]), topic, cls, sl))
+    q = cam.data.qpos[cam.qpos_adr].copy() if backend_name == "sim" else None
+    topic = CameraFrame.topic(camera)
+
+    def tick() -> None:
+        if state_subs:
+            for sub, t, cls, sl in state_subs:
+                sub.poll()
+                got = sub.get(t, cls)
+                if got is not None:
+                    q[sl] = got[0].q_rad
+            cam.set_robot_q(q)
+        rgb, t_ns = cam.read()
+        node.publish_msg(CameraFrame(jpeg=encode_jpeg(rgb), capture_t_ns=np.int64(t_ns)), topic=topic)
+
+    try:
+        node.spin(rate, tick)
+    finally:
+        cam.close()
+        node.close()
+    return 0

@@ -1,0 +1,486 @@
+"""Progress rubrics of the five evaluation tasks, computed from sim state: `(score, max_score)`.
+
+    rubric = make_rubric(task.rubric, scene)   # right after reset: it records the initial state
+    for tick in episode:
+        scene.step(command)
+        rubric.update(scene)                   # once per 60 Hz control tick
+    rubric.score, rubric.max_score
+
+A rubric is a stateful object because some stages need history (a plate was lifted, a mug was handed over).
+Stages are ordered: a stage counts only once the stages before it have been reached, so teleporting an
+object into its goal scores nothing. Stages that describe an end state (racked, hung, in the bin, placed on
+top) are re-evaluated every tick and can be lost again; stages that describe an event (lifted, handed over,
+pushed out) are latched. World frame as in `spd_sim._scene` (table top z = 0).
+
+The registry is the literal dict `RUBRICS` (name -> class); `Task.rubric` names one.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import mujoco
+import numpy as np
+
+from spd_sim import joints
+from spd_sim._assets import bottles, cups, dishes, jenga, mugs
+from spd_sim._contacts import hand_object_contacts
+from spd_sim._errors import UnknownNameError
+from spd_sim._scene import Scene
+
+LIFT_HEIGHT_M = 0.05
+"""An object counts as lifted once its centre of mass rose this far above where it started."""
+
+
+def _body_id(scene: Scene, name: str) -> int:
+    i = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, name)
+    if i < 0:
+        raise UnknownNameError("body", name, [o.body for o in scene.objects])
+    return i
+
+
+def _bodies_of_kind(scene: Scene, prefix: str) -> list[str]:
+    names = [o.body for o in scene.objects if o.free and o.body.startswith(prefix)]
+    if not names:
+        raise UnknownNameError("object", f"{prefix}*", [o.body for o in scene.objects])
+    return names
+
+
+def _in_frame(scene: Scene, body_id: int, point_world_m: np.ndarray) -> np.ndarray:
+    """`point_world_m` in the frame of body `body_id`."""
+    d = scene.data
+    return d.xmat[body_id].reshape(3, 3).T @ (np.asarray(point_world_m) - d.xpos[body_id])
+
+
+def _drawn_word(scene: Scene, rubric: str) -> str:
+    """The word the task drew (`spelling/word` in the task sample); ValueError when it drew none."""
+    word = scene.sample.values.get("spelling/word") if scene.sample is not None else None
+    if word is None:
+        raise ValueError(f"the {rubric} rubric needs a task that draws a word (spelling_blocks_spelling)")
+    return str(word)
+
+
+class Rubric(abc.ABC):
+    """Base: `update(scene)` once per control tick, then read `score` (int) and `max_score` (int)."""
+
+    name: str = ""
+    max_score: int = 0
+    stages: tuple[str, ...] = ()
+    """Stage names in order (stage i is reached when the score is >= i); `stage_names()` pads them."""
+
+    def __init__(self, scene: Scene):
+        self.score = 0
+
+    @abc.abstractmethod
+    def update(self, scene: Scene) -> int:
+        """Advance the rubric by one control tick; returns the score."""
+
+    @property
+    def progress(self) -> tuple[int, int]:
+        return self.score, self.max_score
+
+    def stage_names(self) -> tuple[str, ...]:
+        """One name per score step 1..max_score (named `stages` first, then "stage i")."""
+        named = tuple(self.stages[: self.max_score])
+        return named + tuple(f"stage {i}" for i in range(len(named) + 1, self.max_score + 1))
+
+
+class BottlesInBin(Rubric):
+    """+1 per bottle whose centre of mass is inside the bin (within its walls, below the rim); max 4."""
+
+    name = "bottles_in_bin"
+    stages = ("1 bottle in bin", "2 bottles", "3 bottles", "4 bottles")
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.bottles = [_body_id(scene, b) for b in _bodies_of_kind(scene, "bottle_")]
+        self.max_score = min(4, len(self.bottles))
+        self.bin = _body_id(scene, bottles.BIN_NAME)
+        m = scene.model
+        floor = m.geom(f"{bottles.BIN_NAME}_floor")
+        wall = m.geom(f"{bottles.BIN_NAME}_wall_x+")
+        self.inner_half_xy_m = np.array(floor.size[:2]) - bottles.BIN_WALL_M
+        self.floor_top_m = float(floor.size[2] * 2)
+        self.rim_m = float(wall.size[2] * 2)
+
+    def inside(self, scene: Scene) -> np.ndarray:
+        """(n_bottles,) bool: which bottles are in the bin now."""
+        p = np.array([_in_frame(scene, self.bin, scene.data.xipos[b]) for b in self.bottles])
+        return (
+            np.all(np.abs(p[:, :2]) < self.inner_half_xy_m, axis=1)
+            & (p[:, 2] > self.floor_top_m)
+            & (p[:, 2] < self.rim_m)
+        )
+
+    def update(self, scene: Scene) -> int:
+        self.score = int(min(self.max_score, self.inside(scene).sum()))
+        return self.score
+
+
+class PlateRacking(Rubric):
+    """Per plate: +1 once lifted (latched), then +1 while it stands in the rack, released; max 2 per plate."""
+
+    name = "plate_racking"
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.plates = _bodies_of_kind(scene, "plate_")
+        self.ids = [_body_id(scene, p) for p in self.plates]
+        self.max_score = 2 * len(self.plates)
+        self.rack = _body_id(scene, dishes.RACK_NAME)
+        self.start_z_m = np.array([scene.data.xipos[i, 2] for i in self.ids])
+        self.lifted = np.zeros(len(self.plates), dtype=bool)
+        floor = scene.model.geom(f"{dishes.RACK_NAME}_floor")
+        self.rack_half_xy_m = np.array(floor.size[:2])
+
+    def racked(self, scene: Scene) -> np.ndarray:
+        """(n_plates,) bool: standing (normal within 30 degrees of horizontal) between the rack's pin rows,
+        resting low in it, touched by no hand."""
+        held = set().union(*hand_object_contacts(scene).values())
+        out = np.zeros(len(self.plates), dtype=bool)
+        for k, (name, i) in enumerate(zip(self.plates, self.ids, strict=True)):
+            normal_z = scene.data.xmat[i].reshape(3, 3)[2, 2]
+            p = _in_frame(scene, self.rack, scene.data.xipos[i])
+            within = abs(p[0]) < self.rack_half_xy_m[0] and abs(p[1]) < self.rack_half_xy_m[1]
+            low = p[2] < dishes.RACK_BASE_HEIGHT_M + dishes.PLATE_RADIUS_RANGE_M[1] + 0.02
+            out[k] = abs(normal_z) < 0.5 and within and low and name not in held
+        return out
+
+    def update(self, scene: Scene) -> int:
+        z = np.array([scene.data.xipos[i, 2] for i in self.ids])
+        self.lifted |= z > self.start_z_m + LIFT_HEIGHT_M
+        self.score = int(self.lifted.sum() + (self.lifted & self.racked(scene)).sum())
+        return self.score
+
+
+class CupStacking(Rubric):
+    """Six cups into an upside-down 3-2-1 pyramid; max 8.
+
+    +1 per bottom-row cup (mouth down on the table, no cup nested over it), at most 3;
+    +1 per middle cup (mouth down, resting on two counted bottom cups), at most 2;
+    +1 for the top cup (mouth down, resting on the two counted middle cups);
+    +1 when all six are in place; +1 when the complete pyramid stands with no hand touching a cup.
+    """
+
+    name = "cup_stacking"
+    max_score = 8
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.cups = _bodies_of_kind(scene, "cup_")
+        self.ids = [_body_id(scene, c) for c in self.cups]
+        # All cups of a set are identical: read the dimensions back from the compiled model.
+        m = scene.model
+        lip = m.geom(f"{self.cups[0]}_lip_00")
+        self.level_height_m = float(lip.pos[2] + cups.LIP_RADIUS_M)
+        """Height of one pyramid level: a mouth-down cup's origin above its support."""
+        lip_radius = float(np.linalg.norm(lip.pos[:2]))
+        bottom_radius = float(m.geom(f"{self.cups[0]}_bottom").size[0])
+        self.support_dist_m = (0.5 * lip_radius, lip_radius + 0.8 * bottom_radius)
+        """Horizontal distance from an upper cup to each of its two supports for its lip to rest on their
+        bottoms (nominally about one lip radius)."""
+
+    def placement(self, scene: Scene) -> tuple[int, int, int]:
+        """Counted cups per level (bottom, middle, top) now."""
+        d = scene.data
+        pos = np.array([d.xpos[i] for i in self.ids])
+        inverted = np.array([d.xmat[i].reshape(3, 3)[2, 2] < -0.9 for i in self.ids])
+        h = self.level_height_m
+        level = np.full(len(self.ids), -1)
+        for k in range(len(self.ids)):
+            if inverted[k]:
+                lv = int(np.round(pos[k, 2] / h)) - 1
+                if 0 <= lv <= 2 and abs(pos[k, 2] - (lv + 1) * h) < 0.012:
+                    level[k] = lv
+        xy = pos[:, :2]
+        dist = np.linalg.norm(xy[:, None] - xy[None], axis=2)
+        # Bottom: not covered by a nested cup (one within 2 cm horizontally and less than a level above).
+        dz = pos[:, 2][None, :] - pos[:, 2][:, None]  # dz[k, j]: how far cup j is above cup k
+        nested_over = (dist < 0.02) & (dz > 0) & (dz < 0.6 * h)
+        bottom = [k for k in range(len(self.ids)) if level[k] == 0 and not nested_over[k].any()]
+
+        def supported(candidates: list[int], supports: list[int]) -> list[int]:
+            lo, hi = self.support_dist_m
+            return [k for k in candidates if sum(lo < dist[k, s] < hi for s in supports) >= 2]
+
+        middle = supported([k for k in range(len(self.ids)) if level[k] == 1], bottom)[:2]
+        top = supported([k for k in range(len(self.ids)) if level[k] == 2], middle)[:1]
+        return min(3, len(bottom)), len(middle), len(top)
+
+    def update(self, scene: Scene) -> int:
+        b, mid, t = self.placement(scene)
+        score = b + mid + t  # an upper cup counts only on counted supports, so levels fill in order
+        complete = b == 3 and mid == 2 and t == 1
+        if complete:
+            held = set().union(*hand_object_contacts(scene).values())
+            score += 1 + int(not held.intersection(self.cups))
+        self.score = score
+        return score
+
+
+class JengaExtract(Rubric):
+    """Push a block out of the middle of the tower, pull it free without collapse, place it on top; max 3.
+
+    Middle block: any brick below the top two layers and above the bottom one. Stages:
+    1. pushed (latched): it moved `PUSH_M` along its long axis out of its slot;
+    2. pulled free (latched, after 1): its centre is more than a brick length from its slot;
+    3. on top (now, after 2): it rests above the top layer, within the tower's footprint, released.
+    The tower must stand for any stage to count: every other brick (but the top layer, which may shift while
+    the block is placed on it) within `COLLAPSE_M` of where it started, horizontally and vertically (a
+    settled tower sinks ~0.8 mm per layer into its soft contacts, ~14 mm at the top).
+    """
+
+    name = "jenga"
+    max_score = 3
+    stages = ("pushed out", "pulled free", "on top")
+    PUSH_M = 0.015
+    COLLAPSE_M = 0.03
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.bricks = _bodies_of_kind(scene, "brick_")
+        if len(self.bricks) != jenga.N_BRICKS:
+            raise ValueError(
+                f"the jenga rubric needs the {jenga.N_BRICKS}-brick tower, got {len(self.bricks)}"
+            )
+        self.ids = np.array([_body_id(scene, b) for b in self.bricks])
+        d = scene.data
+        self.start_pos_m = d.xpos[self.ids].copy()
+        self.start_axis = np.array([d.xmat[i].reshape(3, 3)[:, 0] for i in self.ids])
+        self.layer = np.arange(len(self.ids)) // jenga.BRICKS_PER_LAYER
+        self.middle = (self.layer >= 1) & (self.layer <= jenga.N_LAYERS - 3)
+        self.center_xy_m = self.start_pos_m[:, :2].mean(axis=0)
+        self.top_layer = np.flatnonzero(self.layer == jenga.N_LAYERS - 1)
+        self.block: int | None = None
+        self.pushed = False
+        self.pulled = False
+
+    def top_z_m(self, scene: Scene) -> float:
+        """Height of the top layer's highest brick centre now."""
+        return float(scene.data.xpos[self.ids[self.top_layer], 2].max())
+
+    def collapsed(self, scene: Scene, moved: int | None) -> bool:
+        delta = scene.data.xpos[self.ids] - self.start_pos_m
+        disp = np.maximum(np.linalg.norm(delta[:, :2], axis=1), np.abs(delta[:, 2]))
+        others = np.ones(len(self.ids), dtype=bool)
+        others[self.layer == jenga.N_LAYERS - 1] = False
+        if moved is not None:
+            others[moved] = False
+        return bool(np.any(disp[others] > self.COLLAPSE_M))
+
+    def update(self, scene: Scene) -> int:
+        d = scene.data
+        delta = d.xpos[self.ids] - self.start_pos_m
+        along = np.abs(np.einsum("ij,ij->i", delta, self.start_axis))
+        if self.block is None:
+            candidates = np.flatnonzero(self.middle & (along > self.PUSH_M))
+            if len(candidates) == 1 and not self.collapsed(scene, int(candidates[0])):
+                self.block = int(candidates[0])
+                self.pushed = True
+        if self.block is None:
+            self.score = 0
+            return 0
+        k = self.block
+        standing = not self.collapsed(scene, k)
+        if self.pushed and not self.pulled and standing:
+            self.pulled = bool(np.linalg.norm(delta[k, :2]) > jenga.BRICK_SIZE_M[0])
+        on_top = False
+        if self.pulled and standing:
+            pos = d.xpos[self.ids[k]]
+            held = set().union(*hand_object_contacts(scene).values())
+            on_top = (
+                pos[2] > self.top_z_m(scene) + 0.5 * jenga.BRICK_SIZE_M[2]
+                and np.linalg.norm(pos[:2] - self.center_xy_m) < 0.04
+                and self.bricks[k] not in held
+                and np.linalg.norm(d.cvel[self.ids[k]]) < 0.1
+            )
+        self.score = int(self.pushed) + int(self.pulled) + int(on_top)
+        return self.score
+
+
+class MugHanging(Rubric):
+    """Lift a mug, hand it over to the other hand, hang it on a hook of the mug tree; max 3.
+
+    1. lifted (latched): its centre of mass `LIFT_HEIGHT_M` above the start while a hand touches it; the
+       hand that then holds it alone is the giver;
+    2. handed over (latched, after 1): still lifted and held by the other hand alone;
+    3. hung (now, after 2): a hook passes through the handle's opening, no hand touches the mug, and it is
+       still lifted. Checked geometrically (hook centreline against the handle loop), not through contacts,
+       because MuJoCo does not collide a sleeping mug with the static tree.
+    With several mugs the best mug's stages count.
+    """
+
+    name = "mug_hanging"
+    max_score = 3
+    stages = ("lifted", "handed over", "hung")
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.mugs = _bodies_of_kind(scene, "mug_")
+        self.ids = [_body_id(scene, b) for b in self.mugs]
+        self.start_z_m = np.array([scene.data.xipos[i, 2] for i in self.ids])
+        self.giver: list[str | None] = [None] * len(self.mugs)
+        self.lifted = [False] * len(self.mugs)
+        self.handed_over = [False] * len(self.mugs)
+        m = scene.model
+        tree = _body_id(scene, mugs.TREE_NAME)
+        self.tree = tree
+        self.hooks_tree_m = [mugs.hook_segment_m(yaw, height) for yaw, height in mugs.HOOKS]
+        self.handle_loops_m = [self._handle_loop(m, name) for name in self.mugs]
+
+    @staticmethod
+    def _handle_loop(m: mujoco.MjModel, mug: str) -> tuple[np.ndarray, float]:
+        """The handle's centreline as (n, 2) points (x, z) in the mug frame, and the mug's outer radius."""
+        points = []
+        k = 0
+        while mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{mug}_handle_{k}") >= 0:
+            g = m.geom(f"{mug}_handle_{k}")
+            axis = np.zeros(9)
+            mujoco.mju_quat2Mat(axis, g.quat)
+            half = axis.reshape(3, 3)[:, 2] * g.size[1]
+            points += [g.pos - half, g.pos + half]
+            k += 1
+        pts = np.array(points)[:, [0, 2]]
+        return pts, float(m.geom(f"{mug}_bottom").size[0])
+
+    def hook_through_handle(self, scene: Scene, k: int) -> bool:
+        """Whether a hook's centreline crosses the mug's handle plane (mug y = 0) inside the handle loop."""
+        d = scene.data
+        R_wt, p_wt = d.xmat[self.tree].reshape(3, 3), d.xpos[self.tree]
+        loop, radius = self.handle_loops_m[k]
+        for root, tip in self.hooks_tree_m:
+            a = _in_frame(scene, self.ids[k], p_wt + R_wt @ root)
+            b = _in_frame(scene, self.ids[k], p_wt + R_wt @ tip)
+            if (a[1] > 0) == (b[1] > 0):
+                continue
+            c = a + (b - a) * (a[1] / (a[1] - b[1]))  # where the hook pierces y = 0
+            if radius < c[0] < loop[:, 0].max() and loop[:, 1].min() < c[2] < loop[:, 1].max():
+                return True
+        return False
+
+    def update(self, scene: Scene) -> int:
+        hands = hand_object_contacts(scene)
+        best = 0
+        for k, (name, i) in enumerate(zip(self.mugs, self.ids, strict=True)):
+            holding = {side for side in joints.SIDES if name in hands[side]}
+            high = scene.data.xipos[i, 2] > self.start_z_m[k] + LIFT_HEIGHT_M
+            if not self.lifted[k] and holding and high:
+                self.lifted[k] = True
+            if self.lifted[k] and self.giver[k] is None and len(holding) == 1:
+                self.giver[k] = next(iter(holding))
+            if self.giver[k] is not None and not self.handed_over[k] and high and len(holding) == 1:
+                self.handed_over[k] = next(iter(holding)) != self.giver[k]
+            hung = self.handed_over[k] and not holding and high and self.hook_through_handle(scene, k)
+            best = max(best, int(self.lifted[k]) + int(self.handed_over[k]) + int(hung))
+        self.score = best
+        return best
+
+
+class SpellingFirstLetter(Rubric):
+    """The first step of spelling the drawn word: slide its first letter onto the mark; max 2.
+
+    1. moved (latched): the block came 3 cm closer to the mark while a hand touched it;
+    2. placed (end state, after 1): its centre within `PLACE_TOL_M` of the mark, released (a cube rests on
+       any face).
+    The mark is `MARK_XY_M` (world frame), in front of the robot between the hands, where the word starts.
+    """
+
+    name = "spelling_first_letter"
+    max_score = 2
+    stages = ("first letter moved", "first letter on the mark")
+    MARK_XY_M = np.array([0.34, 0.0])
+    PLACE_TOL_M = 0.04
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.word = _drawn_word(scene, self.name)
+        first = next(o for o in scene.objects if o.kind == f"block_{self.word[0]}")
+        self.body = first.body
+        self.id = _body_id(scene, first.body)
+        self.start_dist_m = float(np.linalg.norm(scene.data.xipos[self.id, :2] - self.MARK_XY_M))
+        self.moved = False
+
+    def update(self, scene: Scene) -> int:
+        held = set().union(*hand_object_contacts(scene).values())
+        dist = float(np.linalg.norm(scene.data.xipos[self.id, :2] - self.MARK_XY_M))
+        if not self.moved and self.body in held and dist < self.start_dist_m - 0.03:
+            self.moved = True
+        placed = self.moved and self.body not in held and dist < self.PLACE_TOL_M
+        self.score = int(self.moved) + int(placed)
+        return self.score
+
+
+class SpellingWord(Rubric):
+    """The whole drawn word in a row, left to right as seen from the robot; max = the word's length.
+
+    Letter i counts when a block of that letter, touched by a hand at some tick since reset (latched, so a
+    block that happens to start on a slot does not count), lies with its centre within `PLACE_TOL_M` of
+    slot i and no hand touches it (end state), and only while letters 0..i-1 count (in order; each block
+    fills one slot, so a doubled letter needs two blocks). Any block of the right letter fills a slot (two
+    E blocks are interchangeable). Slot i is `SpellingFirstLetter.MARK_XY_M + i * spacing * ROW_DIR_XY`
+    (world frame): the robot stands at -x looking along +x, so its left-to-right is world +y to -y. The
+    spacing is the largest edge among the word's blocks (`<body>/edge_m` in the sample) plus `GAP_M`, so
+    neighbours fit side by side with a gap the hand need not hit.
+    """
+
+    name = "spelling_word"
+    stages = (
+        "1 letter placed",
+        "2 letters placed",
+        "3 letters placed",
+        "4 letters placed",
+        "5 letters placed",
+    )
+    MARK_XY_M = SpellingFirstLetter.MARK_XY_M
+    ROW_DIR_XY = np.array([0.0, -1.0])
+    GAP_M = 0.02
+    PLACE_TOL_M = 0.04
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.word = _drawn_word(scene, self.name)
+        self.max_score = len(self.word)
+        self.candidates = [[o.body for o in scene.objects if o.kind == f"block_{c}"] for c in self.word]
+        # The scene builds the word's letters first, in order: block_00, block_01, ...
+        word_blocks = [f"block_{i:02d}" for i in range(len(self.word))]
+        self.spacing_m = max(float(scene.sample.values[f"{b}/edge_m"]) for b in word_blocks) + self.GAP_M
+        self.slots_xy_m = [
+            self.MARK_XY_M + i * self.spacing_m * self.ROW_DIR_XY for i in range(len(self.word))
+        ]
+        self.ids = {b: _body_id(scene, b) for bodies in self.candidates for b in bodies}
+        self.touched: set[str] = set()
+
+    def update(self, scene: Scene) -> int:
+        held = set().union(*hand_object_contacts(scene).values())
+        self.touched |= held & set(self.ids)
+        used: set[str] = set()
+        score = 0
+        for bodies, slot in zip(self.candidates, self.slots_xy_m, strict=True):
+            free = [b for b in bodies if b in self.touched and b not in held and b not in used]
+            dists = [float(np.linalg.norm(scene.data.xipos[self.ids[b], :2] - slot)) for b in free]
+            if not dists or min(dists) >= self.PLACE_TOL_M:
+                break
+            used.add(free[int(np.argmin(dists))])
+            score += 1
+        self.score = score
+        return score
+
+
+RUBRICS: dict[str, type[Rubric]] = {
+    "bottles_in_bin": BottlesInBin,
+    "cup_stacking": CupStacking,
+    "jenga": JengaExtract,
+    "mug_hanging": MugHanging,
+    "plate_racking": PlateRacking,
+    "spelling_first_letter": SpellingFirstLetter,
+    "spelling_word": SpellingWord,
+}
+
+
+def make_rubric(name: str, scene: Scene) -> Rubric:
+    """The rubric `name` for `scene`, which must be at its initial state (the rubric records it)."""
+    try:
+        cls = RUBRICS[name]
+    except KeyError:
+        raise UnknownNameError("rubric", name, RUBRICS) from None
+    return cls(scene)

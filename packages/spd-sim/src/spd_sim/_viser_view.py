@@ -1,0 +1,131 @@
+"""A live browser view of a scene with Viser: every body as a mesh, camera frustums, updated as the sim runs.
+
+Needs the `viz` extra (`pip install spd-sim[viz]`). Binds to 127.0.0.1 unless told otherwise.
+
+    view = SceneView(server, scene.model)   # adds meshes once
+    view.update(scene.data)                 # moves them (call at up to 60 Hz)
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import mujoco
+import numpy as np
+
+from spd_sim._body_meshes import body_meshes
+from spd_sim._robot import CAMERA_NAMES, D405
+from spd_sim.rates import CONTROL_DT_S
+
+
+def _import_viser():
+    try:
+        import viser
+    except ImportError as e:
+        raise ImportError("the Viser view needs viser: pip install 'spd-sim[viz]'") from e
+    return viser
+
+
+class SceneView:
+    """Viser scene nodes mirroring a MuJoCo model: one frame + mesh per body, frustums for SPD's cameras."""
+
+    def __init__(self, server, model: mujoco.MjModel, root: str = "/sim", show_cameras: bool = True):
+        self.server = server
+        self.model = model
+        self.root = root
+        self._frames: dict[int, object] = {}
+        self._cams: dict[int, object] = {}
+        for mesh in body_meshes(model):
+            path = f"{root}/{mesh.body_name}"
+            frame = server.scene.add_frame(path, show_axes=False)
+            color = mesh.mean_color_rgba
+            server.scene.add_mesh_simple(
+                f"{path}/mesh",
+                vertices=mesh.vertices_m,
+                faces=mesh.faces,
+                color=tuple(int(c) for c in color[:3]),
+                opacity=float(color[3]) / 255.0 if color[3] < 255 else None,
+            )
+            self._frames[mesh.body_id] = frame
+        if show_cameras:
+            aspect = D405.width_px / D405.height_px
+            for name in CAMERA_NAMES:
+                cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+                if cid < 0:
+                    continue
+                self._cams[cid] = server.scene.add_camera_frustum(
+                    f"{root}/cameras/{name}",
+                    fov=np.deg2rad(D405.fovy_deg),
+                    aspect=aspect,
+                    scale=0.03,
+                    color=(40, 120, 255),
+                )
+
+    def update(self, data: mujoco.MjData) -> None:
+        """Move every body (and camera frustum) to its pose in `data` (world frame, w-x-y-z)."""
+        with self.server.atomic():
+            for b, frame in self._frames.items():
+                frame.position = data.xpos[b]
+                frame.wxyz = data.xquat[b]
+            for c, handle in self._cams.items():
+                # MuJoCo cameras look along -z with +y up; Viser frustums along +z with -y up (OpenCV).
+                R = data.cam_xmat[c].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])
+                q = np.zeros(4)
+                mujoco.mju_mat2Quat(q, R.flatten())
+                handle.position = data.cam_xpos[c]
+                handle.wxyz = q
+
+
+def serve_scene(
+    scene,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    duration_s: float | None = None,
+    ready: threading.Event | None = None,
+    stop: threading.Event | None = None,
+) -> None:
+    """Serve `scene` (an `spd_sim.Scene`) in Viser and step it in real time, robot holding its home pose.
+
+    GUI: pause/resume and reset. Runs until `duration_s` passes, `stop` is set, or Ctrl-C.
+    """
+    viser = _import_viser()
+    server = viser.ViserServer(host=host, port=port, verbose=False)
+    server.scene.set_up_direction("+z")
+    # Start where an operator stands: across the table, looking back at the robot.
+    server.initial_camera.position = (1.25, 0.0, 0.75)
+    server.initial_camera.look_at = (0.3, 0.0, 0.1)
+    view = SceneView(server, scene.model)
+    paused = server.gui.add_checkbox("Pause", initial_value=False)
+    reset = server.gui.add_button("Reset")
+    prompt = getattr(scene, "prompt", None)
+    server.gui.add_markdown(f"**{scene.name}**" + (f": {prompt}" if prompt else ""))
+    sim_time = server.gui.add_number("Sim time [s]", initial_value=0.0, disabled=True)
+
+    @reset.on_click
+    def _(_event) -> None:
+        scene.set_state(scene.initial_state)
+
+    view.update(scene.data)
+    if ready is not None:
+        ready.set()
+    t_start = time.monotonic()
+    next_tick = t_start
+    try:
+        while (duration_s is None or time.monotonic() - t_start < duration_s) and not (
+            stop and stop.is_set()
+        ):
+            if not paused.value:
+                scene.step()
+                view.update(scene.data)
+                sim_time.value = round(float(scene.data.time), 2)
+            next_tick += CONTROL_DT_S
+            delay = next_tick - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                next_tick = time.monotonic()  # running behind real time: don't try to catch up
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()

@@ -1,1 +1,0 @@
-"""One module per scene; the registry is the literal dict `SCENES` in `spd_sim.scenes.registry`."""

@@ -1,0 +1,20 @@
+"""Errors of spd-vr. Each names the problem and, where there is a choice, the valid choices."""
+
+from __future__ import annotations
+
+
+class SpdVrError(Exception):
+    """Root of every error raised by spd_vr."""
+
+
+class MessageRejected(SpdVrError, ValueError):
+    """A client message that was dropped; `reason` is one of `spd_vr._messages.REJECT_REASONS`."""
+
+    def __init__(self, reason: str, detail: str):
+        self.reason = reason
+        self.detail = detail
+        super().__init__(f"{reason}: {detail}")
+
+
+class InvalidConfigError(SpdVrError, ValueError):
+    """A collection or server setting that cannot work (unknown task for the scene, half a TLS pair, ...)."""

@@ -1,0 +1,50 @@
+"""The scripted operator: demonstrations in sim without a headset, through the path a human takes.
+
+    from spd_vr._scripted import run_episode
+    result = run_episode("jenga_tower_extract", seed=3, out_dir="episodes/")   # recorded like spd-vr's
+
+`SCRIPTS` is the literal registry task -> operator script (one module per scene).
+"""
+
+from __future__ import annotations
+
+from spd_vr._scripted.bottles import bottles_toss
+from spd_vr._scripted.jenga import jenga_push
+from spd_vr._scripted.mugs import mug_lift
+from spd_vr._scripted.operator import EpisodeResult, Operator, Script, hand_shape, run_episode, summarize
+from spd_vr._scripted.spelling import spelling_first_letter
+
+SCRIPTS: dict[str, Script] = {
+    "bottles_toss_in_bin": bottles_toss,
+    "jenga_tower_extract": jenga_push,
+    "mugs_hang_mug": mug_lift,
+    "spelling_blocks_spelling": spelling_first_letter,
+}
+"""Task name -> operator script."""
+
+
+def script_for(task: str) -> Script:
+    """The operator script of `task`; LookupError names the scripted tasks."""
+    try:
+        return SCRIPTS[task]
+    except KeyError:
+        raise LookupError(
+            f"no operator script for task {task!r}; scripted tasks: {', '.join(sorted(SCRIPTS))}"
+        ) from None
+
+
+def scripted_tasks() -> list[str]:
+    return sorted(SCRIPTS)
+
+
+__all__ = [
+    "SCRIPTS",
+    "EpisodeResult",
+    "Operator",
+    "Script",
+    "hand_shape",
+    "run_episode",
+    "script_for",
+    "scripted_tasks",
+    "summarize",
+]
