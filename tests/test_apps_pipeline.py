@@ -15,15 +15,10 @@ os.environ.setdefault("LP_NUM_THREADS", "1")  # see spd_apps.cli._environment_de
 def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):
     import torch
 
-    from spd_data._loader import PolicyBatches
-    from spd_data._training_format import TrainingFormatConfig, build_training_dataset, render_dataset
+    from spd_data import PolicyBatches, TrainingFormatConfig, build_training_dataset, render_dataset
     from spd_hw import JointSpeedClamp
-    from spd_policy._batch import PolicyBatch
-    from spd_policy._model import Policy, PolicyConfig
-    from spd_policy._normalization import Normalization
-    from spd_policy._runtime import PolicyRuntime
-    from spd_vr._policy_rollout import rollout
-    from spd_vr._scripted import run_episode
+    from spd_policy import Normalization, Policy, PolicyBatch, PolicyConfig, PolicyRuntime
+    from spd_vr import rollout, run_episode
 
     # 2.5 s of the Jenga script: forming the pointing hand and the approach (no tower contact yet: fast).
     r = run_episode("jenga_tower_extract", 3, tmp_path / "episodes", max_duration_s=2.5)

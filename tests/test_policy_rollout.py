@@ -13,7 +13,7 @@ from spd_data import read_sim_episode
 from spd_hw import JointSpeedClamp
 from spd_sim import joints
 from spd_sim.rates import ACTION_CHUNK, IMAGE_EVERY_STEPS, TRAIN_HZ
-from spd_vr._policy_rollout import rollout
+from spd_vr import rollout
 
 
 class ReachPolicy:

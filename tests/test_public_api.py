@@ -94,7 +94,10 @@ def violations_in(path: Path, source: str | None = None) -> list[Violation]:
             if why := _check_module_path(node.module):
                 out.append(Violation(rel, node.lineno, why))
                 continue
-            out += [Violation(rel, node.lineno, w) for w in _check_names(node.module, [a.name for a in node.names])]
+            out += [
+                Violation(rel, node.lineno, w)
+                for w in _check_names(node.module, [a.name for a in node.names])
+            ]
             for a in node.names:  # a namespace re-exported by name (`from spd_sim import tasks`)
                 obj = getattr(importlib.import_module(node.module), a.name, None)
                 if isinstance(obj, type(ast)):
@@ -109,7 +112,7 @@ def violations_in(path: Path, source: str | None = None) -> list[Violation]:
         if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
             module = aliases[node.value.id]
             exported = _public_all(module)
-            if exported is None or node.attr not in exported:
+            if not node.attr.startswith("__") and (exported is None or node.attr not in exported):
                 out.append(Violation(rel, node.lineno, f"{module}.{node.attr} is not in {module}.__all__"))
     return out
 
@@ -163,7 +166,9 @@ def test_each_readme_api_table_names_exactly_the_exported_names(package):
     exported = _public_all(package)
     assert exported is not None, f"{package} has no __all__"
     exported.discard("__version__")
-    assert len(listed) == len(set(listed)), f"names listed twice: {sorted(n for n in listed if listed.count(n) > 1)}"
+    assert len(listed) == len(set(listed)), (
+        f"names listed twice: {sorted(n for n in listed if listed.count(n) > 1)}"
+    )
     assert set(listed) == exported, (
         f"{package} README API table vs __all__: missing {sorted(exported - set(listed))}, "
         f"not exported {sorted(set(listed) - exported)}"

@@ -31,9 +31,7 @@ def checkpoint(tmp_path_factory):
     """A run folder with an untrained small policy checkpoint carrying identity normalisation statistics."""
     import torch
 
-    from spd_policy._checkpoint import save_checkpoint
-    from spd_policy._model import Policy, PolicyConfig
-    from spd_policy._normalization import Normalization
+    from spd_policy import Normalization, Policy, PolicyConfig, save_checkpoint
 
     run = tmp_path_factory.mktemp("policy_run")
     torch.manual_seed(0)
@@ -87,7 +85,7 @@ def test_the_speed_clamp_held_on_every_published_command(cli_run):
 
 
 def test_the_arms_tracked_the_policys_commands(cli_run):
-    from spd_hw._messages import Safety
+    from spd_hw import Safety
 
     ep = cli_run[1]
     cmd = _stream(ep, "command")
@@ -102,9 +100,7 @@ def test_the_arms_tracked_the_policys_commands(cli_run):
 
 
 def test_killing_the_policy_process_makes_the_arms_safe_within_the_bound(checkpoint, tmp_path_factory):
-    from spd_hw._messages import Safety
-    from spd_hw._teleop import SIM_WATCHDOG, read_stats
-    from spd_hw._watchdog import FAULT_CODES, WatchdogConfig
+    from spd_hw import FAULT_CODES, SIM_WATCHDOG, Safety, WatchdogConfig, read_stats
 
     out = tmp_path_factory.mktemp("kill_episodes")
     policy = PolicyNodeConfig(checkpoint=str(checkpoint), arm_speed_rad_s=ARM_SPEED_RAD_S)
@@ -144,9 +140,8 @@ def test_the_policy_node_can_use_a_policy_server(checkpoint, tmp_path_factory):
     """`spd deploy --real --sim --server ws://...`: the policy node steps a `spd serve` server instead."""
     import threading
 
-    from spd_hw._teleop import read_stats
-    from spd_policy._runtime import PolicyRuntime
-    from spd_policy._serving import PolicyServer
+    from spd_hw import read_stats
+    from spd_policy import PolicyRuntime, PolicyServer
 
     srv = PolicyServer(PolicyRuntime.load(checkpoint).new_session, "127.0.0.1", 0, token=None)
     thread = threading.Thread(target=srv.serve_forever, daemon=True)
@@ -215,7 +210,7 @@ def test_station_flags_fill_the_robot_graph_without_hardware(tmp_path):
 
 def test_station_defaults_and_opencv_devices():
     from spd_apps.cmd_deploy import real_deploy_config
-    from spd_hw._teleop import RobotTeleopConfig
+    from spd_hw import RobotTeleopConfig
 
     robot = real_deploy_config(_deploy_args("--pedal-backend", "keyboard")).robot
     base = RobotTeleopConfig()

@@ -58,8 +58,7 @@ def test_camera_jpegs_decode_to_rgb_at_the_policys_image_size():
 
 
 def _untrained_run(run):
-    from spd_policy._checkpoint import save_checkpoint
-    from spd_policy._model import Policy, PolicyConfig
+    from spd_policy import Policy, PolicyConfig, save_checkpoint
 
     model = Policy(PolicyConfig.tiny())
     save_checkpoint(run, 0, model, dict(model.state_dict()), [], {"train": {"model": model.cfg.to_dict()}})
@@ -71,7 +70,7 @@ def test_runs_from_before_checkpoints_carried_statistics_read_the_run_folders_co
     import json
 
     from spd_apps.policy_node import load_local_policy
-    from spd_data._stats import NormStats
+    from spd_data import NormStats
 
     run = _untrained_run(tmp_path / "run")
     rng = np.random.default_rng(0)

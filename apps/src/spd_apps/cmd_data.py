@@ -23,8 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build(argv: list[str]) -> int:
-    from spd_data._contact_cuts import ContactCutConfig
-    from spd_data._training_format import TrainingFormatConfig, build_training_dataset
+    from spd_data import ContactCutConfig, TrainingFormatConfig, build_training_dataset
 
     p = argparse.ArgumentParser(prog="spd data build", description="validate, resample, contact-cut, write")
     p.add_argument("episodes", help="folder of recorded episodes (sim or real), searched recursively")
@@ -52,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if args.action == "build":
         return build(args.argv)
     if args.action == "stats":
-        from spd_data._stats import main
+        from spd_data import main
 
         return main(args.argv)
     candidates, purpose = {

@@ -69,8 +69,8 @@ class Stage:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spd_data._training_format import TrainingFormatConfig, build_training_dataset, render_dataset
-    from spd_vr._scripted import run_episode
+    from spd_data import TrainingFormatConfig, build_training_dataset, render_dataset
+    from spd_vr import run_episode
 
     if args.quick:
         args.episodes, args.steps, args.trials, args.trial_s = 1, 10, 1, 2.0
@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
 
     stage.begin("eval", f"closed-loop evaluation: {args.trials} trial(s) of {args.trial_s:.0f} s in sim")
     from spd_apps.cmd_eval import evaluate
-    from spd_policy._runtime import PolicyRuntime
+    from spd_policy import PolicyRuntime
 
     policy = PolicyRuntime.load(run_dir)
     rows, csv_path, md_path, stage_png = evaluate(

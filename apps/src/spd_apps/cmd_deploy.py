@@ -129,7 +129,7 @@ def _hex_id(text: str, what: str) -> int:
 
 def robot_config(args: argparse.Namespace):
     """The station flags -> `spd_hw._teleop.RobotTeleopConfig` (unset flags keep its defaults)."""
-    from spd_hw._teleop import RobotTeleopConfig
+    from spd_hw import RobotTeleopConfig
     from spd_sim import CAMERA_NAMES
 
     base = RobotTeleopConfig()
@@ -234,7 +234,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from spd_hw import JointSpeedClamp
-    from spd_vr._policy_rollout import rollout
+    from spd_vr import rollout
 
     if args.real:
         return run_real(args)
@@ -269,7 +269,7 @@ def run_real(args: argparse.Namespace) -> int:
     import json
 
     from spd_apps.real_deploy import POLICY_PROCESS, start_real_deploy
-    from spd_hw._teleop import report
+    from spd_hw import report
 
     config = real_deploy_config(args)
     if not args.quiet:

@@ -205,7 +205,7 @@ def run_checks(listen_s: float = 0.3) -> list:
     does not import, one FAIL line says so instead of a traceback."""
     checks: list = [check_python(), *check_packages(), check_rendering(), check_menagerie(), check_gpu()]
     try:
-        from spd_hw._station_check import station_checks
+        from spd_hw import station_checks
     except Exception as e:  # the doctor reports a broken install, it does not crash on it
         checks.append(
             Check(

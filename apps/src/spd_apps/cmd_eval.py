@@ -57,8 +57,8 @@ def evaluate(
 ):
     """spd-vr's `evaluate` with the default joint-speed clamp, printing a line per trial unless `quiet`."""
     from spd_hw import JointSpeedClamp
-    from spd_vr._evaluation import EvalConfig
-    from spd_vr._evaluation import evaluate as run_trials
+    from spd_vr import EvalConfig
+    from spd_vr import evaluate as run_trials
 
     def progress(done: int, total: int, name: str, r) -> None:
         if not quiet:

@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spd_data._training_format import render_dataset, render_dataset_sharded
+    from spd_data import render_dataset, render_dataset_sharded
 
     if args.devices:
         if args.device or args.max_frames is not None:

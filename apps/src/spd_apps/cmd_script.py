@@ -46,7 +46,7 @@ def format_summary(summary: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from spd_vr._scripted import run_episode, scripted_tasks, summarize
+    from spd_vr import run_episode, scripted_tasks, summarize
 
     tasks = args.task or ["all"]
     if "all" in tasks:

@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from spd_apps.policy_node import load_local_policy
-    from spd_policy._serving import serve
+    from spd_policy import serve
 
     runtime = load_local_policy(args.checkpoint, device=args.device, norm_stats=args.norm_stats)
     serve(

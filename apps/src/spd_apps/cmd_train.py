@@ -18,7 +18,7 @@ import sys
 
 
 def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    from spd_policy._train import build_parser as policy_parser
+    from spd_policy import build_parser as policy_parser
 
     p = policy_parser(prog)
     p.description = description + "\n" + (__doc__ or "")
@@ -28,8 +28,8 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
 
 
 def run_training(args: argparse.Namespace, entry: str = "train") -> dict:
-    from spd_data._loader import policy_source
-    from spd_policy._train import config_from_args, train
+    from spd_data import policy_source
+    from spd_policy import config_from_args, train
 
     if args.dataset is not None and args.synthetic:
         raise ValueError("give either --dataset or --synthetic, not both")

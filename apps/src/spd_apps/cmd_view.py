@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.what == "episode":
-        from spd_vr._episode_view import serve_episode
+        from spd_vr import serve_episode
 
         if args.path is None:
             raise ValueError("spd view episode needs the episode file: spd view episode PATH")
@@ -43,8 +43,7 @@ def run(args: argparse.Namespace) -> int:
 
         serve_retarget_view(host=args.host, port=args.port, duration_s=args.duration)
         return 0
-    from spd_sim import tasks
-    from spd_sim._viser_view import serve_scene
+    from spd_sim import serve_scene, tasks
 
     if args.task is not None:
         scene, _sample = tasks.reset_task(args.task, seed=args.seed)

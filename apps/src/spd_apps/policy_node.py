@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from spd_hw._speed_clamp import JointSpeedClamp
+from spd_hw import JointSpeedClamp
 from spd_sim import CAMERA_NAMES, joints
 from spd_sim.rates import CONTROL_HZ, TICKS_PER_POLICY_STEP, TRAIN_HZ
 
@@ -83,10 +83,8 @@ def load_local_policy(checkpoint, *, device: str = "cpu", norm_stats=None):
     loader does. Runs trained before checkpoints carried their statistics read the run folder's
     `norm_stats.json` (the dataset's `stats.json`, which `spd train` used to copy there) the same way.
     """
-    from spd_data._loader import loader_norm_stats
-    from spd_policy._checkpoint import resolve_checkpoint
-    from spd_policy._normalization import NORM_STATS_JSON, Normalization
-    from spd_policy._runtime import PolicyRuntime
+    from spd_data import loader_norm_stats
+    from spd_policy import NORM_STATS_JSON, Normalization, PolicyRuntime, resolve_checkpoint
 
     folder = resolve_checkpoint(checkpoint)
     if norm_stats is None and not (folder / NORM_STATS_JSON).is_file():
@@ -108,7 +106,7 @@ def open_policy(
     if (checkpoint is None) == (server is None):
         raise ValueError("give a checkpoint or a server ws://HOST:PORT (one of them)")
     if server is not None:
-        from spd_policy._serving import RemotePolicy
+        from spd_policy import RemotePolicy
 
         return RemotePolicy(server, token=token)
     return load_local_policy(checkpoint, device=device, norm_stats=norm_stats)
@@ -164,8 +162,7 @@ class PolicyCommander:
 
 def run_policy_node(name: str, params: dict, graph) -> int:
     """spd-hw process entry (`run(name, params, graph)`): see the module docstring."""
-    from spd_hw._messages import ArmState, CameraFrame, HandState, JointCommand
-    from spd_hw._node import Node
+    from spd_hw import ArmState, CameraFrame, HandState, JointCommand, Node
 
     config = PolicyNodeConfig(**params)
     node = Node(name, graph.run_dir)

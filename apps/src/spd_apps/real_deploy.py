@@ -16,7 +16,7 @@ import os
 import tempfile
 
 from spd_apps.policy_node import ENTRY, PolicyNodeConfig
-from spd_hw._teleop import RobotTeleopConfig
+from spd_hw import RobotTeleopConfig
 
 POLICY_PROCESS = "policy"
 """The policy node's process (and publisher) name in the graph."""
@@ -38,7 +38,7 @@ class RealDeployConfig:
 
 
 def command_source(policy: PolicyNodeConfig):
-    from spd_hw._command_source import CommandSource
+    from spd_hw import CommandSource
 
     params = {k: v for k, v in dataclasses.asdict(policy).items() if k != "inputs"}
     return CommandSource(entry=ENTRY, params=params, name=POLICY_PROCESS)
@@ -46,21 +46,20 @@ def command_source(policy: PolicyNodeConfig):
 
 def start_real_deploy(config: RealDeployConfig, out_dir: str | os.PathLike):
     """Build and start the graph; returns spd-hw's running `Launcher` (`run()` supervises, `stop()` ends)."""
-    from spd_hw import teleop
+    from spd_hw import SimTeleopConfig, start_sim_teleop
 
     metadata = {"operator": "policy", "task": config.task}
     if config.sim:
         kw = {} if config.camera_fps is None else {"camera_fps": config.camera_fps}
-        sim = teleop.SimTeleopConfig(
+        sim = SimTeleopConfig(
             record=config.record,
             metadata=metadata,
             command_source=command_source(config.policy),
             run_dir=config.run_dir,
             **kw,
         )
-        return teleop.start_sim_teleop(sim, out_dir)
-    from spd_hw._launcher import Launcher
-    from spd_hw._recorder import preflight
+        return start_sim_teleop(sim, out_dir)
+    from spd_hw import Launcher, preflight
 
     preflight(out_dir)
     run_dir = config.run_dir or tempfile.mkdtemp(prefix="spd-hw-")
@@ -71,11 +70,11 @@ def start_real_deploy(config: RealDeployConfig, out_dir: str | os.PathLike):
 
 def robot_graph(config: RealDeployConfig, out_dir: str | os.PathLike, run_dir: str):
     """The station's process graph (`spd_hw._launcher.GraphConfig`) with the policy node as command source."""
-    from spd_hw import teleop
+    from spd_hw import build_robot_graph
 
     robot = dataclasses.replace(
         config.robot,
         metadata={**config.robot.metadata, "operator": "policy", "task": config.task},
         command_source=command_source(config.policy),
     )
-    return teleop.build_robot_graph(robot, out_dir, run_dir)
+    return build_robot_graph(robot, out_dir, run_dir)

@@ -13,7 +13,7 @@ os.environ.setdefault("MENAGERIE_ROOT", "/work/shared/menagerie")
 
 import contextlib
 
-from spd_retarget._retargeter import Retargeter
+from spd_retarget import Retargeter
 from spd_vr import Collection, CollectionConfig, ServerConfig, SimLoop, SimServer
 from spd_vr._messages import MsgType, PosesMessage
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from spd_retarget._quaternion import mat_from_wxyz, xyzw_to_wxyz
+from spd_retarget import mat_from_wxyz, xyzw_to_wxyz
 from spd_vr._frames import R_XR_WORLD, WorldPlacement
 
 

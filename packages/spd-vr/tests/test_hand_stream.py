@@ -2,8 +2,7 @@
 
 import numpy as np
 
-from spd_retarget._keypoints import keypoints_in_palm
-from spd_retarget._synthetic_hand import SyntheticOperator, pose_keypoints_palm
+from spd_retarget import SyntheticOperator, keypoints_in_palm, pose_keypoints_palm
 from spd_vr._frames import WorldPlacement
 from spd_vr._hand_stream import RecordedHandStream, message_from_wrists_world, synthetic_message
 from spd_vr._messages import HandsMessage

@@ -46,7 +46,7 @@ def test_recorded_states_replay_through_the_commands(jenga_episode):
 
 
 def test_hand_shapes_blend_from_flat_to_fist_per_digit():
-    from spd_retarget._synthetic_hand import pose_keypoints_palm
+    from spd_retarget import pose_keypoints_palm
 
     np.testing.assert_allclose(hand_shape("right"), pose_keypoints_palm("flat", "right"))
     np.testing.assert_allclose(hand_shape("left", rest=1.0), pose_keypoints_palm("fist", "left"))
@@ -64,14 +64,13 @@ def test_rotation_interpolation_ends_at_both_poses():
 
 def test_operator_inputs_reproduce_the_world_target_through_the_clutch():
     """An engaged clutch anchored at home maps the operator's WebXR wrist pose onto the world target."""
-    from spd_retarget._clutch import ClutchConfig, WristClutch
-    from spd_retarget._quaternion import mat_from_wxyz, xyzw_to_wxyz
+    from spd_retarget import ClutchConfig, WristClutch, mat_from_wxyz, xyzw_to_wxyz
     from spd_sim import tasks
 
     scene, _ = tasks.reset_task("jenga_tower_extract", seed=1)
     op = Operator(scene, np.random.default_rng(0))
     home_p, home_R = op.wrist_pose("right")
-    from spd_retarget._quaternion import wxyz_from_mat
+    from spd_retarget import wxyz_from_mat
 
     clutch = WristClutch(home_p, wxyz_from_mat(home_R), ClutchConfig())
     first = op.hand_inputs()["right"]

@@ -82,7 +82,7 @@ goes straight to its slot, left to right."""
 
 
 def test_the_word_script_spells_the_whole_word_on_its_slots():
-    from spd_sim._rubrics import SpellingWord, make_rubric
+    from spd_sim import SpellingWord, make_rubric
     from spd_vr._scripted import run_episode
     from spd_vr._scripted.spelling import spelling_word
 

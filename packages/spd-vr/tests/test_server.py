@@ -8,7 +8,7 @@ import urllib.request
 import mujoco
 import numpy as np
 
-from spd_retarget._synthetic_hand import SyntheticOperator
+from spd_retarget import SyntheticOperator
 from spd_sim import PALM_BODIES
 from spd_vr._hand_stream import synthetic_message
 from spd_vr._messages import HANDS_BYTES, HandsMessage, MeshMessage, MsgType, PoseFlags

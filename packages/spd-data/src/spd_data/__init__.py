@@ -30,6 +30,9 @@ from spd_data._errors import SchemaVersionError as SchemaVersionError
 from spd_data._errors import SpdDataError as SpdDataError
 from spd_data._lerobot_export import export_lerobot as export_lerobot
 from spd_data._lerobot_export import import_lerobot as import_lerobot
+from spd_data._loader import PolicyBatches as PolicyBatches
+from spd_data._loader import loader_norm_stats as loader_norm_stats
+from spd_data._loader import policy_source as policy_source
 from spd_data._mirror import mirror_replay_error as mirror_replay_error
 from spd_data._mirror import mirror_robot_qpos as mirror_robot_qpos
 from spd_data._real_episode import RealEpisode as RealEpisode
@@ -54,6 +57,7 @@ from spd_data._schema import REAL_SCHEMA_VERSION as REAL_SCHEMA_VERSION
 from spd_data._schema import REAL_STREAMS as REAL_STREAMS
 from spd_data._schema import SIM_SCHEMA as SIM_SCHEMA
 from spd_data._schema import SIM_SCHEMA_VERSION as SIM_SCHEMA_VERSION
+from spd_data._sim_episode import STATE_SPEC as STATE_SPEC
 from spd_data._sim_episode import OperatorEvent as OperatorEvent
 from spd_data._sim_episode import ReplayReport as ReplayReport
 from spd_data._sim_episode import SimEpisode as SimEpisode
@@ -65,6 +69,7 @@ from spd_data._sim_episode import software_versions as software_versions
 from spd_data._stats import NormStats as NormStats
 from spd_data._stats import dataset_table as dataset_table
 from spd_data._stats import format_table as format_table
+from spd_data._stats import main as main
 from spd_data._training_format import TrainingFormatConfig as TrainingFormatConfig
 from spd_data._training_format import build_training_dataset as build_training_dataset
 from spd_data._training_format import read_index as read_index
@@ -87,6 +92,7 @@ __all__ = [
     "REAL_STREAMS",
     "SIM_SCHEMA",
     "SIM_SCHEMA_VERSION",
+    "STATE_SPEC",
     "ContactCutConfig",
     "CpuRenderer",
     "DatasetError",
@@ -101,6 +107,7 @@ __all__ = [
     "MissingStreamError",
     "NormStats",
     "OperatorEvent",
+    "PolicyBatches",
     "RealEpisode",
     "RealEpisodeWriter",
     "RealStream",
@@ -126,9 +133,12 @@ __all__ = [
     "import_lerobot",
     "instance_map",
     "kept_spans",
+    "loader_norm_stats",
+    "main",
     "merge_datasets",
     "mirror_replay_error",
     "mirror_robot_qpos",
+    "policy_source",
     "read_index",
     "read_real_episode",
     "read_real_stream",

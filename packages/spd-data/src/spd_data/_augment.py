@@ -21,7 +21,7 @@ from typing import Any
 
 import torch
 
-from spd_sim._robot import CAMERA_NAMES
+from spd_sim import CAMERA_NAMES
 from spd_sim.joints import MIRROR_PERM, MIRROR_SIGN
 
 KIND_CODES: dict[str, int] = {"background": 0, "static": 1, "robot": 2, "object": 3}

@@ -70,7 +70,7 @@ class InstanceMap:
 def instance_map(model: mujoco.MjModel) -> InstanceMap:
     """Instances of `model`: world geoms one each ("static"), top-level bodies one each ("robot" when named
     `left_*`/`right_*` as spd-sim names the robot, else "object")."""
-    from spd_sim._robot import robot_geom_filter
+    from spd_sim import robot_geom_filter
 
     names, kinds = ["background"], ["background"]
     geom_instance = np.zeros(model.ngeom, np.int16)

@@ -31,6 +31,11 @@ from spd_hw._follower import FollowerConfig as FollowerConfig
 from spd_hw._launcher import GraphConfig as GraphConfig
 from spd_hw._launcher import Launcher as Launcher
 from spd_hw._launcher import ProcessSpec as ProcessSpec
+from spd_hw._messages import ArmState as ArmState
+from spd_hw._messages import CameraFrame as CameraFrame
+from spd_hw._messages import HandState as HandState
+from spd_hw._messages import JointCommand as JointCommand
+from spd_hw._messages import Safety as Safety
 from spd_hw._node import Node as Node
 from spd_hw._node import Subscription as Subscription
 from spd_hw._rate_loop import LoopStats as LoopStats
@@ -41,22 +46,32 @@ from spd_hw._recorder import preflight as preflight
 from spd_hw._speed_clamp import JointSpeedClamp as JointSpeedClamp
 from spd_hw._station_check import CheckResult as CheckResult
 from spd_hw._station_check import station_checks as station_checks
+from spd_hw._teleop import SIM_WATCHDOG as SIM_WATCHDOG
+from spd_hw._teleop import RobotTeleopConfig as RobotTeleopConfig
 from spd_hw._teleop import SimTeleopConfig as SimTeleopConfig
 from spd_hw._teleop import TeleopReport as TeleopReport
+from spd_hw._teleop import build_robot_graph as build_robot_graph
+from spd_hw._teleop import read_stats as read_stats
+from spd_hw._teleop import report as report
 from spd_hw._teleop import run_sim_teleop as run_sim_teleop
 from spd_hw._teleop import start_sim_teleop as start_sim_teleop
+from spd_hw._watchdog import FAULT_CODES as FAULT_CODES
 from spd_hw._watchdog import Watchdog as Watchdog
 from spd_hw._watchdog import WatchdogConfig as WatchdogConfig
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "FAULT_CODES",
     "MOTOR_MODELS",
+    "SIM_WATCHDOG",
     "STREAMS",
     "YAM_PRO_MOTORS",
     "ArmController",
     "ArmFollower",
+    "ArmState",
     "BackendUnavailable",
+    "CameraFrame",
     "CanBusError",
     "CheckResult",
     "CommandSource",
@@ -68,6 +83,8 @@ __all__ = [
     "EpisodeRecorder",
     "FollowerConfig",
     "GraphConfig",
+    "HandState",
+    "JointCommand",
     "JointSpeedClamp",
     "Launcher",
     "LoopStats",
@@ -79,6 +96,8 @@ __all__ = [
     "ProcessSpec",
     "RateLoop",
     "RecorderError",
+    "RobotTeleopConfig",
+    "Safety",
     "SimTeleopConfig",
     "SpdHwError",
     "Subscription",
@@ -88,8 +107,11 @@ __all__ = [
     "WatchdogConfig",
     "__version__",
     "_os",
+    "build_robot_graph",
     "messages",
     "preflight",
+    "read_stats",
+    "report",
     "run_sim_teleop",
     "start_sim_teleop",
     "station_checks",

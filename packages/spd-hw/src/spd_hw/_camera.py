@@ -94,7 +94,7 @@ class SimCamera:
         self.data = mujoco.MjData(self.model)
         self.scene_option = mujoco.MjvOption()
         # Visual groups, plus collision geoms where a body has no visual geom (Menagerie's offline stand-ins).
-        from spd_sim._body_meshes import render_geom_groups
+        from spd_sim import render_geom_groups
 
         self.scene_option.geomgroup[:] = render_geom_groups(self.model)
         self.qpos_adr = spd_sim.joint_qpos_adr(self.model)

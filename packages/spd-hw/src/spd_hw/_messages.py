@@ -219,3 +219,18 @@ class SimFault(_Base):
     @classmethod
     def make(cls, kind: str, active: bool = True, joint: int = 0) -> SimFault:
         return cls(np.uint8(cls.KINDS[kind]), np.uint8(joint), np.bool_(active))
+
+
+__all__ = [
+    "NUM_KEYPOINTS",
+    "ArmState",
+    "CameraFrame",
+    "GloveFrame",
+    "HandState",
+    "JointCommand",
+    "OperatorFrame",
+    "PedalState",
+    "Safety",
+    "SimFault",
+    "WristPoses",
+]

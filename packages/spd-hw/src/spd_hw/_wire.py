@@ -245,3 +245,18 @@ class RejectCounter:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+__all__ = [
+    "DTYPES",
+    "MAX_FIELDS",
+    "MAX_HEADER_BYTES",
+    "MAX_NDIM",
+    "MAX_PAYLOAD_BYTES",
+    "REJECT_REASONS",
+    "WIRE_VERSION",
+    "Message",
+    "RejectCounter",
+    "decode",
+    "encode",
+]

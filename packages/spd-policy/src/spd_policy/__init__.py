@@ -14,6 +14,7 @@ from spd_policy._checkpoint import load_model_weights as load_model_weights
 from spd_policy._checkpoint import load_normalization as load_normalization
 from spd_policy._checkpoint import load_policy as load_policy
 from spd_policy._checkpoint import resolve_checkpoint as resolve_checkpoint
+from spd_policy._checkpoint import save_checkpoint as save_checkpoint
 from spd_policy._ema import Ema as Ema
 from spd_policy._ema import ema_decay as ema_decay
 from spd_policy._errors import CheckpointError as CheckpointError
@@ -25,11 +26,15 @@ from spd_policy._inference import InferenceEngine as InferenceEngine
 from spd_policy._model import Policy as Policy
 from spd_policy._model import PolicyConfig as PolicyConfig
 from spd_policy._model import count_parameters as count_parameters
+from spd_policy._normalization import NORM_STATS_JSON as NORM_STATS_JSON
 from spd_policy._normalization import Normalization as Normalization
 from spd_policy._optim import OptimConfig as OptimConfig
 from spd_policy._optim import build_optimizers as build_optimizers
 from spd_policy._optim import split_parameters as split_parameters
 from spd_policy._runtime import PolicyRuntime as PolicyRuntime
+from spd_policy._serving import PolicyServer as PolicyServer
+from spd_policy._serving import RemotePolicy as RemotePolicy
+from spd_policy._serving import serve as serve
 from spd_policy._synthetic import SyntheticTask as SyntheticTask
 from spd_policy._vision import VisionConfig as VisionConfig
 from spd_policy._vision import build_encoder as build_encoder
@@ -41,7 +46,7 @@ __version__ = "0.1.0"
 def __getattr__(name: str):
     # TrainConfig and Trainer load lazily, so that `python -m spd_policy._train` (torchrun) runs the module
     # fresh instead of over a copy imported by this package.
-    if name in ("TrainConfig", "Trainer"):
+    if name in ("TrainConfig", "Trainer", "train", "build_parser", "config_from_args"):
         from spd_policy import _train as _train
 
         return getattr(_train, name)
@@ -54,6 +59,7 @@ __all__ = [
     "IMAGE_EVERY_STEPS",
     "IMAGE_HW",
     "JOINT_DIM",
+    "NORM_STATS_JSON",
     "CheckpointError",
     "Ema",
     "InferenceEngine",
@@ -64,6 +70,8 @@ __all__ = [
     "PolicyBatchError",
     "PolicyConfig",
     "PolicyRuntime",
+    "PolicyServer",
+    "RemotePolicy",
     "SpdPolicyError",
     "SyntheticTask",
     "TrainConfig",
@@ -74,6 +82,8 @@ __all__ = [
     "__version__",
     "build_encoder",
     "build_optimizers",
+    "build_parser",
+    "config_from_args",
     "count_parameters",
     "ema_decay",
     "load_dinov3_weights",
@@ -81,5 +91,8 @@ __all__ = [
     "load_normalization",
     "load_policy",
     "resolve_checkpoint",
+    "save_checkpoint",
+    "serve",
     "split_parameters",
+    "train",
 ]

@@ -41,6 +41,8 @@ from spd_retarget._keypoints import fingertips_in_palm as fingertips_in_palm
 from spd_retarget._keypoints import keypoints_in_palm as keypoints_in_palm
 from spd_retarget._keypoints import keypoints_valid as keypoints_valid
 from spd_retarget._keypoints import palm_frame as palm_frame
+from spd_retarget._quaternion import mat_from_wxyz as mat_from_wxyz
+from spd_retarget._quaternion import wxyz_from_mat as wxyz_from_mat
 from spd_retarget._quaternion import wxyz_to_xyzw as wxyz_to_xyzw
 from spd_retarget._quaternion import xyzw_to_wxyz as xyzw_to_wxyz
 from spd_retarget._reference_poses import nominal_calibration as nominal_calibration
@@ -56,6 +58,7 @@ from spd_retarget._smoothing import SmoothingConfig as SmoothingConfig
 from spd_retarget._synthetic_hand import CALIBRATION_POSES as CALIBRATION_POSES
 from spd_retarget._synthetic_hand import SyntheticOperator as SyntheticOperator
 from spd_retarget._synthetic_hand import SyntheticOperatorConfig as SyntheticOperatorConfig
+from spd_retarget._synthetic_hand import palm_to_world as palm_to_world
 from spd_retarget._synthetic_hand import pose_keypoints_palm as pose_keypoints_palm
 from spd_retarget._view import serve_retarget_view as serve_retarget_view
 from spd_retarget._wrist_ik import WristIK as WristIK
@@ -63,3 +66,67 @@ from spd_retarget._wrist_ik import WristIKConfig as WristIKConfig
 from spd_retarget._wrist_ik import arm_submodel as arm_submodel
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "CALIBRATION_FORMAT",
+    "CALIBRATION_POSES",
+    "CALIBRATION_VERSION",
+    "CONVENTIONS",
+    "HAND_IK_METHODS",
+    "MANUS_KEYPOINTS",
+    "R_WORLD_WEBXR",
+    "TIPS",
+    "XRHAND_JOINTS",
+    "BoxLimits",
+    "CalibrationError",
+    "CalibrationFileError",
+    "CalibrationRecorder",
+    "ClutchConfig",
+    "DiffIK",
+    "FingertipPositionsTask",
+    "HandCalibration",
+    "HandIK",
+    "HandIKConfig",
+    "HandInput",
+    "HandKinematics",
+    "InvalidInputError",
+    "KeypointConvention",
+    "MocapHandConfig",
+    "PoseSmoother",
+    "RetargetOutput",
+    "RetargetStatus",
+    "Retargeter",
+    "RetargeterConfig",
+    "SmoothingConfig",
+    "SolverError",
+    "SpdRetargetError",
+    "SyntheticOperator",
+    "SyntheticOperatorConfig",
+    "UnknownChoiceError",
+    "WristClutch",
+    "WristIK",
+    "WristIKConfig",
+    "arm_submodel",
+    "calibration_path",
+    "calibration_samples_from_keypoints",
+    "fingertips_in_palm",
+    "fit_calibration",
+    "installed_qp_solvers",
+    "keypoints_in_palm",
+    "keypoints_valid",
+    "kinematic_hand_model",
+    "load_calibration",
+    "mat_from_wxyz",
+    "mocap_hand_model",
+    "nominal_calibration",
+    "palm_frame",
+    "palm_to_world",
+    "pose_keypoints_palm",
+    "robot_reference_fingertips",
+    "robot_reference_poses",
+    "save_calibration",
+    "serve_retarget_view",
+    "wxyz_from_mat",
+    "wxyz_to_xyzw",
+    "xyzw_to_wxyz",
+]

@@ -20,8 +20,7 @@ import mujoco
 import numpy as np
 
 from spd_retarget._errors import SpdRetargetError, check_choice
-from spd_sim import joints
-from spd_sim._errors import MenagerieModelError
+from spd_sim import MenagerieModelError, joints
 
 HAND_ROBOT = "sharpa_wave"
 TIP_TARGET_BODIES: tuple[str, ...] = tuple(f"{f}_tip_target" for f in joints.FINGERS)

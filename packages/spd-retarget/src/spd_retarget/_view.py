@@ -65,7 +65,7 @@ def serve_retarget_view(
     stop=None,
 ) -> int:
     viser = _import_viser()
-    from spd_sim._viser_view import SceneView
+    from spd_sim import SceneView
 
     operator = SyntheticOperator() if operator is None else operator
     retargeter = Retargeter(config, calibrations)

@@ -24,8 +24,7 @@ import numpy as np
 from spd_retarget._diff_ik import BoxLimits, DiffIK
 from spd_retarget._errors import InvalidInputError, check_choice
 from spd_retarget._quaternion import mat_from_wxyz, normalized_wxyz, wxyz_from_mat
-from spd_sim import WRIST_SITES, RobotConfig, joints, robot_spec
-from spd_sim._robot import HOME_ARM_Q_RAD
+from spd_sim import HOME_ARM_Q_RAD, WRIST_SITES, RobotConfig, joints, robot_spec
 from spd_sim.rates import CONTROL_DT_S
 
 WristModel = Literal["per_arm", "full"]

@@ -6,6 +6,11 @@ The package API is what this module re-exports; submodules starting with `_` are
 from spd_sim import _tasks as tasks
 from spd_sim import joints as joints
 from spd_sim import rates as rates
+from spd_sim._assets import bottles as bottles
+from spd_sim._assets import jenga as jenga
+from spd_sim._assets import mugs as mugs
+from spd_sim._body_meshes import body_meshes as body_meshes
+from spd_sim._body_meshes import render_geom_groups as render_geom_groups
 from spd_sim._contacts import ContactIndex as ContactIndex
 from spd_sim._contacts import contact_index as contact_index
 from spd_sim._contacts import hand_object_contacts as hand_object_contacts
@@ -32,10 +37,13 @@ from spd_sim._robot import add_robot as add_robot
 from spd_sim._robot import home_qpos as home_qpos
 from spd_sim._robot import joint_dof_adr as joint_dof_adr
 from spd_sim._robot import joint_qpos_adr as joint_qpos_adr
+from spd_sim._robot import robot_geom_filter as robot_geom_filter
 from spd_sim._robot import robot_model as robot_model
 from spd_sim._robot import robot_spec as robot_spec
 from spd_sim._rubrics import RUBRICS as RUBRICS
 from spd_sim._rubrics import Rubric as Rubric
+from spd_sim._rubrics import SpellingFirstLetter as SpellingFirstLetter
+from spd_sim._rubrics import SpellingWord as SpellingWord
 from spd_sim._rubrics import make_rubric as make_rubric
 from spd_sim._sampling import Sampler as Sampler
 from spd_sim._sampling import TaskSample as TaskSample
@@ -43,6 +51,7 @@ from spd_sim._scene import Scene as Scene
 from spd_sim._scene import SceneConfig as SceneConfig
 from spd_sim._scene import SceneObject as SceneObject
 from spd_sim._scenes.registry import SCENES as SCENES
+from spd_sim._scenes.registry import scene_names as scene_names
 from spd_sim._scoring import TaskScorer as TaskScorer
 from spd_sim._scoring import scorable_tasks as scorable_tasks
 from spd_sim._scoring import task_scorer as task_scorer
@@ -52,5 +61,72 @@ from spd_sim._tasks import list_tasks as list_tasks
 from spd_sim._tasks import reconstruct as reconstruct
 from spd_sim._tasks import register as register
 from spd_sim._tasks import reset_task as reset_task
+from spd_sim._viser_view import SceneView as SceneView
+from spd_sim._viser_view import _import_viser as _import_viser
+from spd_sim._viser_view import serve_scene as serve_scene
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "CAMERA_NAMES",
+    "D405",
+    "DEFAULT_PHYSICS",
+    "FINGERTIP_SITES",
+    "HOME_ARM_Q_RAD",
+    "PALM_BODIES",
+    "RUBRICS",
+    "SCENES",
+    "WRIST_SITES",
+    "CameraIntrinsics",
+    "ContactIndex",
+    "InvalidTaskSample",
+    "MenagerieModelError",
+    "PhysicsOptions",
+    "RobotConfig",
+    "Rubric",
+    "Sampler",
+    "Scene",
+    "SceneConfig",
+    "SceneObject",
+    "SceneView",
+    "SpdSimError",
+    "SpellingFirstLetter",
+    "SpellingWord",
+    "Task",
+    "TaskSample",
+    "TaskScorer",
+    "UnknownNameError",
+    "_import_viser",
+    "actuator_ids",
+    "add_robot",
+    "apply_physics_options",
+    "body_meshes",
+    "bottles",
+    "build_scene",
+    "contact_index",
+    "hand_object_contacts",
+    "hands_touching",
+    "home_qpos",
+    "jenga",
+    "joint_dof_adr",
+    "joint_qpos_adr",
+    "joints",
+    "list_tasks",
+    "make_rubric",
+    "mugs",
+    "rates",
+    "reconstruct",
+    "register",
+    "render_geom_groups",
+    "reset_task",
+    "robot_geom_filter",
+    "robot_model",
+    "robot_spec",
+    "scene_names",
+    "scorable_tasks",
+    "serve_scene",
+    "task_scorer",
+    "tasks",
+    "touching_bodies",
+    "touching_geoms",
+]

@@ -132,3 +132,14 @@ def build_scene(
     """A scene without a task (e.g. for viewing): randomized from `seed` with the given layout options."""
     sampler = Sampler(seed=seed)
     return compile_scene(name, scene_builder(name), sampler, options, config)
+
+
+__all__ = [
+    "Task",
+    "build_scene",
+    "get",
+    "list_tasks",
+    "reconstruct",
+    "register",
+    "reset_task",
+]

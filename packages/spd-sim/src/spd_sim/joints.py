@@ -152,3 +152,29 @@ def mirror_joints(q: np.ndarray) -> np.ndarray:
 def clip_to_limits(q_rad: np.ndarray) -> np.ndarray:
     """Clamp a (..., 56) joint vector into `JOINT_LIMITS_RAD`."""
     return np.clip(q_rad, JOINT_LIMITS_RAD[:, 0], JOINT_LIMITS_RAD[:, 1])
+
+
+__all__ = [
+    "ARM_JOINTS",
+    "FINGERS",
+    "HAND_JOINTS",
+    "JOINT_LIMITS_RAD",
+    "JOINT_NAMES",
+    "LEFT_ARM",
+    "LEFT_HAND",
+    "MIRROR_PERM",
+    "MIRROR_SIGN",
+    "NUM_ARM_JOINTS",
+    "NUM_HAND_JOINTS",
+    "NUM_JOINTS",
+    "NUM_SIDE_JOINTS",
+    "RIGHT_ARM",
+    "RIGHT_HAND",
+    "SIDES",
+    "SLICES",
+    "Side",
+    "arm_slice",
+    "clip_to_limits",
+    "hand_slice",
+    "mirror_joints",
+]

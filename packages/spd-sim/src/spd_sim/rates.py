@@ -27,3 +27,20 @@ WINDOW_STEPS = 256
 SIM_DT_S = 1.0 / SIM_HZ
 CONTROL_DT_S = 1.0 / CONTROL_HZ
 TRAIN_DT_S = 1.0 / TRAIN_HZ
+
+__all__ = [
+    "ACTION_CHUNK",
+    "CAMERA_FPS",
+    "CONTROL_DT_S",
+    "CONTROL_HZ",
+    "FOLLOWER_HZ",
+    "IMAGE_EVERY_STEPS",
+    "SERVO_HZ",
+    "SIM_DT_S",
+    "SIM_HZ",
+    "SUBSTEPS_PER_CONTROL",
+    "TICKS_PER_POLICY_STEP",
+    "TRAIN_DT_S",
+    "TRAIN_HZ",
+    "WINDOW_STEPS",
+]

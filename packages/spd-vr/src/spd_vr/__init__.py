@@ -14,6 +14,7 @@ __version__ = "0.1.0"
 from spd_vr._collection import Collection as Collection
 from spd_vr._collection import CollectionConfig as CollectionConfig
 from spd_vr._collection import Outcome as Outcome
+from spd_vr._episode_view import serve_episode as serve_episode
 from spd_vr._errors import InvalidConfigError as InvalidConfigError
 from spd_vr._errors import MessageRejected as MessageRejected
 from spd_vr._errors import SpdVrError as SpdVrError
@@ -27,6 +28,9 @@ from spd_vr._messages import PosesMessage as PosesMessage
 from spd_vr._pedal import PedalKeys as PedalKeys
 from spd_vr._policy_rollout import RolloutResult as RolloutResult
 from spd_vr._policy_rollout import rollout as rollout
+from spd_vr._scripted import run_episode as run_episode
+from spd_vr._scripted import scripted_tasks as scripted_tasks
+from spd_vr._scripted import summarize as summarize
 from spd_vr._server import ServerConfig as ServerConfig
 from spd_vr._server import SimServer as SimServer
 from spd_vr._sim_loop import SimLoop as SimLoop
@@ -54,4 +58,8 @@ __all__ = [
     "__version__",
     "evaluate",
     "rollout",
+    "run_episode",
+    "scripted_tasks",
+    "serve_episode",
+    "summarize",
 ]

@@ -32,10 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from spd_retarget._retargeter import Retargeter
-from spd_retarget._synthetic_hand import SyntheticOperator
-from spd_sim import tasks
-from spd_sim._scenes.registry import scene_names
+from spd_retarget import Retargeter, SyntheticOperator
+from spd_sim import scene_names, tasks
 from spd_vr._collection import Collection, CollectionConfig
 from spd_vr._hand_stream import synthetic_message
 from spd_vr._messages import MsgType, PosesMessage

@@ -18,9 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from spd_data import SimEpisodeWriterConfig
-from spd_sim import RobotConfig, tasks
-from spd_sim._contacts import hand_object_contacts
-from spd_sim._scene import Scene, SceneConfig
+from spd_sim import RobotConfig, Scene, SceneConfig, hand_object_contacts, tasks
 from spd_vr._errors import InvalidConfigError
 from spd_vr._recorder import EpisodeRecorder
 

@@ -14,10 +14,8 @@ import types
 
 import numpy as np
 
-from spd_retarget._quaternion import mat_from_wxyz, wxyz_from_mat
-from spd_retarget._synthetic_hand import SyntheticOperator
-from spd_sim import WRIST_SITES, joints
-from spd_sim._viser_view import SceneView, _import_viser
+from spd_retarget import SyntheticOperator, mat_from_wxyz, wxyz_from_mat
+from spd_sim import WRIST_SITES, SceneView, _import_viser, joints
 from spd_sim.rates import CONTROL_DT_S
 from spd_vr._hand_stream import RecordedHandStream, message_from_wrists_world
 from spd_vr._sim_loop import SimLoop
@@ -124,7 +122,7 @@ class ViserDebugView:
         }
         mode = self.fingers.value
         if mode == "recorded" and self.recorded is not None:
-            from spd_retarget._keypoints import keypoints_in_palm
+            from spd_retarget import keypoints_in_palm
 
             msg = self.recorded.message_at(0, t_s)
             palm = {}

@@ -42,9 +42,7 @@ class EpisodeViewer:
         import json
 
         from spd_data import read_sim_episode
-        from spd_sim import tasks
-        from spd_sim._contacts import contact_index
-        from spd_sim._viser_view import SceneView
+        from spd_sim import SceneView, contact_index, tasks
 
         self.server = server
         self.episode = read_sim_episode(path, allow_incomplete=True)
@@ -57,7 +55,7 @@ class EpisodeViewer:
         self.t_s = (self.episode.t_ns - self.episode.t_ns[0]) * 1e-9
         self.renderer = None
         if render_cameras:
-            from spd_data._render import CpuRenderer
+            from spd_data import CpuRenderer
 
             self.renderer = CpuRenderer(self.scene.model)
         self._lock = threading.Lock()

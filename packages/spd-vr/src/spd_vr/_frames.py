@@ -18,8 +18,7 @@ import dataclasses
 
 import numpy as np
 
-from spd_retarget._clutch import R_WORLD_WEBXR
-from spd_retarget._quaternion import wxyz_from_mat, wxyz_to_xyzw
+from spd_retarget import R_WORLD_WEBXR, wxyz_from_mat, wxyz_to_xyzw
 
 R_XR_WORLD = R_WORLD_WEBXR.T
 """WebXR <- MuJoCo world rotation (3, 3)."""

@@ -14,8 +14,7 @@ import os
 
 import numpy as np
 
-from spd_retarget._quaternion import wxyz_from_mat, wxyz_to_xyzw
-from spd_retarget._synthetic_hand import SyntheticOperator, palm_to_world
+from spd_retarget import SyntheticOperator, palm_to_world, wxyz_from_mat, wxyz_to_xyzw
 from spd_vr._frames import R_XR_WORLD, WorldPlacement
 from spd_vr._messages import HAND_SIDES, NUM_HAND_JOINTS, HandsMessage
 

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from spd_retarget._keypoints import XRHAND_JOINTS
+from spd_retarget import XRHAND_JOINTS
 from spd_vr._errors import MessageRejected
 
 PROTOCOL_VERSION = 1

@@ -90,10 +90,8 @@ def rollout(
 ) -> RolloutResult:
     """One closed-loop trial of `task` from the randomized reset `seed` for `duration_s` [s], every command
     through `clamp`; scored by the task's rubric. `on_step(k, n)` after each of the n policy steps."""
-    from spd_data import SimEpisodeWriter
-    from spd_data._render import CpuRenderer
-    from spd_sim import tasks
-    from spd_sim._scoring import task_scorer
+    from spd_data import CpuRenderer, SimEpisodeWriter
+    from spd_sim import task_scorer, tasks
     from spd_vr._collection import hand_contacts
 
     if not duration_s > 0:

@@ -15,8 +15,7 @@ import threading
 import mujoco
 import numpy as np
 
-from spd_data import SimEpisodeWriter
-from spd_data._sim_episode import STATE_SPEC
+from spd_data import STATE_SPEC, SimEpisodeWriter
 
 
 class EpisodeRecorder:

@@ -26,9 +26,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from spd_retarget._retargeter import HandInput, Retargeter
-from spd_sim import joints
-from spd_sim._body_meshes import body_meshes
+from spd_retarget import HandInput, Retargeter
+from spd_sim import body_meshes, joints
 from spd_sim.rates import CONTROL_DT_S
 from spd_vr import _pedal as pedal
 from spd_vr._collection import Collection, Outcome, hand_contacts

@@ -219,3 +219,19 @@ def add_bin(spec: mujoco.MjSpec, params: BinParams, pos_m: np.ndarray, yaw_rad: 
             **style,
         )
     return body
+
+
+__all__ = [
+    "BIN_COLOR",
+    "BIN_NAME",
+    "BIN_WALL_M",
+    "BOTTLE_COLORS",
+    "CAP_COLORS",
+    "SHAPES",
+    "BinParams",
+    "BottleParams",
+    "add_bin",
+    "add_bottle",
+    "sample_bin",
+    "sample_bottle",
+]

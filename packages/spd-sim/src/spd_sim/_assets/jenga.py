@@ -101,3 +101,17 @@ def domino_poses(
         )
         for i in range(n)
     ]
+
+
+__all__ = [
+    "BRICKS_PER_LAYER",
+    "BRICK_SIZE_M",
+    "N_BRICKS",
+    "N_LAYERS",
+    "WOOD_COLORS",
+    "BrickParams",
+    "add_brick",
+    "domino_poses",
+    "sample_brick",
+    "tower_poses",
+]

@@ -205,3 +205,26 @@ def hanging_pose(
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, R_wm.flatten())
     return point_w - R_wm @ under_bar, quat
+
+
+__all__ = [
+    "HANDLE_SHAPES",
+    "HOOKS",
+    "HOOK_LENGTH_M",
+    "HOOK_PITCH_RAD",
+    "HOOK_RADIUS_M",
+    "MUG_COLORS",
+    "POLE_HEIGHT_M",
+    "POLE_RADIUS_M",
+    "TREE_COLOR",
+    "TREE_NAME",
+    "WALL_SEGMENTS",
+    "MugParams",
+    "add_mug",
+    "add_mug_tree",
+    "handle_points_m",
+    "hanging_pose",
+    "hook_geom_names",
+    "hook_segment_m",
+    "sample_mug",
+]

@@ -50,8 +50,7 @@ def tips_shape(side: str, tips_wrist_m: np.ndarray, base: np.ndarray | None = No
     where the retargeter's nominal calibration (an affine map per digit, operator palm frame -> robot wrist
     frame) sends them onto the targets; the other keypoints stay those of `base` (default a half-closed hand).
     """
-    from spd_retarget._keypoints import TIPS
-    from spd_retarget._reference_poses import nominal_calibration
+    from spd_retarget import TIPS, nominal_calibration
 
     cal = _CALIBRATION.get(side)
     if cal is None:
@@ -235,7 +234,7 @@ def mug_lift(op: Operator) -> Iterator[None]:
 def claw_take(op: Operator, side: str, mug: MugView, speed: float) -> Iterator[None]:
     """Take the standing mug in a top claw with `side` and lift it 10 cm, trying the `CLAW_TRIES` in turn;
     returns (generator return value) whether the mug came up with the hand."""
-    from spd_sim._contacts import hands_touching
+    from spd_sim import hands_touching
 
     def middle_z() -> float:
         p, R = op.body_pose(mug.body)
@@ -333,7 +332,7 @@ def hand_over(op: Operator, mug: MugView, giver: str, speed: float) -> Iterator[
     """Rubric stage 2: the giver brings the mug to the taker's side; the taker turns its palm up (fingers
     across, towards the midline) and comes up under the mug's underside; the giver lowers it onto the palm,
     opens and lifts away; the taker's fingers curl up round the bottom."""
-    from spd_sim._contacts import hands_touching
+    from spd_sim import hands_touching
 
     taker = "left" if giver == "right" else "right"
     out = 1.0 if taker == "left" else -1.0  # the taker's side (world y)
@@ -385,7 +384,7 @@ class HookPlan:
 
 def _handle_inside_m(op: Operator, mug: MugView) -> tuple[float, float, float]:
     """(x of the opening's middle, z of its middle, z under the top bar) in the mug frame [m]."""
-    from spd_sim._assets import mugs as mug_assets
+    from spd_sim import mugs as mug_assets
 
     v = op.scene.sample.values
     params = mug_assets.MugParams(
@@ -411,7 +410,7 @@ def _handle_inside_m(op: Operator, mug: MugView) -> tuple[float, float, float]:
 def hook_plans(op: Operator, mug: MugView, side: str) -> list[HookPlan]:
     """Ways to hang the mug held by `side`: per hook and handle side, the turn, nearest first; a way whose
     mug body would meet the pole or another hook is left out."""
-    from spd_sim._assets import mugs as mug_assets
+    from spd_sim import mugs as mug_assets
 
     p_tree, R_tree = op.body_pose(mug_assets.TREE_NAME)
     _, R_mug = op.body_pose(mug.body)
@@ -449,7 +448,7 @@ def hang(op: Operator, mug: MugView, side: str, speed: float) -> Iterator[None]:
     """Rubric stage 3 with the mug in `side`'s top claw (the taker's, after `table_hand_over`): turn it so the
     handle is square to a hook, bring the handle's opening in front of the hook's tip, slide it along the hook
     towards the pole, lower the top bar onto the hook, open and lift away."""
-    from spd_sim._contacts import hands_touching
+    from spd_sim import hands_touching
 
     plans = hook_plans(op, mug, side)
     if not plans:

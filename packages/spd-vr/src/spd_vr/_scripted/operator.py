@@ -32,10 +32,14 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from spd_retarget._clutch import R_WORLD_WEBXR
-from spd_retarget._quaternion import wxyz_from_mat, wxyz_to_xyzw
-from spd_retarget._retargeter import HandInput, Retargeter
-from spd_retarget._synthetic_hand import pose_keypoints_palm
+from spd_retarget import (
+    R_WORLD_WEBXR,
+    HandInput,
+    Retargeter,
+    pose_keypoints_palm,
+    wxyz_from_mat,
+    wxyz_to_xyzw,
+)
 from spd_sim import FINGERTIP_SITES, WRIST_SITES, joints
 from spd_sim.rates import CONTROL_DT_S, CONTROL_HZ
 
@@ -243,8 +247,7 @@ def run_episode(
     With `keep_failed=False` the episode file of an unsuccessful attempt is removed (a human operator would
     discard it too); the result still reports it.
     """
-    from spd_sim import tasks
-    from spd_sim._scoring import task_scorer
+    from spd_sim import task_scorer, tasks
     from spd_vr._collection import hand_contacts
     from spd_vr._scripted import script_for
 

@@ -95,7 +95,7 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
     is steered back) and stops when the block reaches the mark. Looks again: while the block is off the
     mark, lifts, re-plans from where the block is and pushes again; then lifts away.
     """
-    from spd_sim._rubrics import SpellingFirstLetter
+    from spd_sim import SpellingFirstLetter
 
     cfg = cfg or PushConfig()
     rng = op.rng
@@ -232,7 +232,7 @@ def spelling_word(op: Operator, cfg: WordConfig | None = None) -> Iterator[None]
     right-hand side for the last push into a slot right of the first); a hand lifts and moves out to its
     own side before the other one comes in. Letter i is the scene's block i (it builds the word first).
     """
-    from spd_sim._rubrics import SpellingWord
+    from spd_sim import SpellingWord
 
     cfg = cfg or WordConfig()
     rubric = SpellingWord(op.scene)
