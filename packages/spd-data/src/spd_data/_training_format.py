@@ -52,13 +52,15 @@ from spd_data._errors import (
 from spd_data._resample import GridEpisode, grid_real_episode, grid_sim_episode
 from spd_data._schema import TRAINING_SCHEMA, TRAINING_SCHEMA_VERSION, check_version
 from spd_data._validate import InvalidEpisode, episode_kind, find_episodes
-from spd_sim import CAMERA_NAMES
+from spd_sim import CAMERA_NAMES, D405
 from spd_sim.joints import NUM_JOINTS
+from spd_sim.rates import TRAIN_HZ
 
 INDEX_JSON = "index.json"
 STATS_JSON = "stats.json"
 EPISODES_DIR = "episodes"
-IMAGE_HW = (168, 224)
+IMAGE_HW = (D405.height_px, D405.width_px)
+"""Stored image (height, width) [px]: spd-sim's camera (`spd_sim.D405`), 168 x 224."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -358,7 +360,7 @@ def rebuild_index(dataset: str | os.PathLike) -> dict[str, Any]:
     index = {
         "schema": TRAINING_SCHEMA,
         "schema_version": TRAINING_SCHEMA_VERSION,
-        "hz": 30,
+        "hz": TRAIN_HZ,
         "cameras": list(CAMERA_NAMES),
         "image_hw": list(IMAGE_HW),
         "episodes": [dataclasses.asdict(e) for e in entries],
