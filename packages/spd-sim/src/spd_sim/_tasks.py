@@ -75,7 +75,7 @@ def list_tasks(scene: str | None = None) -> list[str]:
 
 def _ensure_builtin() -> None:
     if not _TASKS:
-        pass
+        from spd_sim import _task_library  # noqa: F401  (registers the built-in tasks on import)
 
 
 def _software() -> dict[str, str]:
