@@ -113,7 +113,7 @@ def _decode_frames(jpegs: list[np.ndarray], idx: np.ndarray, path: Path) -> np.n
     try:
         import cv2
     except ImportError as e:
-        raise MissingDependencyError("cv2", "lerobot", "decoding real camera JPEG frames") from e
+        raise MissingDependencyError("cv2", "jpeg", "decoding real camera JPEG frames") from e
     h, w = IMAGE_HW
     out = np.empty((len(idx), h, w, 3), np.uint8)
     for j, i in enumerate(idx):
@@ -158,7 +158,7 @@ def _cv2(purpose: str):
     try:
         import cv2
     except ImportError as e:
-        raise MissingDependencyError("cv2", "lerobot", purpose) from e
+        raise MissingDependencyError("cv2", "jpeg", purpose) from e
     cv2.setNumThreads(1)  # loader workers are the parallelism; OpenCV's own threads only contend
     return cv2
 

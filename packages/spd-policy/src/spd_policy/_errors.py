@@ -24,3 +24,12 @@ class UnknownChoiceError(SpdPolicyError, ValueError):
 
     def __init__(self, what: str, value: object, choices: list[str] | tuple[str, ...]) -> None:
         super().__init__(f"unknown {what} {value!r}; valid choices: {', '.join(map(str, choices))}")
+
+
+class MissingExtraError(SpdPolicyError, ImportError):
+    """An optional dependency (an extra of spd-policy) is not installed; the message names the extra."""
+
+    def __init__(self, module: str, extra: str, purpose: str) -> None:
+        super().__init__(
+            f"{purpose} needs `{module}`: install spd-policy[{extra}] (pip install 'spd-policy[{extra}]')"
+        )

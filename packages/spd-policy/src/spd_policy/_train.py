@@ -330,10 +330,10 @@ class Trainer:
             if self.step % cfg.ckpt_every == 0 and self.step < total:
                 self.save()
                 if self.dist.is_main:
-                    self.log.plot()
+                    self.log.plot_if_installed()
         folder = self.save()
         if self.dist.is_main:
-            self.log.plot()
+            self.log.plot_if_installed()
         wall = time.perf_counter() - t0
         return {
             "run_dir": str(cfg.run_dir),

@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from spd_policy._errors import MissingExtraError
+
 COLUMNS = ("step", "loss", "lr", "steps_per_s", "wall_s")
 
 
@@ -22,6 +24,7 @@ class TrainingLog:
         self.png_path = self.run_dir / "loss.png"
         self.total_steps = total_steps
         self.quiet = quiet
+        self._plot_note_printed = False
         self._t0 = time.perf_counter()
         self._last_t, self._last_step = self._t0, start_step
         rows = self.read() if self.csv_path.exists() else []
@@ -52,14 +55,13 @@ class TrainingLog:
             )
 
     def plot(self) -> Path | None:
+        """Redraw loss.png from loss.csv (None when no row yet); needs matplotlib, the `plot` extra.
+
+        Raises MissingExtraError (an ImportError) naming spd-policy[plot] when matplotlib is missing."""
         rows = self.read()
         if not rows:
             return None
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = _pyplot()
         fig, ax = plt.subplots(figsize=(6, 3.5))
         ax.plot([int(r["step"]) for r in rows], [float(r["loss"]) for r in rows])
         ax.set_xlabel("step")
@@ -70,3 +72,26 @@ class TrainingLog:
         fig.savefig(self.png_path, dpi=100)
         plt.close(fig)
         return self.png_path
+
+    def plot_if_installed(self) -> Path | None:
+        """`plot()` when matplotlib is installed; without the `plot` extra the run keeps loss.csv only
+        (one note on stderr) and returns None."""
+        try:
+            return self.plot()
+        except MissingExtraError as e:
+            if not self._plot_note_printed:
+                print(f"loss.png not drawn: {e}", file=sys.stderr, flush=True)
+                self._plot_note_printed = True
+            return None
+
+
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend (files, no window)."""
+    try:
+        import matplotlib
+    except ImportError as e:
+        raise MissingExtraError("matplotlib", "plot", "the loss curve PNG") from e
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
