@@ -1,5 +1,9 @@
 import socket
 
+import pytest
+
+pytest.importorskip("viser", reason="the retarget view needs the viz extra: spd-retarget[viz]")
+
 from spd_retarget import serve_retarget_view
 
 
