@@ -13,8 +13,8 @@ import pytest
 
 from spd_sim._assets import blocks
 from spd_sim._errors import InvalidTaskSample, UnknownNameError
+from spd_sim._progress_rubrics import RUBRICS, make_rubric
 from spd_sim._robot import home_qpos
-from spd_sim._rubrics import RUBRICS, make_rubric
 from spd_sim._sampling import SAMPLE_SCHEMA_VERSION, TaskSample
 from spd_sim._scenes.spelling_blocks import WORDS
 from spd_sim._tasks import get, list_tasks, reconstruct, reset_task

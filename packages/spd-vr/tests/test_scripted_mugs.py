@@ -66,7 +66,7 @@ def test_claw_puts_the_fingers_on_the_far_wall_and_tucks_fingers_beside_the_mug(
 
 
 def test_hook_plans_square_the_handle_to_the_hook_and_keep_the_mug_off_the_pole():
-    from spd_sim import mugs as mug_assets
+    from spd_sim.assets import mugs as mug_assets
     from spd_sim import tasks
     from spd_vr._scripted.mugs import _handle_inside_m, _mug_view, hook_plans
     from spd_vr._scripted.operator import Operator

@@ -4,11 +4,9 @@ The package API is what this module re-exports; submodules starting with `_` are
 """
 
 from spd_sim import _tasks as tasks
+from spd_sim import assets as assets
 from spd_sim import joints as joints
 from spd_sim import rates as rates
-from spd_sim._assets import bottles as bottles
-from spd_sim._assets import jenga as jenga
-from spd_sim._assets import mugs as mugs
 from spd_sim._body_meshes import body_meshes as body_meshes
 from spd_sim._body_meshes import render_geom_groups as render_geom_groups
 from spd_sim._contacts import ContactIndex as ContactIndex
@@ -19,11 +17,17 @@ from spd_sim._contacts import touching_bodies as touching_bodies
 from spd_sim._contacts import touching_geoms as touching_geoms
 from spd_sim._errors import InvalidTaskSample as InvalidTaskSample
 from spd_sim._errors import MenagerieModelError as MenagerieModelError
+from spd_sim._errors import MissingDependencyError as MissingDependencyError
 from spd_sim._errors import SpdSimError as SpdSimError
 from spd_sim._errors import UnknownNameError as UnknownNameError
 from spd_sim._physics import DEFAULT_PHYSICS as DEFAULT_PHYSICS
 from spd_sim._physics import PhysicsOptions as PhysicsOptions
 from spd_sim._physics import apply_physics_options as apply_physics_options
+from spd_sim._progress_rubrics import RUBRICS as RUBRICS
+from spd_sim._progress_rubrics import Rubric as Rubric
+from spd_sim._progress_rubrics import SpellingFirstLetter as SpellingFirstLetter
+from spd_sim._progress_rubrics import SpellingWord as SpellingWord
+from spd_sim._progress_rubrics import make_rubric as make_rubric
 from spd_sim._robot import CAMERA_NAMES as CAMERA_NAMES
 from spd_sim._robot import D405 as D405
 from spd_sim._robot import FINGERTIP_SITES as FINGERTIP_SITES
@@ -40,11 +44,6 @@ from spd_sim._robot import joint_qpos_adr as joint_qpos_adr
 from spd_sim._robot import robot_geom_filter as robot_geom_filter
 from spd_sim._robot import robot_model as robot_model
 from spd_sim._robot import robot_spec as robot_spec
-from spd_sim._rubrics import RUBRICS as RUBRICS
-from spd_sim._rubrics import Rubric as Rubric
-from spd_sim._rubrics import SpellingFirstLetter as SpellingFirstLetter
-from spd_sim._rubrics import SpellingWord as SpellingWord
-from spd_sim._rubrics import make_rubric as make_rubric
 from spd_sim._sampling import Sampler as Sampler
 from spd_sim._sampling import TaskSample as TaskSample
 from spd_sim._scene import Scene as Scene
@@ -52,9 +51,9 @@ from spd_sim._scene import SceneConfig as SceneConfig
 from spd_sim._scene import SceneObject as SceneObject
 from spd_sim._scenes.registry import SCENES as SCENES
 from spd_sim._scenes.registry import scene_names as scene_names
-from spd_sim._scoring import TaskScorer as TaskScorer
-from spd_sim._scoring import scorable_tasks as scorable_tasks
-from spd_sim._scoring import task_scorer as task_scorer
+from spd_sim._task_scorer import TaskScorer as TaskScorer
+from spd_sim._task_scorer import scorable_tasks as scorable_tasks
+from spd_sim._task_scorer import task_scorer as task_scorer
 from spd_sim._tasks import Task as Task
 from spd_sim._tasks import build_scene as build_scene
 from spd_sim._tasks import list_tasks as list_tasks
@@ -62,7 +61,6 @@ from spd_sim._tasks import reconstruct as reconstruct
 from spd_sim._tasks import register as register
 from spd_sim._tasks import reset_task as reset_task
 from spd_sim._viser_view import SceneView as SceneView
-from spd_sim._viser_view import _import_viser as _import_viser
 from spd_sim._viser_view import serve_scene as serve_scene
 
 __version__ = "0.1.0"
@@ -81,6 +79,7 @@ __all__ = [
     "ContactIndex",
     "InvalidTaskSample",
     "MenagerieModelError",
+    "MissingDependencyError",
     "PhysicsOptions",
     "RobotConfig",
     "Rubric",
@@ -96,24 +95,21 @@ __all__ = [
     "TaskSample",
     "TaskScorer",
     "UnknownNameError",
-    "_import_viser",
     "actuator_ids",
     "add_robot",
     "apply_physics_options",
+    "assets",
     "body_meshes",
-    "bottles",
     "build_scene",
     "contact_index",
     "hand_object_contacts",
     "hands_touching",
     "home_qpos",
-    "jenga",
     "joint_dof_adr",
     "joint_qpos_adr",
     "joints",
     "list_tasks",
     "make_rubric",
-    "mugs",
     "rates",
     "reconstruct",
     "register",

@@ -3,7 +3,7 @@
     touching = hand_object_contacts(scene)   # {"left": {"mug_0"}, "right": set()}
 
 Used to refuse checkpoints while a hand holds something and to cut contact-free spans out of episodes, and by
-the progress rubrics (`spd_sim._rubrics`). A hand is the subtree of its palm body (`spd_sim.PALM_BODIES`):
+the progress rubrics (`spd_sim._progress_rubrics`). A hand is the subtree of its palm body (`spd_sim.PALM_BODIES`):
 palm and all finger links; the arm links are not part of it. An object is a `SceneObject` of the scene (its
 body and every body below it). Only active contacts count: those MuJoCo turned into constraints
 (`MjContact.exclude == 0`) at a distance at most `max_distance_m` (0: touching or penetrating).

@@ -28,3 +28,12 @@ class InvalidTaskSample(SpdSimError, ValueError):
 
 class MenagerieModelError(SpdSimError):
     """A robot model could not be resolved through mujoco-menagerie."""
+
+
+class MissingDependencyError(SpdSimError, ImportError):
+    """An optional dependency (an extra of spd-sim) is not installed; names the extra to install."""
+
+    def __init__(self, module: str, extra: str, purpose: str):
+        self.module = module
+        self.extra = extra
+        super().__init__(f"{purpose} needs `{module}`: install spd-sim[{extra}]")

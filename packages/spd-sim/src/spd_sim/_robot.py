@@ -72,7 +72,9 @@ class CameraIntrinsics:
     """
 
     width_px: int = 224
+    """Image width [px]: every camera of the stack (render, real, training images) is this size."""
     height_px: int = 168
+    """Image height [px]; images are (height_px, width_px, 3) arrays."""
     fovy_deg: float = 58.0
 
     @property
@@ -231,7 +233,11 @@ def _add_cameras(spec: mujoco.MjSpec, config: RobotConfig) -> None:
     pos = np.array(config.top_camera_pos_m)
     target = np.array(config.top_camera_target_m)
     spec.worldbody.add_camera(
-        name="top", pos=pos, quat=_look_at_quat(pos, target), fovy=D405.fovy_deg, resolution=[224, 168]
+        name="top",
+        pos=pos,
+        quat=_look_at_quat(pos, target),
+        fovy=D405.fovy_deg,
+        resolution=[D405.width_px, D405.height_px],
     )
     for side in joints.SIDES:
         palm = spec.body(PALM_BODIES[side])
@@ -246,7 +252,7 @@ def _add_cameras(spec: mujoco.MjSpec, config: RobotConfig) -> None:
             pos=eye,
             quat=_look_at_quat(eye, look, up=np.array([-1.0, 0.0, 0.0])),
             fovy=D405.fovy_deg,
-            resolution=[224, 168],
+            resolution=[D405.width_px, D405.height_px],
         )
 
 

@@ -4,7 +4,7 @@
     again = reconstruct(sample)                          # bitwise-identical model parameters and qpos
 
 A task names its scene, the scene layout options, a prompt (a string, or a function of the sample values),
-a target duration, and optionally a progress rubric (`spd_sim._rubrics`). Every random value is drawn through
+a target duration, and optionally a progress rubric (`spd_sim._progress_rubrics`). Every random value is drawn through
 a `Sampler`, so `TaskSample.values` holds all of them; `reconstruct` replays them, never the RNG.
 """
 
@@ -36,7 +36,7 @@ class Task:
     draw: Callable[[Sampler], None] | None = None
     """Task-level random values drawn before the scene (e.g. the word to spell); stored in the sample."""
     rubric: str | None = None
-    """Name of the progress rubric in `spd_sim._rubrics.RUBRICS` (evaluation tasks only)."""
+    """Name of the progress rubric in `spd_sim._progress_rubrics.RUBRICS` (evaluation tasks only)."""
     success_score: int | None = None
     """Rubric score that counts as a success in evaluation and scripted collection; None: the maximum."""
 

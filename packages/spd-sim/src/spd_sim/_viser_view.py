@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from spd_sim._body_meshes import body_meshes
+from spd_sim._errors import MissingDependencyError
 from spd_sim._robot import CAMERA_NAMES, D405
 from spd_sim.rates import CONTROL_DT_S
 
@@ -23,7 +24,7 @@ def _import_viser():
     try:
         import viser
     except ImportError as e:
-        raise ImportError("the Viser view needs viser: pip install 'spd-sim[viz]'") from e
+        raise MissingDependencyError("viser", "viz", "the Viser view") from e
     return viser
 
 

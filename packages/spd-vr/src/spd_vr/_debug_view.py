@@ -15,7 +15,7 @@ import types
 import numpy as np
 
 from spd_retarget import SyntheticOperator, mat_from_wxyz, wxyz_from_mat
-from spd_sim import WRIST_SITES, SceneView, _import_viser, joints
+from spd_sim import WRIST_SITES, SceneView, joints
 from spd_sim.rates import CONTROL_DT_S
 from spd_vr._hand_stream import RecordedHandStream, message_from_wrists_world
 from spd_vr._sim_loop import SimLoop
@@ -34,7 +34,8 @@ class ViserDebugView:
         port: int = 8080,
         hands: RecordedHandStream | None = None,
     ):
-        viser = _import_viser()
+        import viser  # spd-vr depends on spd-sim[viz]
+
         self.sim = sim
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.set_up_direction("+z")

@@ -163,7 +163,7 @@ def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[N
 def clamp_and_toss(op: Operator, grasp: BottleGrasp, name: str, speed: float) -> Generator[None, None, bool]:
     """One attempt of `bottles_toss` on bottle `name`; returns whether the clamp lifted it (then it was
     carried over the bin and let go) or not (then the hands are open, above the bottles)."""
-    from spd_sim import bottles
+    from spd_sim.assets import bottles
 
     i = int(name.split("_")[1])
     v = op.scene.sample.values

@@ -22,7 +22,7 @@ def jenga_push(op: Operator) -> Iterator[None]:
     the bricks above it; if they start to move along, back off and try the next candidate (at most 2); stop
     once the brick is ~2 cm out, and retract.
     """
-    from spd_sim import jenga
+    from spd_sim.assets import jenga
 
     rng = op.rng
     candidates = [

@@ -384,7 +384,7 @@ class HookPlan:
 
 def _handle_inside_m(op: Operator, mug: MugView) -> tuple[float, float, float]:
     """(x of the opening's middle, z of its middle, z under the top bar) in the mug frame [m]."""
-    from spd_sim import mugs as mug_assets
+    from spd_sim.assets import mugs as mug_assets
 
     v = op.scene.sample.values
     params = mug_assets.MugParams(
@@ -410,7 +410,7 @@ def _handle_inside_m(op: Operator, mug: MugView) -> tuple[float, float, float]:
 def hook_plans(op: Operator, mug: MugView, side: str) -> list[HookPlan]:
     """Ways to hang the mug held by `side`: per hook and handle side, the turn, nearest first; a way whose
     mug body would meet the pole or another hook is left out."""
-    from spd_sim import mugs as mug_assets
+    from spd_sim.assets import mugs as mug_assets
 
     p_tree, R_tree = op.body_pose(mug_assets.TREE_NAME)
     _, R_mug = op.body_pose(mug.body)

@@ -5,11 +5,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from spd_sim import _rubrics as rubrics
+from spd_sim import _progress_rubrics as rubrics
 from spd_sim._assets import cups, dishes, jenga, mugs
 from spd_sim._errors import UnknownNameError
+from spd_sim._progress_rubrics import RUBRICS, make_rubric
 from spd_sim._robot import FINGERTIP_SITES
-from spd_sim._rubrics import RUBRICS, make_rubric
 from spd_sim._sampling import Sampler
 from spd_sim._scene import Scene
 from spd_sim._tasks import get, list_tasks, reset_task
@@ -349,19 +349,3 @@ def test_spelling_word_fills_doubled_letters_with_distinct_blocks(monkeypatch):
     p, q = body_pose(scene, "block_03")
     place(scene, "block_03", np.array([*rubric.slots_xy_m[3], p[2]]), q)
     assert rubric.update(scene) == 4
-
-
-def test_task_scorer_success_is_the_tasks_success_stage_and_names_scorable_tasks():
-    from spd_sim._scoring import scorable_tasks, task_scorer
-
-    scene, _ = reset_task("jenga_tower_extract", seed=0)
-    scorer = task_scorer("jenga_tower_extract", scene)
-    assert scorer.success_score == 1 and scorer.max_score == 3
-    assert scorer.stages == ("pushed out", "pulled free", "on top")
-    assert scorer.update(scene) == 0 and not scorer.success and not scorer.reached_success
-    scorer.best = 1  # reached once, lost again: reached_success stays, success follows the score now
-    assert scorer.reached_success and not scorer.success
-    assert "spelling_blocks_spelling" in scorable_tasks()
-    scene, _ = reset_task("jenga_handover_r2l", seed=0)
-    with pytest.raises(LookupError, match=r"scorable tasks: .*jenga_tower_extract"):
-        task_scorer("jenga_handover_r2l", scene)

@@ -17,7 +17,8 @@ from __future__ import annotations
 import dataclasses
 
 from spd_sim import _tasks as tasks
-from spd_sim._rubrics import Rubric, make_rubric
+from spd_sim._errors import UnknownNameError
+from spd_sim._progress_rubrics import Rubric, make_rubric
 from spd_sim._scene import Scene
 
 
@@ -69,12 +70,13 @@ def scorable_tasks() -> list[str]:
 
 
 def task_scorer(task: str, scene: Scene) -> TaskScorer:
-    """The scorer of `task` for `scene` at its initial state; LookupError names the scorable tasks."""
+    """The scorer of `task` for `scene` at its initial state.
+
+    Raises `UnknownNameError` (listing the scorable tasks) for a task without a progress rubric.
+    """
     spec = tasks.get(task)
     if spec.rubric is None:
-        raise LookupError(
-            f"task {task!r} has no progress rubric; scorable tasks: {', '.join(scorable_tasks())}"
-        )
+        raise UnknownNameError("scorable task", task, scorable_tasks())
     rubric = make_rubric(spec.rubric, scene)
     goal = spec.success_score if spec.success_score is not None else rubric.max_score
     return TaskScorer(task, rubric, int(goal))
