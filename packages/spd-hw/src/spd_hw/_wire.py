@@ -5,11 +5,16 @@
              {"v": 1, "topic": str, "seq": int >= 0, "t_ns": int (monotonic clock, ns),
               "fields": [{"name": str, "dtype": str, "shape": [int, ...], "offset": int}, ...]}
     frame 2  payload: the raw bytes of every field, C order, each starting at its `offset`
-             (offsets are multiples of 8; `dtype` is a little-endian numpy dtype string from `DTYPES`)
+             (offsets are multiples of `ALIGN_BYTES` = 8; `dtype` is a little-endian numpy dtype string
+             from `DTYPES`)
 
 Decoding returns numpy arrays that are views into the received payload frame (no copy; read-only when the
 frame is immutable). Anything that does not match this description is rejected with `MalformedMessage`,
 whose `reason` is one of `REJECT_REASONS`; receivers count reasons in a `RejectCounter` and keep running.
+`decode` raises nothing else for any input (property-tested with arbitrary frames and mutated headers:
+`tests/test_wire_fuzz.py`): JSON nested past Python's recursion limit and integers longer than Python
+parses are `bad_json`, a `dtype` that is not a string is `unknown_dtype`, and any other failure while
+decoding is `bad_header`.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import itertools
 import json
 import logging
 import math
+import reprlib
 from collections import Counter
 from collections.abc import Mapping, Sequence
 
@@ -32,7 +38,9 @@ MAX_PAYLOAD_BYTES = 32 * 1024 * 1024
 """Frames larger than this are rejected before any parsing (a camera set of 3 JPEGs is ~30 KiB)."""
 MAX_FIELDS = 64
 MAX_NDIM = 8
-_ALIGN = 8
+ALIGN_BYTES = 8
+"""Every field's payload offset is a multiple of this (`misaligned` otherwise)."""
+_ALIGN = ALIGN_BYTES
 
 DTYPES: frozenset[str] = frozenset(
     ["|b1", "|u1", "|i1", "<u2", "<i2", "<u4", "<i4", "<u8", "<i8", "<f4", "<f8"]
@@ -51,6 +59,7 @@ REJECT_REASONS: tuple[str, ...] = (
     "unknown_dtype",
     "bad_shape",
     "byte_length",
+    "misaligned",
     "schema",
 )
 
@@ -77,10 +86,14 @@ class Message:
 
 _LAYOUT_CACHE_MAX = 256
 _encode_layouts: dict[tuple, tuple[str, tuple[int, ...], int]] = {}
-_decode_layouts: dict[bytes, tuple[tuple[tuple[str, np.dtype, int, int, tuple[int, ...]], ...], int]] = {}
+_decode_layouts: dict[str, tuple[tuple[tuple[str, np.dtype, int, int, tuple[int, ...]], ...], int]] = {}
 """Layouts seen before (a topic's field names, dtypes and shapes rarely change): encode reuses the fields
-JSON and offsets; decode reuses a validated field list, keyed by the header text from `"fields":` on
-(which determines the parsed fields list; the header is still parsed and checked in full every time)."""
+JSON and offsets; decode reuses a validated field list, keyed by `repr()` of the parsed `fields` list: the
+whole field description with its Python types (so `56`, `56.0` and `true` are different keys), never the
+header text (JSON escapes and duplicate keys let two texts hide different field lists behind one suffix).
+The header is still parsed and checked in full every time."""
+_short = reprlib.Repr()
+_short.maxlevel, _short.maxstring, _short.maxother = 3, 60, 60
 
 
 def encode(topic: str, seq: int, t_ns: int, fields: Mapping[str, np.ndarray]) -> list[bytes]:
@@ -137,10 +150,25 @@ def decode(frames: Sequence[object]) -> Message:
     if payload.nbytes > MAX_PAYLOAD_BYTES:
         raise MalformedMessage("oversized", f"payload of {payload.nbytes} B > {MAX_PAYLOAD_BYTES} B")
     try:
+        return _decode(topic_b, header_b, payload)
+    except MalformedMessage:
+        raise
+    except Exception as e:
+        raise MalformedMessage("bad_header", f"{type(e).__name__}: {_short.repr(str(e))}") from None
+
+
+def _decode(topic_b: memoryview, header_b: memoryview, payload: memoryview) -> Message:
+    try:
         header = json.loads(bytes(header_b).decode())
         topic = bytes(topic_b).decode()
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise MalformedMessage("bad_json", str(e)) from None
+    except RecursionError:
+        raise MalformedMessage(
+            "bad_json", "header JSON nested deeper than the parser's recursion limit"
+        ) from None
+    except ValueError as e:  # integers with more digits than sys.get_int_max_str_digits()
+        raise MalformedMessage("bad_json", _short.repr(str(e))) from None
     if not isinstance(header, dict):
         raise MalformedMessage("bad_header", f"header is a {type(header).__name__}, not an object")
     for key in ("v", "topic", "seq", "t_ns", "fields"):
@@ -157,9 +185,10 @@ def decode(frames: Sequence[object]) -> Message:
         raise MalformedMessage("bad_header", f"seq {seq!r} / t_ns {t_ns!r} must be integers, seq >= 0")
     if not isinstance(specs, list) or len(specs) > MAX_FIELDS:
         raise MalformedMessage("bad_header", f"'fields' must be a list of at most {MAX_FIELDS} entries")
-    header_bytes = bytes(header_b)
-    at = header_bytes.find(b'"fields":')
-    key = header_bytes[at:]
+    try:
+        key = repr(specs)
+    except RecursionError:
+        raise MalformedMessage("bad_header", "'fields' nested too deeply") from None
     cached = _decode_layouts.get(key)
     if cached is not None:
         layout, max_end = cached
@@ -186,10 +215,9 @@ def decode(frames: Sequence[object]) -> Message:
     for (_s0, e0, n0), (s1, _e1, n1) in itertools.pairwise(spans):
         if s1 < e0:
             raise MalformedMessage("byte_length", f"fields {n0!r} and {n1!r} overlap in the payload")
-    if at >= 0:
-        if len(_decode_layouts) >= _LAYOUT_CACHE_MAX:
-            _decode_layouts.clear()
-        _decode_layouts[key] = (tuple(layout), max((e for _s, e, _n in spans), default=0))
+    if len(_decode_layouts) >= _LAYOUT_CACHE_MAX:
+        _decode_layouts.clear()
+    _decode_layouts[key] = (tuple(layout), max((e for _s, e, _n in spans), default=0))
     return Message(topic=topic, seq=seq, t_ns=t_ns, fields=fields)
 
 
@@ -199,23 +227,31 @@ def _is_int(x: object) -> bool:
 
 def _field(spec: object, payload: memoryview) -> tuple[str, np.ndarray, int, int]:
     if not isinstance(spec, dict):
-        raise MalformedMessage("bad_header", f"field entry {spec!r} is not an object")
+        raise MalformedMessage("bad_header", f"field entry {_short.repr(spec)} is not an object")
     for key in ("name", "dtype", "shape", "offset"):
         if key not in spec:
-            raise MalformedMessage("missing_field", f"field entry lacks {key!r}: {spec!r}")
+            raise MalformedMessage("missing_field", f"field entry lacks {key!r}: {_short.repr(spec)}")
     name, dt, shape, offset = spec["name"], spec["dtype"], spec["shape"], spec["offset"]
     if not isinstance(name, str):
-        raise MalformedMessage("bad_header", f"field name {name!r} is not a string")
-    if dt not in DTYPES:
-        raise MalformedMessage("unknown_dtype", f"field {name!r} dtype {dt!r}; allowed: {sorted(DTYPES)}")
+        raise MalformedMessage("bad_header", f"field name {_short.repr(name)} is not a string")
+    if not isinstance(dt, str) or dt not in DTYPES:
+        raise MalformedMessage(
+            "unknown_dtype", f"field {name!r} dtype {_short.repr(dt)}; allowed: {sorted(DTYPES)}"
+        )
     if (
         not isinstance(shape, list)
         or len(shape) > MAX_NDIM
         or not all(_is_int(s) and 0 <= s <= MAX_PAYLOAD_BYTES for s in shape)
     ):
-        raise MalformedMessage("bad_shape", f"field {name!r} shape {shape!r} is not a list of sizes >= 0")
+        raise MalformedMessage(
+            "bad_shape", f"field {name!r} shape {_short.repr(shape)} is not a list of sizes >= 0"
+        )
     if not _is_int(offset) or offset < 0:
-        raise MalformedMessage("byte_length", f"field {name!r} offset {offset!r} is not an integer >= 0")
+        raise MalformedMessage(
+            "byte_length", f"field {name!r} offset {_short.repr(offset)} is not an integer >= 0"
+        )
+    if offset % _ALIGN:
+        raise MalformedMessage("misaligned", f"field {name!r} offset {offset} is not a multiple of {_ALIGN}")
     dtype = _NP_DTYPES[dt]
     count = math.prod(shape)
     end = offset + count * dtype.itemsize
@@ -248,6 +284,7 @@ class RejectCounter:
 
 
 __all__ = [
+    "ALIGN_BYTES",
     "DTYPES",
     "MAX_FIELDS",
     "MAX_HEADER_BYTES",
