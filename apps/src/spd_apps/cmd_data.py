@@ -51,9 +51,9 @@ def run(args: argparse.Namespace) -> int:
     if args.action == "build":
         return build(args.argv)
     if args.action == "stats":
-        from spd_data import main
+        from spd_data import stats_command
 
-        return main(args.argv)
+        return stats_command(args.argv)
     candidates, purpose = {
         "export": (EXPORT, "dataset export (LeRobot format)"),
         "edit": (EDIT, "dataset editing (delete / split / merge)"),

@@ -1,4 +1,6 @@
 import json
+import subprocess
+import sys
 
 import h5py
 import numpy as np
@@ -7,6 +9,7 @@ import torch
 
 from spd_data._loader import LoaderConfig, WindowDataset, WindowSampler, make_loader
 from spd_data._stats import NormStats
+from spd_sim.rates import TRAIN_HZ
 
 
 def test_batch_matches_the_policy_batch_layout(real_dataset):
@@ -64,6 +67,8 @@ def test_a_short_episode_is_padded_and_marked_invalid(real_dataset):
     s = ds[(i, 0)]
     assert s["valid"][:n].all() and not s["valid"][n:].any()
     assert np.all(s["proprio"][n:] == 0) and np.all(np.diff(s["timestamps_s"]) > 0)
+    # padding continues the clock at the training rate (spd_sim.rates.TRAIN_HZ), not at a rate of its own
+    np.testing.assert_allclose(np.diff(s["timestamps_s"][n - 1 :]), 1 / TRAIN_HZ, atol=2e-6)  # float32 s
     assert np.all(s["images"][-(-n // 8) :] == 0)
 
 
@@ -100,3 +105,27 @@ def test_batches_are_pinned_when_cuda_is_present(real_dataset):
     )
     assert batch["images"].is_pinned() and batch["proprio"].is_pinned()
     assert batch["images"].cuda(non_blocking=True).shape[0] == 2
+
+
+_WITHOUT_TORCH = """
+import sys
+sys.modules["torch"] = None  # as if the `torch` extra were not installed: `import torch` fails
+import spd_data
+assert "torch" not in sys.modules or sys.modules["torch"] is None
+spd_data.loader_norm_stats  # the statistics need no torch
+for name in ("PolicyBatches", "policy_source"):
+    try:
+        getattr(spd_data, name)
+    except spd_data.MissingDependencyError as e:
+        assert isinstance(e, spd_data.SpdDataError) and isinstance(e, ImportError)
+        print(e)
+    else:
+        raise SystemExit(name + " imported without torch")
+"""
+
+
+def test_without_torch_the_loader_raises_spd_datas_error_naming_the_extra():
+    run = subprocess.run([sys.executable, "-c", _WITHOUT_TORCH], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.strip().splitlines()
+    assert len(lines) == 2 and all("pip install 'spd-data[torch]'" in line for line in lines), lines

@@ -1,9 +1,10 @@
 """spd_data: episode formats, resampling, contact cuts, rendering, training format, loader, augmentations.
 
 The package API is what this module re-exports (see README.md). The core (formats, resampling, cuts,
-training format, stats, editing) needs only spd-sim, h5py and numpy; `loader` and `augment` need the
-`torch` extra, the Warp render path the `render` extra, `lerobot_export` the `lerobot` extra. Those are
-imported on first use, so `import spd_data` never imports torch.
+training format, stats, editing) needs only spd-sim, h5py and numpy; the window loader (`PolicyBatches`,
+`policy_source`) and the augmentations need the `torch` extra, the Warp render path the `render` extra,
+the LeRobot export the `lerobot` extra. Those are imported on first use, so `import spd_data` never imports
+torch; without the extra, first use raises `MissingDependencyError` naming it.
 """
 
 import os as _os
@@ -30,9 +31,6 @@ from spd_data._errors import SchemaVersionError as SchemaVersionError
 from spd_data._errors import SpdDataError as SpdDataError
 from spd_data._lerobot_export import export_lerobot as export_lerobot
 from spd_data._lerobot_export import import_lerobot as import_lerobot
-from spd_data._loader import PolicyBatches as PolicyBatches
-from spd_data._loader import loader_norm_stats as loader_norm_stats
-from spd_data._loader import policy_source as policy_source
 from spd_data._mirror import mirror_replay_error as mirror_replay_error
 from spd_data._mirror import mirror_robot_qpos as mirror_robot_qpos
 from spd_data._real_episode import RealEpisode as RealEpisode
@@ -69,7 +67,8 @@ from spd_data._sim_episode import software_versions as software_versions
 from spd_data._stats import NormStats as NormStats
 from spd_data._stats import dataset_table as dataset_table
 from spd_data._stats import format_table as format_table
-from spd_data._stats import main as main
+from spd_data._stats import loader_norm_stats as loader_norm_stats
+from spd_data._stats import main as stats_command
 from spd_data._training_format import TrainingFormatConfig as TrainingFormatConfig
 from spd_data._training_format import build_training_dataset as build_training_dataset
 from spd_data._training_format import read_index as read_index
@@ -84,6 +83,18 @@ from spd_data._validate import scan_episodes as scan_episodes
 from spd_data._validate import validate_episode as validate_episode
 
 __version__ = "0.1.0"
+
+_TORCH_LOADER = ("PolicyBatches", "policy_source")
+"""Names of the window loader, imported on first use (they need the `torch` extra)."""
+
+
+def __getattr__(name: str):
+    if name in _TORCH_LOADER:
+        from spd_data import _loader  # MissingDependencyError names the extra when torch is absent
+
+        return getattr(_loader, name)
+    raise AttributeError(f"module 'spd_data' has no attribute {name!r}")
+
 
 __all__ = [
     "EVENT_KINDS",
@@ -134,7 +145,6 @@ __all__ = [
     "instance_map",
     "kept_spans",
     "loader_norm_stats",
-    "main",
     "merge_datasets",
     "mirror_replay_error",
     "mirror_robot_qpos",
@@ -152,6 +162,7 @@ __all__ = [
     "scan_episodes",
     "software_versions",
     "split_episode",
+    "stats_command",
     "task_scene_model",
     "training_grid",
     "validate_episode",

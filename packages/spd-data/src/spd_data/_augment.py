@@ -19,7 +19,12 @@ from __future__ import annotations
 
 from typing import Any
 
-import torch
+from spd_data._errors import MissingDependencyError
+
+try:
+    import torch
+except ModuleNotFoundError as e:  # the `torch` extra
+    raise MissingDependencyError("torch", "torch", "spd-data's batch augmentations") from e
 
 from spd_sim import CAMERA_NAMES
 from spd_sim.joints import MIRROR_PERM, MIRROR_SIGN

@@ -56,7 +56,9 @@ class MissingDependencyError(SpdDataError, ImportError):
     """An optional dependency (an extra of spd-data) is not installed; names the extra to install."""
 
     def __init__(self, module: str, extra: str, purpose: str):
-        super().__init__(f"{purpose} needs `{module}`: install spd-data[{extra}]")
+        self.module = module
+        self.extra = extra
+        super().__init__(f"{purpose} needs `{module}`: pip install 'spd-data[{extra}]'")
 
 
 class RenderError(SpdDataError):

@@ -34,9 +34,11 @@ from spd_data._errors import DatasetError, MissingDependencyError
 from spd_data._training_format import EPISODES_DIR, IMAGE_HW, read_images, read_index, rebuild_index
 from spd_sim import CAMERA_NAMES
 from spd_sim.joints import JOINT_NAMES, NUM_JOINTS
+from spd_sim.rates import TRAIN_HZ
 
 ROBOT_TYPE = "spd_bimanual_yam_pro_sharpa_wave"
-FPS = 30
+FPS = TRAIN_HZ
+"""LeRobot frames per second: the training grid."""
 CHUNKS_SIZE = 1000
 CODEBASE_VERSION = "v3.0"
 VIDEO_KEYS = tuple(f"observation.images.{c}" for c in CAMERA_NAMES)

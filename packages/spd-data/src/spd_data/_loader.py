@@ -1,7 +1,8 @@
-"""Torch Dataset / DataLoader of 256-step windows at 30 Hz, images every 8th step (needs the `torch` extra).
+"""Torch Dataset / DataLoader of 256-step windows at 30 Hz, images every 8th step (needs the `torch` extra:
+without it, importing this module raises `MissingDependencyError` naming `pip install 'spd-data[torch]'`).
 
 Each sample is one window of `window_steps` grid steps of one training episode; a batch is the mapping
-spd-policy's `PolicyBatch.from_mapping` reads (packages/spd-policy/src/spd_policy/batch.py):
+spd-policy's `PolicyBatch.from_mapping` reads (packages/spd-policy/src/spd_policy/_batch.py):
 
 | key                | shape                     | dtype   | meaning |
 | ------------------ | ------------------------- | ------- | ------- |
@@ -40,14 +41,19 @@ from typing import Any
 
 import h5py
 import numpy as np
-import torch
-from torch.utils.data import DataLoader, Dataset, Sampler
 
-from spd_data._errors import DatasetError, InvalidConfigError
-from spd_data._stats import NormStats
-from spd_data._training_format import STATS_JSON, read_images, read_index
+from spd_data._errors import DatasetError, InvalidConfigError, MissingDependencyError
+
+try:
+    import torch
+    from torch.utils.data import DataLoader, Dataset, Sampler
+except ModuleNotFoundError as e:  # the `torch` extra
+    raise MissingDependencyError("torch", "torch", "spd-data's window loader") from e
+
+from spd_data._stats import loader_norm_stats
+from spd_data._training_format import IMAGE_HW, read_images, read_index
 from spd_sim.joints import NUM_JOINTS
-from spd_sim.rates import IMAGE_EVERY_STEPS, WINDOW_STEPS
+from spd_sim.rates import IMAGE_EVERY_STEPS, TRAIN_HZ, WINDOW_STEPS
 
 MAX_INSTANCES = 256
 
@@ -140,7 +146,7 @@ class WindowDataset(Dataset):
         ts = np.zeros(T, np.float32)
         ts[:n] = (t_ns - t_ns[0]) * 1e-9
         if n < T:  # padding continues the clock so timestamps stay monotonic
-            ts[n:] = ts[n - 1] + (np.arange(1, T - n + 1) / 30.0)
+            ts[n:] = ts[n - 1] + np.arange(1, T - n + 1) / TRAIN_HZ
         valid = np.zeros(T, bool)
         valid[:n] = True
         out: dict[str, Any] = {
@@ -158,7 +164,7 @@ class WindowDataset(Dataset):
             have = steps < e.n_steps
             rows = steps[have] // e.image_stride
             K = f["images"].shape[1]
-            h, w = (int(x) for x in f["images"].attrs.get("hw", (168, 224)))
+            h, w = (int(x) for x in f["images"].attrs.get("hw", IMAGE_HW))
             if c.load_images:
                 img = np.zeros((S, K, 3, h, w), np.uint8)
                 for s, r in enumerate(rows):
@@ -224,20 +230,6 @@ def make_loader(dataset: str | os.PathLike, config: LoaderConfig = LoaderConfig(
         prefetch_factor=config.prefetch_factor if config.num_workers > 0 else None,
         multiprocessing_context="fork" if config.num_workers > 0 else None,
     )
-
-
-def loader_norm_stats(path: str | os.PathLike, symmetric: bool = True) -> NormStats:
-    """The statistics the loader normalises with: a dataset folder's (or a `stats.json` file's) `NormStats`,
-    symmetrised under the mirror map unless `symmetric=False`."""
-    path = Path(path)
-    file = path / STATS_JSON if path.is_dir() else path
-    if not file.is_file():
-        raise DatasetError(
-            f"{path} is not a training dataset (no {STATS_JSON}); build one with "
-            "spd_data._training_format.build_training_dataset (`spd data build`)"
-        )
-    stats = NormStats.from_json(json.loads(file.read_text()))
-    return stats.symmetrized() if symmetric else stats
 
 
 @dataclasses.dataclass

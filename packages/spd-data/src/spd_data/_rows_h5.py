@@ -17,6 +17,8 @@ from typing import Any
 import h5py
 import numpy as np
 
+from spd_data._errors import InvalidConfigError
+
 
 class RowTable:
     """Resizable datasets sharing the row axis, plus an `n_rows` counter and a `complete` marker dataset."""
@@ -90,7 +92,9 @@ class RowTable:
         if row.keys() != self._buffers.keys():
             missing = sorted(set(self._buffers) - set(row))
             extra = sorted(set(row) - set(self._buffers))
-            raise ValueError(f"row fields differ: missing {missing}, unknown {extra}")
+            raise InvalidConfigError(
+                f"row fields differ: missing {missing}, unknown {extra}; the fields are {sorted(self._buffers)}"
+            )
         for name, value in row.items():
             self._buffers[name].append(value)
         if self.n_buffered >= self._chunk_rows or time.monotonic() - self._last_flush >= self._flush_every_s:

@@ -21,6 +21,7 @@ from typing import Any, Literal
 import numpy as np
 
 from spd_sim.joints import NUM_ARM_JOINTS, NUM_HAND_JOINTS, NUM_JOINTS
+from spd_sim.rates import CAMERA_FPS, CONTROL_HZ, FOLLOWER_HZ
 
 SIM_SCHEMA = "spd.sim_episode"
 SIM_SCHEMA_VERSION = 1
@@ -68,14 +69,14 @@ def _joint_datasets(n: int) -> dict[str, DatasetSpec]:
 
 _CAMERA = {"jpeg": DatasetSpec((), "uint8", vlen=True)}
 REAL_STREAMS: dict[str, StreamSpec] = {
-    "cam_top": StreamSpec("camera", 30.0, _CAMERA),
-    "cam_left_wrist": StreamSpec("camera", 30.0, _CAMERA),
-    "cam_right_wrist": StreamSpec("camera", 30.0, _CAMERA),
-    "left_arm": StreamSpec("arm", 120.0, _joint_datasets(NUM_ARM_JOINTS)),
-    "right_arm": StreamSpec("arm", 120.0, _joint_datasets(NUM_ARM_JOINTS)),
-    "left_hand": StreamSpec("hand", 120.0, _joint_datasets(NUM_HAND_JOINTS)),
-    "right_hand": StreamSpec("hand", 120.0, _joint_datasets(NUM_HAND_JOINTS)),
-    "command": StreamSpec("command", 60.0, {"command": DatasetSpec((NUM_JOINTS,), "float64")}),
+    "cam_top": StreamSpec("camera", float(CAMERA_FPS), _CAMERA),
+    "cam_left_wrist": StreamSpec("camera", float(CAMERA_FPS), _CAMERA),
+    "cam_right_wrist": StreamSpec("camera", float(CAMERA_FPS), _CAMERA),
+    "left_arm": StreamSpec("arm", float(FOLLOWER_HZ), _joint_datasets(NUM_ARM_JOINTS)),
+    "right_arm": StreamSpec("arm", float(FOLLOWER_HZ), _joint_datasets(NUM_ARM_JOINTS)),
+    "left_hand": StreamSpec("hand", float(FOLLOWER_HZ), _joint_datasets(NUM_HAND_JOINTS)),
+    "right_hand": StreamSpec("hand", float(FOLLOWER_HZ), _joint_datasets(NUM_HAND_JOINTS)),
+    "command": StreamSpec("command", float(CONTROL_HZ), {"command": DatasetSpec((NUM_JOINTS,), "float64")}),
 }
 """Every stream of a real episode; all are required. Camera streams are in `CAMERA_NAMES` order."""
 

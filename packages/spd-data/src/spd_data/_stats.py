@@ -10,6 +10,7 @@ The table has the shape of the published one: scene, task, episodes, minutes at 
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 from collections import defaultdict
 from pathlib import Path
@@ -18,6 +19,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from spd_data._errors import DatasetError
 from spd_sim.joints import MIRROR_PERM, MIRROR_SIGN, NUM_JOINTS
 from spd_sim.rates import TRAIN_HZ
 
@@ -153,3 +155,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     print(format_table(dataset_table(args.dataset)))
     return 0
+
+
+def loader_norm_stats(path: str | os.PathLike, symmetric: bool = True) -> NormStats:
+    """The statistics the loader normalises with: a dataset folder's (or a `stats.json` file's) `NormStats`,
+    symmetrised under the mirror map unless `symmetric=False`. Needs no torch (the real robot's policy node
+    reads it too)."""
+    from spd_data._training_format import STATS_JSON
+
+    path = Path(path)
+    file = path / STATS_JSON if path.is_dir() else path
+    if not file.is_file():
+        raise DatasetError(
+            f"{path} is not a training dataset (no {STATS_JSON}); build one with "
+            "spd_data.build_training_dataset (`spd data build`)"
+        )
+    stats = NormStats.from_json(json.loads(file.read_text()))
+    return stats.symmetrized() if symmetric else stats
