@@ -1,5 +1,6 @@
 """The Viser view in a real headless Chromium: the page connects and draws the scene (not a blank canvas)."""
 
+import importlib.util
 import threading
 import time
 
@@ -36,6 +37,9 @@ def _screenshot_stats(png: bytes) -> tuple[float, int]:
 
 
 @pytest.mark.browser
+@pytest.mark.skipif(
+    importlib.util.find_spec("viser") is None, reason="the Viser view needs the viz extra: spd-sim[viz]"
+)
 def test_viser_page_renders_the_scene_in_chromium(browser, free_port, tmp_path):
     scene = tasks.build_scene("jenga", seed=0)
     ready, stop = threading.Event(), threading.Event()
