@@ -1,13 +1,13 @@
-"""The policy node's logic without sockets: `PolicyCommander` (30 Hz steps, 60 Hz interpolated, clamped
-commands) and the camera decoding."""
+"""The policy node's logic without sockets: spd-sim's `ClosedLoop` with spd-hw's `JointSpeedClamp`, ticked
+at 60 Hz as the node ticks it (30 Hz steps, interpolated, clamped), and the camera decoding."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from spd_apps.policy_node import PolicyCommander, decode_rgb
+from spd_apps.policy_node import decode_rgb
 from spd_hw import JointSpeedClamp
-from spd_sim import joints
+from spd_sim import ClosedLoop, joints
 
 
 class _ConstantPolicy:
@@ -29,11 +29,11 @@ class _ConstantPolicy:
         return np.tile(self.target, (8, 1)) if images is not None else None
 
 
-def test_the_commander_starts_at_the_measured_pose_and_interpolates_clamped_steps():
+def test_the_node_loop_starts_at_the_measured_pose_and_interpolates_clamped_steps():
     q0 = np.clip(np.zeros(joints.NUM_JOINTS), joints.JOINT_LIMITS_RAD[:, 0], joints.JOINT_LIMITS_RAD[:, 1])
     target = joints.JOINT_LIMITS_RAD[:, 1]
     clamp = JointSpeedClamp(1.0, 4.0)
-    commander = PolicyCommander(_ConstantPolicy(target), clamp)
+    commander = ClosedLoop(_ConstantPolicy(target), clamp)
     prev = q0
     for _ in range(40):
         images = np.zeros((3, 168, 224, 3), np.uint8) if commander.needs_images() else None

@@ -1,4 +1,4 @@
-"""`spd collect ...`: VR demonstration collection in sim, spd-vr's entry point (`spd_vr._collect.main(argv)`).
+"""`spd collect ...`: VR demonstration collection in sim, spd-vr's entry point (`spd_vr.collect_command(argv)`).
 
     spd collect --scene jenga --operator ana    (open the printed URL in the headset; `spd collect --help`)
 
@@ -12,7 +12,7 @@ import argparse
 
 from spd_apps.passthrough import run_passthrough
 
-CANDIDATES = [("spd_vr._collect", "main")]
+CANDIDATES = [("spd_vr", "collect_command")]
 
 
 PASSTHROUGH = True

@@ -259,7 +259,7 @@ def run(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     print(
         f"spd deploy: {r.task} seed {r.seed}: score {r.score}/{r.max_score} (best {r.stages_reached}), "
-        f"{'success' if r.success else 'no success'}; speed clamp changed {r.clamped_fraction:.1%} of joint commands; "
+        f"{'success' if r.reached_success else 'no success'}; speed clamp changed {r.clamped_fraction:.1%} of joint commands; "
         f"{r.wall_s:.1f} s" + (f"; recorded {r.path}" if r.path else "")
     )
     return 0
@@ -269,14 +269,14 @@ def run_real(args: argparse.Namespace) -> int:
     import json
 
     from spd_apps.real_deploy import POLICY_PROCESS, start_real_deploy
-    from spd_hw import report
+    from spd_hw import TeleopReport
 
     config = real_deploy_config(args)
     if not args.quiet:
         print(f"spd deploy --real{' --sim' if args.sim else ''}: starting spd-hw's graph", file=sys.stderr)
     launcher = start_real_deploy(config, args.out)
     launcher.run(duration_s=args.duration_s)
-    rep = report(launcher)
+    rep = TeleopReport.from_launcher(launcher)
     node = rep.stats.get(POLICY_PROCESS, {})
     arms = {s: rep.stats.get(f"{s}_arm", {}).get("safety") for s in ("left", "right")}
     print(

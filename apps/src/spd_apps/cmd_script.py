@@ -46,15 +46,14 @@ def format_summary(summary: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from spd_vr import run_episode, scripted_tasks, summarize
+    from spd_vr import UnknownScriptedTask, run_episode, scripted_tasks, summarize_trials
 
     tasks = args.task or ["all"]
     if "all" in tasks:
         tasks = scripted_tasks()
-    known = scripted_tasks()
-    for t in tasks:
-        if t not in known:
-            raise LookupError(f"no operator script for task {t!r}; scripted tasks: {', '.join(known)}")
+    for t in tasks:  # every task checked before the first episode runs
+        if t not in scripted_tasks():
+            raise UnknownScriptedTask(t, scripted_tasks())
     results = []
     out = None if args.no_record else Path(args.out)
     total = len(tasks) * args.episodes
@@ -69,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
                     + (f" -> {r.path}" if r.path else ""),
                     flush=True,
                 )
-    summary = summarize(results)
+    summary = summarize_trials(results)
     print(format_summary(summary))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -7,18 +7,18 @@ JPEG streams (`params["inputs"]`, topic -> publisher, given by spd-hw) and, at 6
     every tick       poll the subscriptions (latest value wins); if an arm or hand state is older than
                      `state_timeout_s` or a camera frame older than `camera_timeout_s`, publish nothing
                      (the arms' watchdogs then take them safe, as for a dead leader)
-    every 2nd tick   one 30 Hz policy step, built as `closed_loop.rollout` builds it:
+    every tick       `spd_sim.ClosedLoop.tick(q, images)`, the one policy step the sim rollout uses too:
                        q = measured joints (56,) [rad] (arm + hand states, `spd_sim.joints` order)
-                       images = the cameras decoded with OpenCV to (K, 168, 224, 3) RGB on image steps
-                       actions = policy.step(q, prev_action, t = k / 30 s, images) -> queue of next actions
-                       a = next queued action (held when the queue runs dry), clipped into the joint limits,
-                       then the joint-speed clamp against the previous command over 1/30 s
-    every tick       publish `command`: linear interpolation from the previous policy command to the new
-                     one over the two 60 Hz ticks (so each 60 Hz step is within the speed clamp, too)
+                       images = the cameras decoded with OpenCV to (K, 168, 224, 3) RGB when the loop
+                       `needs_images()` (the policy's image steps)
+                       every 2nd tick a 30 Hz step: policy -> queued action chunk -> spd-hw's
+                       `JointSpeedClamp` (joint limits, joint speed over 1/30 s)
+    every tick       publish `command`: the loop's linear interpolation from the previous policy command to
+                     the new one over the two 60 Hz ticks (so each 60 Hz step is within the speed clamp, too)
 
 The first policy step starts from the measured pose (prev_action = q), so commands never jump. The policy
-is a local checkpoint (`spd_policy._runtime.PolicyRuntime`, the rolling-KV-cache engine) or a `spd serve`
-server (`spd_policy._serving.RemotePolicy`); `open_policy` picks one, for `spd deploy`/`eval`/`serve` too.
+is a local checkpoint (spd-policy's `PolicyRuntime`, the rolling-KV-cache engine) or a `spd serve` server
+(spd-policy's `RemotePolicy`); `open_policy` picks one, for `spd deploy`/`eval`/`serve` too.
 Stats (`<run_dir>/<name>.stats.json`): commands, policy steps, image steps, stale ticks, clamped fraction.
 """
 
@@ -31,14 +31,15 @@ import time
 import numpy as np
 
 from spd_hw import JointSpeedClamp
-from spd_sim import CAMERA_NAMES, joints
-from spd_sim.rates import CONTROL_HZ, TICKS_PER_POLICY_STEP, TRAIN_HZ
+from spd_sim import CAMERA_NAMES, D405, ClosedLoop, joints
+from spd_sim.rates import CONTROL_HZ
 
 _log = logging.getLogger(__name__)
 
 ENTRY = "spd_apps.policy_node:run_policy_node"
 """This process's entry for `spd_hw._command_source.CommandSource`."""
-IMAGE_HW = (168, 224)
+IMAGE_HW = (D405.height_px, D405.width_px)
+"""(H, W) [px] of the policy's camera images unless its config says otherwise: spd-sim's D405 (168, 224)."""
 
 
 @dataclasses.dataclass
@@ -122,44 +123,6 @@ def load_policy(config: PolicyNodeConfig):
     )
 
 
-class PolicyCommander:
-    """The node's logic without the sockets: observations in, (56,) commands out, one call per 60 Hz tick."""
-
-    def __init__(self, policy, clamp: JointSpeedClamp):
-        self.policy = policy
-        self.clamp = clamp
-        self.k = 0  # policy steps since the reset
-        self.tick_in_step = 0
-        self.prev: np.ndarray | None = None  # the last policy command (after the clamp)
-        self.start: np.ndarray | None = None  # the command before it (interpolation start)
-        self.queue: list[np.ndarray] = []
-        self.counts = {"policy_steps": 0, "image_steps": 0, "clamped": 0}
-
-    def tick(self, q_rad: np.ndarray, images: np.ndarray | None) -> np.ndarray:
-        """One 60 Hz tick: a policy step on every `TICKS_PER_POLICY_STEP`-th tick; returns the command."""
-        if self.tick_in_step == 0:
-            if self.prev is None:
-                self.policy.reset()
-                self.prev = np.asarray(q_rad, np.float64).copy()
-            actions = self.policy.step(q_rad, self.prev, self.k / TRAIN_HZ, images)
-            if actions is not None:
-                self.queue = [np.asarray(a, np.float64) for a in np.asarray(actions)]
-            a = self.queue.pop(0) if self.queue else self.prev
-            a = joints.clip_to_limits(np.asarray(a, np.float64))
-            safe = self.clamp.apply(a, self.prev, 1.0 / TRAIN_HZ)
-            self.counts["clamped"] += int(np.count_nonzero(np.abs(safe - a) > 1e-9))
-            self.counts["policy_steps"] += 1
-            self.counts["image_steps"] += int(images is not None)
-            self.start, self.prev = self.prev, safe
-            self.k += 1
-        self.tick_in_step = (self.tick_in_step + 1) % TICKS_PER_POLICY_STEP
-        frac = (self.tick_in_step or TICKS_PER_POLICY_STEP) / TICKS_PER_POLICY_STEP
-        return self.start + frac * (self.prev - self.start)
-
-    def needs_images(self) -> bool:
-        return self.tick_in_step == 0 and self.policy.is_image_step()
-
-
 def run_policy_node(name: str, params: dict, graph) -> int:
     """spd-hw process entry (`run(name, params, graph)`): see the module docstring."""
     from spd_hw import ArmState, CameraFrame, HandState, JointCommand, Node
@@ -188,7 +151,7 @@ def run_policy_node(name: str, params: dict, graph) -> int:
                 f"policy node: the policy needs camera {cam!r}; inputs are {sorted(config.inputs)}"
             )
         cameras.append((node.subscribe(config.inputs[topic], [topic]), topic))
-    commander = PolicyCommander(policy, JointSpeedClamp(config.arm_speed_rad_s, config.hand_speed_rad_s))
+    loop = ClosedLoop(policy, JointSpeedClamp(config.arm_speed_rad_s, config.hand_speed_rad_s))
     state_timeout_ns = int(config.state_timeout_s * 1e9)
     camera_timeout_ns = int(config.camera_timeout_s * 1e9)
     counts = {"commands": 0, "stale": 0, "waiting_for": ""}
@@ -218,16 +181,14 @@ def run_policy_node(name: str, params: dict, graph) -> int:
             return
         counts["waiting_for"] = ""
         images = None
-        if commander.needs_images():
+        if loop.needs_images():
             images = np.stack([decode_rgb(j, image_hw) for j in frames])
-        command = commander.tick(q.copy(), images)
+        command = loop.tick(q.copy(), images)
         node.publish_msg(JointCommand(q_rad=command))
         counts["commands"] += 1
 
     def stats() -> dict:
-        c = commander.counts
-        n = max(c["policy_steps"] * joints.NUM_JOINTS, 1)
-        return {**counts, **c, "clamped_fraction": c["clamped"] / n}
+        return {**counts, **loop.counts, "clamped_fraction": loop.clamped_fraction}
 
     node.stats_hook = stats
     node.spin(config.rate_hz, tick)

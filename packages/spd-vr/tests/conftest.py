@@ -117,7 +117,7 @@ def headset():
 
 @pytest.fixture(scope="session")
 def jenga_episode(tmp_path_factory):
-    """(EpisodeResult, path) of the scripted operator's Jenga push, seed 0, recorded through SimEpisodeWriter."""
+    """(TrialResult, path) of the scripted operator's Jenga push, seed 0, recorded through SimEpisodeWriter."""
     from spd_vr._scripted import run_episode
 
     out = tmp_path_factory.mktemp("scripted")

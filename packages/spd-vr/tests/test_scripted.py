@@ -90,3 +90,17 @@ def test_every_scripted_task_is_a_registered_task():
     assert "jenga_tower_extract" in scripted_tasks()
     for t in scripted_tasks():
         tasks.get(t)
+
+
+def test_an_unscripted_task_raises_spd_vrs_error_naming_the_scripted_tasks():
+    import pytest
+
+    from spd_vr import SpdVrError, UnknownScriptedTask
+    from spd_vr._scripted import script_for
+
+    with pytest.raises(
+        UnknownScriptedTask, match="scripted tasks: bottles_toss_in_bin, jenga_tower_extract"
+    ) as e:
+        script_for("jenga_tower")  # a registered task without a script
+    assert isinstance(e.value, SpdVrError) and isinstance(e.value, LookupError)
+    assert e.value.valid == scripted_tasks()

@@ -9,6 +9,9 @@ from spd_sim import joints as joints
 from spd_sim import rates as rates
 from spd_sim._body_meshes import body_meshes as body_meshes
 from spd_sim._body_meshes import render_geom_groups as render_geom_groups
+from spd_sim._closed_loop import ClosedLoop as ClosedLoop
+from spd_sim._closed_loop import ClosedLoopPolicy as ClosedLoopPolicy
+from spd_sim._closed_loop import CommandFilter as CommandFilter
 from spd_sim._contacts import ContactIndex as ContactIndex
 from spd_sim._contacts import contact_index as contact_index
 from spd_sim._contacts import hand_object_contacts as hand_object_contacts
@@ -76,6 +79,9 @@ __all__ = [
     "SCENES",
     "WRIST_SITES",
     "CameraIntrinsics",
+    "ClosedLoop",
+    "ClosedLoopPolicy",
+    "CommandFilter",
     "ContactIndex",
     "InvalidTaskSample",
     "MenagerieModelError",

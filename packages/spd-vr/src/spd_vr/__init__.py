@@ -4,20 +4,22 @@
     server = SimServer(SimLoop(collection), ServerConfig(port=8765))
     server.start(); print(server.url)     # open it in the headset (see README.md)
 
-The package API is what this module re-exports; `spd collect` runs `spd_vr._collect.main(argv)`. Besides the
-headset: the scripted operator (`spd_vr._scripted`), a policy's closed loop in sim (`rollout`, `evaluate`) and
-the episode debugger (`spd_vr._episode_view`).
+The package API is what this module re-exports; `spd collect` runs `collect_command(argv)`. Besides the
+headset: scored, recorded trials in sim (`TrialResult`) by the scripted operator (`run_episode`) or by a
+policy in spd-sim's `ClosedLoop` (`rollout`, `evaluate`), and the episode debugger (`serve_episode`).
 """
 
 __version__ = "0.1.0"
 
-from spd_vr._collection import Collection as Collection
-from spd_vr._collection import CollectionConfig as CollectionConfig
-from spd_vr._collection import Outcome as Outcome
+from spd_vr._collect_command import main as collect_command
+from spd_vr._collection_session import Collection as Collection
+from spd_vr._collection_session import CollectionConfig as CollectionConfig
+from spd_vr._collection_session import Outcome as Outcome
 from spd_vr._episode_view import serve_episode as serve_episode
 from spd_vr._errors import InvalidConfigError as InvalidConfigError
 from spd_vr._errors import MessageRejected as MessageRejected
 from spd_vr._errors import SpdVrError as SpdVrError
+from spd_vr._errors import UnknownScriptedTask as UnknownScriptedTask
 from spd_vr._evaluation import EvalConfig as EvalConfig
 from spd_vr._evaluation import EvalReport as EvalReport
 from spd_vr._evaluation import evaluate as evaluate
@@ -26,15 +28,15 @@ from spd_vr._messages import HandsMessage as HandsMessage
 from spd_vr._messages import MeshMessage as MeshMessage
 from spd_vr._messages import PosesMessage as PosesMessage
 from spd_vr._pedal import PedalKeys as PedalKeys
-from spd_vr._policy_rollout import RolloutResult as RolloutResult
 from spd_vr._policy_rollout import rollout as rollout
 from spd_vr._scripted import run_episode as run_episode
 from spd_vr._scripted import scripted_tasks as scripted_tasks
-from spd_vr._scripted import summarize as summarize
 from spd_vr._server import ServerConfig as ServerConfig
 from spd_vr._server import SimServer as SimServer
 from spd_vr._sim_loop import SimLoop as SimLoop
 from spd_vr._sim_loop import SimLoopConfig as SimLoopConfig
+from spd_vr._trial import TrialResult as TrialResult
+from spd_vr._trial import summarize_trials as summarize_trials
 
 __all__ = [
     "Collection",
@@ -48,18 +50,20 @@ __all__ = [
     "Outcome",
     "PedalKeys",
     "PosesMessage",
-    "RolloutResult",
     "ServerConfig",
     "SimLoop",
     "SimLoopConfig",
     "SimServer",
     "SpdVrError",
+    "TrialResult",
+    "UnknownScriptedTask",
     "WorldPlacement",
     "__version__",
+    "collect_command",
     "evaluate",
     "rollout",
     "run_episode",
     "scripted_tasks",
     "serve_episode",
-    "summarize",
+    "summarize_trials",
 ]

@@ -34,7 +34,7 @@ import numpy as np
 
 from spd_retarget import Retargeter, SyntheticOperator
 from spd_sim import scene_names, tasks
-from spd_vr._collection import Collection, CollectionConfig
+from spd_vr._collection_session import Collection, CollectionConfig
 from spd_vr._hand_stream import synthetic_message
 from spd_vr._messages import MsgType, PosesMessage
 from spd_vr._server import ServerConfig, SimServer

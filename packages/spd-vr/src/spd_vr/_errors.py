@@ -18,3 +18,12 @@ class MessageRejected(SpdVrError, ValueError):
 
 class InvalidConfigError(SpdVrError, ValueError):
     """A collection or server setting that cannot work (unknown task for the scene, half a TLS pair, ...)."""
+
+
+class UnknownScriptedTask(SpdVrError, LookupError):
+    """A task the scripted operator has no script for; `valid` lists the scripted tasks."""
+
+    def __init__(self, task: str, valid: list[str]):
+        self.task = task
+        self.valid = list(valid)
+        super().__init__(f"no operator script for task {task!r}; scripted tasks: {', '.join(self.valid)}")

@@ -20,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from spd_vr._policy_rollout import CommandFilter, RolloutPolicy, RolloutResult, rollout
+from spd_sim import ClosedLoopPolicy, CommandFilter
+from spd_vr._policy_rollout import rollout
+from spd_vr._trial import TrialResult
 
 
 @dataclasses.dataclass
@@ -59,16 +61,17 @@ class EvalConfig:
 class EvalReport:
     rows: list[EvalRow]
     trials: list[dict]
-    """One dict per trial: `policy` plus the RolloutResult's fields (also in trials.json)."""
+    """One dict per trial: `policy` plus the TrialResult's fields (also in trials.json)."""
     csv_path: Path
     md_path: Path
     png_path: Path
 
 
-def summarize(
-    policy: str, task: str, results: list[RolloutResult], stage_names: tuple[str, ...] | None = None
+def eval_row(
+    policy: str, task: str, results: list[TrialResult], stage_names: tuple[str, ...] | None = None
 ) -> EvalRow:
-    """The table row of one policy on one task; stage names default to the trials' rubric stages."""
+    """The table row of one policy on one task; stage names default to the trials' rubric stages. Success:
+    the task's success stage reached at some tick (`TrialResult.reached_success`)."""
     if not results:
         raise ValueError(f"no trials to summarize for {policy!r} on {task!r}")
     n = len(results)
@@ -79,7 +82,7 @@ def summarize(
         policy=policy,
         task=task,
         trials=n,
-        success_rate=float(np.mean([r.success for r in results])),
+        success_rate=float(np.mean([r.reached_success for r in results])),
         mean_score=float(best.mean()),
         max_score=max_score,
         stage_fractions=[float((best >= i).mean()) for i in range(1, max_score + 1)],
@@ -155,13 +158,13 @@ def plot_stages(rows: list[EvalRow], path: str | Path) -> Path:
 
 
 def evaluate(
-    policies: dict[str, RolloutPolicy],
+    policies: dict[str, ClosedLoopPolicy],
     tasks: list[str],
     config: EvalConfig,
     *,
     clamp: CommandFilter,
     out_dir: str | Path,
-    on_trial: Callable[[int, int, str, RolloutResult], None] | None = None,
+    on_trial: Callable[[int, int, str, TrialResult], None] | None = None,
 ) -> EvalReport:
     """`config.trials` rollouts per policy and task; writes eval.csv, eval.md, stages.png, trials.json (and
     the rollouts with `config.record`) to `out_dir`. `on_trial(done, total, policy_name, result)` after
@@ -186,7 +189,7 @@ def evaluate(
                 done += 1
                 if on_trial is not None:
                     on_trial(done, total, name, r)
-            rows.append(summarize(name, task, results))
+            rows.append(eval_row(name, task, results))
     csv_path, md_path = write_table(rows, out)
     png = plot_stages(rows, out / "stages.png")
     (out / "trials.json").write_text(json.dumps(raw, indent=2))

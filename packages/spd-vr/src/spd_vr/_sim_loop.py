@@ -30,7 +30,7 @@ from spd_retarget import HandInput, Retargeter
 from spd_sim import body_meshes, joints
 from spd_sim.rates import CONTROL_DT_S
 from spd_vr import _pedal as pedal
-from spd_vr._collection import Collection, Outcome, hand_contacts
+from spd_vr._collection_session import Collection, Outcome, hand_contacts
 from spd_vr._frames import WorldPlacement
 from spd_vr._messages import (
     BodyInfo,

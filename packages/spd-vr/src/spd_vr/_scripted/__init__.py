@@ -8,10 +8,11 @@
 
 from __future__ import annotations
 
+from spd_vr._errors import UnknownScriptedTask
 from spd_vr._scripted.bottles import bottles_toss
 from spd_vr._scripted.jenga import jenga_push
 from spd_vr._scripted.mugs import mug_lift
-from spd_vr._scripted.operator import EpisodeResult, Operator, Script, hand_shape, run_episode, summarize
+from spd_vr._scripted.operator import Operator, Script, hand_shape, run_episode
 from spd_vr._scripted.spelling import spelling_first_letter
 
 SCRIPTS: dict[str, Script] = {
@@ -24,27 +25,24 @@ SCRIPTS: dict[str, Script] = {
 
 
 def script_for(task: str) -> Script:
-    """The operator script of `task`; LookupError names the scripted tasks."""
+    """The operator script of `task`; `UnknownScriptedTask` (a LookupError) names the scripted tasks."""
     try:
         return SCRIPTS[task]
     except KeyError:
-        raise LookupError(
-            f"no operator script for task {task!r}; scripted tasks: {', '.join(sorted(SCRIPTS))}"
-        ) from None
+        raise UnknownScriptedTask(task, scripted_tasks()) from None
 
 
 def scripted_tasks() -> list[str]:
+    """The tasks the scripted operator can perform, sorted."""
     return sorted(SCRIPTS)
 
 
 __all__ = [
     "SCRIPTS",
-    "EpisodeResult",
     "Operator",
     "Script",
     "hand_shape",
     "run_episode",
     "script_for",
     "scripted_tasks",
-    "summarize",
 ]

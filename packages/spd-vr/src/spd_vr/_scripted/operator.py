@@ -9,7 +9,7 @@ operator produces exactly those inputs:
       -> WebXR frame: p_xr = R_world_webxr^T p_world, R_xr = R_world_webxr^T R_world   (clutch engaged at
          the robot's home wrist pose, so the clutch's relative mapping reproduces the world target)
       -> `Retargeter.tick({side: HandInput(p, quat_xyzw, keypoints)}, clutch_engaged=True)` -> command (56,)
-      -> `SimEpisodeWriter.append(t_ns, command, data, contact)`, `scene.step(command)`, rubric update
+      -> the scored, recorded trial (`spd_vr._trial.run_trial`: SimEpisodeWriter row, `scene.step`, rubric)
 
 Like a human watching the scene, a script reads object poses from the sim and corrects its hand by what it
 sees (`servo`: the wrist target integrates the error of a point on the robot hand). Scripts are generators
@@ -23,11 +23,8 @@ plus the operator's own choices drawn from the same seed (which block, which han
 from __future__ import annotations
 
 import dataclasses
-import json
-import time
 from collections.abc import Callable, Generator, Iterator
 from pathlib import Path
-from typing import Any
 
 import mujoco
 import numpy as np
@@ -41,7 +38,8 @@ from spd_retarget import (
     wxyz_to_xyzw,
 )
 from spd_sim import FINGERTIP_SITES, WRIST_SITES, joints
-from spd_sim.rates import CONTROL_DT_S, CONTROL_HZ
+from spd_sim.rates import CONTROL_HZ
+from spd_vr._trial import TrialResult, run_trial
 
 SIDES = joints.SIDES
 FINGER_ROWS = {
@@ -218,20 +216,6 @@ class Operator:
 Script = Callable[[Operator], Generator[None, None, None]]
 
 
-@dataclasses.dataclass
-class EpisodeResult:
-    task: str
-    seed: int
-    score: int
-    max_score: int
-    success: bool
-    stages_reached: int
-    """Highest rubric stage reached at any tick (latched view of the score)."""
-    n_ticks: int
-    wall_s: float
-    path: str | None
-
-
 def run_episode(
     task: str,
     seed: int,
@@ -241,93 +225,54 @@ def run_episode(
     max_duration_s: float | None = None,
     on_tick: Callable[[Operator, np.ndarray], None] | None = None,
     keep_failed: bool = True,
-) -> EpisodeResult:
-    """Reset `task` from `seed`, run its script through the retargeter, record, score with the rubric.
+) -> TrialResult:
+    """The scored, recorded trial (`spd_vr._trial`) with the scripted operator as its source: reset `task`
+    from `seed`, run its script through the retargeter for at most `max_duration_s` [s] (default: the task's
+    target duration), record to `out_dir/<task>_seed<seed>.h5`, score with the rubric.
 
     With `keep_failed=False` the episode file of an unsuccessful attempt is removed (a human operator would
-    discard it too); the result still reports it.
+    discard it too); the result still reports it. `on_tick(operator, command)` after each tick.
     """
-    from spd_sim import task_scorer, tasks
-    from spd_vr._collection import hand_contacts
     from spd_vr._scripted import script_for
 
-    scene, sample = tasks.reset_task(task, seed=seed)
     script = script or script_for(task)
-    rng = np.random.default_rng([seed, 7919])
-    # Let the objects settle before the operator starts (a human takes the headset on meanwhile).
-    for _ in range(round(0.3 * CONTROL_HZ)):
-        scene.step()
-    scorer = task_scorer(task, scene)
-    op = Operator(scene, rng)
-    retargeter = Retargeter(q_init_rad=scene.qpos_robot)
-    writer = None
-    path = None
-    if out_dir is not None:
-        from spd_data import SimEpisodeWriter
+    op: Operator | None = None
 
-        path = Path(out_dir) / f"{task}_seed{seed:04d}.h5"
-        if path.exists():
-            path.unlink()  # a scripted episode is regenerated exactly from its seed
-        # The recorded initial state is the settled scene, so the task sample alone does not reproduce it;
-        # the episode's first state row does (replay starts from recorded states).
-        writer = SimEpisodeWriter(
-            path,
-            scene.model,
-            json.loads(sample.to_json()),
-            versions={"operator": "spd_vr._scripted"},
-        )
-    t0 = time.perf_counter()
-    gen = script(op)
-    limit = round((max_duration_s or scene.task.target_duration_s) * CONTROL_HZ)
-    t_ns0 = time.monotonic_ns()
-    try:
-        for tick in range(limit):
+    def start(scene):
+        nonlocal op
+        op = Operator(scene, np.random.default_rng([seed, 7919]))
+        retargeter = Retargeter(q_init_rad=scene.qpos_robot)
+        gen = script(op)
+
+        def command_for(tick: int):
+            op.tick = tick
             try:
                 next(gen)
             except StopIteration:
-                break
-            out = retargeter.tick(op.hand_inputs(), clutch_engaged=True)
-            command = out.q_rad
-            if writer is not None:
-                writer.append(
-                    t_ns0 + round(tick * CONTROL_DT_S * 1e9), command, scene.data, hand_contacts(scene)
-                )
-            scene.step(command)
-            op.tick += 1
-            scorer.update(scene)
-            if on_tick is not None:
-                on_tick(op, command)
-        if writer is not None:
-            writer.close(complete=True)
-    finally:
-        if writer is not None:
-            writer.close(complete=False)
-    if path is not None and not keep_failed and not scorer.success:
-        path.unlink()
-        path = None
-    return EpisodeResult(
-        task=task,
-        seed=seed,
-        score=scorer.score,
-        max_score=scorer.max_score,
-        success=scorer.success,
-        stages_reached=scorer.best,
-        n_ticks=op.tick,
-        wall_s=time.perf_counter() - t0,
-        path=None if path is None else str(path),
+                return None
+            return retargeter.tick(op.hand_inputs(), clutch_engaged=True).q_rad
+
+        return command_for
+
+    def after_tick(tick: int, command: np.ndarray) -> None:
+        op.tick = tick + 1
+        if on_tick is not None:
+            on_tick(op, command)
+
+    def max_ticks(scene) -> int:
+        return round((max_duration_s or scene.task.target_duration_s) * CONTROL_HZ)
+
+    path = None if out_dir is None else Path(out_dir) / f"{task}_seed{seed:04d}.h5"
+    result = run_trial(
+        task,
+        seed,
+        start=start,
+        max_ticks=max_ticks,
+        operator="spd_vr._scripted",
+        record_path=path,
+        on_tick=after_tick,
     )
-
-
-def summarize(results: list[EpisodeResult]) -> dict[str, Any]:
-    by_task: dict[str, list[EpisodeResult]] = {}
-    for r in results:
-        by_task.setdefault(r.task, []).append(r)
-    return {
-        task: {
-            "episodes": len(rs),
-            "success_rate": sum(r.success for r in rs) / len(rs),
-            "mean_score": float(np.mean([r.score for r in rs])),
-            "max_score": rs[0].max_score,
-        }
-        for task, rs in sorted(by_task.items())
-    }
+    if path is not None and not keep_failed and not result.success:
+        path.unlink()
+        result = dataclasses.replace(result, path=None)
+    return result

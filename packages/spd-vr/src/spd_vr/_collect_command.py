@@ -16,7 +16,7 @@ import threading
 import time
 from pathlib import Path
 
-from spd_vr._collection import Collection, CollectionConfig
+from spd_vr._collection_session import Collection, CollectionConfig
 from spd_vr._pedal import PedalKeys
 from spd_vr._server import ServerConfig, SimServer
 from spd_vr._sim_loop import SimLoop, SimLoopConfig

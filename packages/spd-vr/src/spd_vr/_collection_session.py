@@ -1,6 +1,6 @@
 """A collection session: task resets from spd-sim's registry, checkpoints, revert, skip, and one episode file
 per attempt written through spd-data's `SimEpisodeWriter` as it is collected (on a writer thread:
-`spd_vr._recorder`).
+`spd_vr._threaded_writer`).
 
 Runs on the sim thread only (`spd_vr._sim_loop.SimLoop` calls it between physics steps), so nothing here
 locks. Files: `<out_dir>/<episode_id>.h5`; a skipped episode is closed incomplete, with a `skip` event, and
@@ -20,7 +20,7 @@ import numpy as np
 from spd_data import SimEpisodeWriterConfig
 from spd_sim import RobotConfig, Scene, SceneConfig, hand_object_contacts, tasks
 from spd_vr._errors import InvalidConfigError
-from spd_vr._recorder import EpisodeRecorder
+from spd_vr._threaded_writer import ThreadedSimEpisodeWriter
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,7 +68,7 @@ class Collection:
         self.config = config
         self._rng = random.Random(config.seed)
         self.scene_config = SceneConfig(robot=RobotConfig(translucent_arms=config.robot_alpha))
-        self.writer: EpisodeRecorder | None = None
+        self.writer: ThreadedSimEpisodeWriter | None = None
         self.scene: Scene
         self.episode = 0
         self.saved = 0
@@ -97,7 +97,7 @@ class Collection:
             stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
             episode_id = f"{stamp}_{task}_{_safe(self.config.operator)}_{seed:08x}"
             path = Path(self.config.out_dir) / f"{episode_id}.h5"
-            self.writer = EpisodeRecorder(
+            self.writer = ThreadedSimEpisodeWriter(
                 path,
                 self.scene.model,
                 dataclasses.asdict(self.sample),

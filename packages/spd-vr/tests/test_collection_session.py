@@ -14,7 +14,7 @@ import pytest
 from spd_data import read_sim_episode, replay_sim_episode
 from spd_sim import PALM_BODIES, joints, tasks
 from spd_vr import Collection, CollectionConfig
-from spd_vr._collection import hand_contacts
+from spd_vr._collection_session import hand_contacts
 
 
 @pytest.fixture

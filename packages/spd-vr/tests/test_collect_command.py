@@ -6,7 +6,7 @@ import numpy as np
 
 from spd_data import read_sim_episode
 from spd_sim import WRIST_SITES
-from spd_vr._collect import main
+from spd_vr._collect_command import main
 from spd_vr._debug_view import ViserDebugView
 
 

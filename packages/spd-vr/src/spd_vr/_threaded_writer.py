@@ -18,7 +18,7 @@ import numpy as np
 from spd_data import STATE_SPEC, SimEpisodeWriter
 
 
-class EpisodeRecorder:
+class ThreadedSimEpisodeWriter:
     """Same calls as `SimEpisodeWriter` (`append`, `event`, `close`), executed on a writer thread."""
 
     def __init__(self, path: str | os.PathLike, model: mujoco.MjModel, task_sample: dict, **writer_kwargs):
@@ -30,7 +30,7 @@ class EpisodeRecorder:
         self._error: BaseException | None = None
         self.n_ticks = 0
         self._closed = False
-        self._thread = threading.Thread(target=self._run, name="spd-vr-recorder", daemon=True)
+        self._thread = threading.Thread(target=self._run, name="spd-vr-episode-writer", daemon=True)
         self._thread.start()
 
     def append(self, t_ns: int, command: np.ndarray, data: mujoco.MjData, contact: tuple[bool, bool]) -> None:
