@@ -6,9 +6,10 @@ from __future__ import annotations
 import threading
 import urllib.request
 
-import msgpack
 import numpy as np
 import pytest
+
+msgpack = pytest.importorskip("msgpack", reason="the policy server needs the serve extra: spd-policy[serve]")
 
 from spd_policy._normalization import Normalization
 from spd_policy._runtime import PolicyRuntime
