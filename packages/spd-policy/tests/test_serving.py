@@ -9,7 +9,9 @@ import urllib.request
 import numpy as np
 import pytest
 
-msgpack = pytest.importorskip("msgpack", reason="the policy server needs the serve extra: spd-policy[serve]")
+pytest.importorskip("msgpack", reason="the policy server needs the serve extra: spd-policy[serve]")
+
+import msgpack
 
 from spd_policy._normalization import Normalization
 from spd_policy._runtime import PolicyRuntime
