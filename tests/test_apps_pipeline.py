@@ -18,10 +18,10 @@ def test_scripted_episode_to_policy_batch_to_closed_loop(tmp_path):
     from spd_data import PolicyBatches, TrainingFormatConfig, build_training_dataset, render_dataset
     from spd_hw import JointSpeedClamp
     from spd_policy import Normalization, Policy, PolicyBatch, PolicyConfig, PolicyRuntime
-    from spd_vr import rollout, run_episode
+    from spd_vr import rollout, run_scripted_episode
 
     # 2.5 s of the Jenga script: forming the pointing hand and the approach (no tower contact yet: fast).
-    r = run_episode("jenga_tower_extract", 3, tmp_path / "episodes", max_duration_s=2.5)
+    r = run_scripted_episode("jenga_tower_extract", 3, tmp_path / "episodes", max_duration_s=2.5)
     assert r.n_ticks == 150 and r.path is not None
     report = build_training_dataset(
         tmp_path / "episodes", tmp_path / "data", TrainingFormatConfig(image_stride=8)

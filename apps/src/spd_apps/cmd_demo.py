@@ -70,7 +70,7 @@ class Stage:
 
 def run(args: argparse.Namespace) -> int:
     from spd_data import TrainingFormatConfig, build_training_dataset, render_dataset
-    from spd_vr import run_episode
+    from spd_vr import run_scripted_episode
 
     if args.quick:
         args.episodes, args.steps, args.trials, args.trial_s = 1, 10, 1, 2.0
@@ -88,7 +88,11 @@ def run(args: argparse.Namespace) -> int:
     for i in range(args.episodes):
         seed = args.seed + i
         existing = episodes_dir / f"{args.task}_seed{seed:04d}.h5"
-        r = run_episode(args.task, seed, episodes_dir, keep_failed=False) if not existing.exists() else None
+        r = (
+            run_scripted_episode(args.task, seed, episodes_dir, keep_failed=False)
+            if not existing.exists()
+            else None
+        )
         if r is not None:
             results.append(r)
             print(
@@ -100,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     kept = sorted(episodes_dir.glob("*.h5"))
     if not kept:
         # No successful attempt: keep the last one anyway so the rest of the pipeline has data to show.
-        r = run_episode(args.task, args.seed + args.episodes, episodes_dir, keep_failed=True)
+        r = run_scripted_episode(args.task, args.seed + args.episodes, episodes_dir, keep_failed=True)
         results.append(r)
         kept = sorted(episodes_dir.glob("*.h5"))
         print(f"      no success yet: keeping a failed attempt (seed {r.seed}) to continue", flush=True)

@@ -55,10 +55,9 @@ def evaluate(
     record: bool,
     quiet: bool,
 ):
-    """spd-vr's `evaluate` with the default joint-speed clamp, printing a line per trial unless `quiet`."""
+    """spd-vr's `evaluate_policies` with the default joint-speed clamp, printing a line per trial unless `quiet`."""
     from spd_hw import JointSpeedClamp
-    from spd_vr import EvalConfig
-    from spd_vr import evaluate as run_trials
+    from spd_vr import EvalConfig, evaluate_policies
 
     def progress(done: int, total: int, name: str, r) -> None:
         if not quiet:
@@ -68,7 +67,9 @@ def evaluate(
             )
 
     config = EvalConfig(trials=trials, seed=seed, duration_s=duration_s, record=record)
-    report = run_trials(policies, tasks, config, clamp=JointSpeedClamp(), out_dir=out, on_trial=progress)
+    report = evaluate_policies(
+        policies, tasks, config, clamp=JointSpeedClamp(), out_dir=out, on_trial=progress
+    )
     return report.rows, report.csv_path, report.md_path, report.png_path
 
 

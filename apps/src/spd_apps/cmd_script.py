@@ -46,7 +46,7 @@ def format_summary(summary: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from spd_vr import UnknownScriptedTask, run_episode, scripted_tasks, summarize_trials
+    from spd_vr import UnknownScriptedTask, run_scripted_episode, scripted_tasks, summarize_trials
 
     tasks = args.task or ["all"]
     if "all" in tasks:
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     total = len(tasks) * args.episodes
     for task in tasks:
         for i in range(args.episodes):
-            r = run_episode(task, args.seed + i, out, keep_failed=args.keep_failures)
+            r = run_scripted_episode(task, args.seed + i, out, keep_failed=args.keep_failures)
             results.append(r)
             if not args.quiet:
                 print(

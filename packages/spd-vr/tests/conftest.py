@@ -118,8 +118,8 @@ def headset():
 @pytest.fixture(scope="session")
 def jenga_episode(tmp_path_factory):
     """(TrialResult, path) of the scripted operator's Jenga push, seed 0, recorded through SimEpisodeWriter."""
-    from spd_vr._scripted import run_episode
+    from spd_vr._scripted import run_scripted_episode
 
     out = tmp_path_factory.mktemp("scripted")
-    result = run_episode("jenga_tower_extract", 0, out)
+    result = run_scripted_episode("jenga_tower_extract", 0, out)
     return result, result.path

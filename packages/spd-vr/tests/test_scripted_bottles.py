@@ -12,9 +12,9 @@ SEED = 2
 
 def test_the_bottle_clamp_puts_a_bottle_in_the_bin_and_records_a_valid_episode(tmp_path):
     from spd_data import read_sim_episode, validate_episode
-    from spd_vr._scripted import run_episode
+    from spd_vr._scripted import run_scripted_episode
 
-    result = run_episode("bottles_toss_in_bin", SEED, tmp_path)
+    result = run_scripted_episode("bottles_toss_in_bin", SEED, tmp_path)
     assert result.score >= 1, result
     assert result.success
     summary = validate_episode(result.path)

@@ -11,10 +11,10 @@ from spd_vr._scripted.mugs import Claw, tips_shape
 
 @pytest.fixture(scope="module")
 def mug_episode(tmp_path_factory):
-    from spd_vr._scripted import run_episode
+    from spd_vr._scripted import run_scripted_episode
 
     out = tmp_path_factory.mktemp("mugs")
-    result = run_episode("mugs_hang_mug", seed=0, out_dir=out)
+    result = run_scripted_episode("mugs_hang_mug", seed=0, out_dir=out)
     return result, result.path
 
 

@@ -20,9 +20,9 @@ arm, with the back of the fingers."""
 
 def test_the_flat_hand_pushes_the_first_letter_onto_its_mark_and_records_a_valid_episode(tmp_path):
     from spd_data import read_sim_episode, validate_episode
-    from spd_vr._scripted import run_episode
+    from spd_vr._scripted import run_scripted_episode
 
-    result = run_episode("spelling_blocks_spelling", SEED, tmp_path)
+    result = run_scripted_episode("spelling_blocks_spelling", SEED, tmp_path)
     assert result.score == 2, result
     assert result.success
     summary = validate_episode(result.path)
@@ -83,7 +83,7 @@ goes straight to its slot, left to right."""
 
 def test_the_word_script_spells_the_whole_word_on_its_slots():
     from spd_sim import SpellingWord, make_rubric
-    from spd_vr._scripted import run_episode
+    from spd_vr._scripted import run_scripted_episode
     from spd_vr._scripted.spelling import spelling_word
 
     rubrics: list[SpellingWord] = []
@@ -93,7 +93,7 @@ def test_the_word_script_spells_the_whole_word_on_its_slots():
             rubrics.append(make_rubric("spelling_word", op.scene))
         rubrics[0].update(op.scene)
 
-    result = run_episode("spelling_blocks_spelling", WORD_SEED, script=spelling_word, on_tick=score)
+    result = run_scripted_episode("spelling_blocks_spelling", WORD_SEED, script=spelling_word, on_tick=score)
     rubric = rubrics[0]
     assert rubric.word == "MAP"
     assert rubric.score == rubric.max_score == 3

@@ -5,16 +5,16 @@
     server.start(); print(server.url)     # open it in the headset (see README.md)
 
 The package API is what this module re-exports; `spd collect` runs `collect_command(argv)`. Besides the
-headset: scored, recorded trials in sim (`TrialResult`) by the scripted operator (`run_episode`) or by a
-policy in spd-sim's `ClosedLoop` (`rollout`, `evaluate`), and the episode debugger (`serve_episode`).
+headset: scored, recorded trials in sim (`TrialResult`) by the scripted operator (`run_scripted_episode`) or by a
+policy in spd-sim's `ClosedLoop` (`rollout`, `evaluate_policies`), and the episode debugger (`serve_episode`).
 """
 
 __version__ = "0.1.0"
 
 from spd_vr._collect_command import main as collect_command
+from spd_vr._collection_session import ActionOutcome as ActionOutcome
 from spd_vr._collection_session import Collection as Collection
 from spd_vr._collection_session import CollectionConfig as CollectionConfig
-from spd_vr._collection_session import Outcome as Outcome
 from spd_vr._episode_view import serve_episode as serve_episode
 from spd_vr._errors import InvalidConfigError as InvalidConfigError
 from spd_vr._errors import MessageRejected as MessageRejected
@@ -22,14 +22,14 @@ from spd_vr._errors import SpdVrError as SpdVrError
 from spd_vr._errors import UnknownScriptedTask as UnknownScriptedTask
 from spd_vr._evaluation import EvalConfig as EvalConfig
 from spd_vr._evaluation import EvalReport as EvalReport
-from spd_vr._evaluation import evaluate as evaluate
+from spd_vr._evaluation import evaluate_policies as evaluate_policies
 from spd_vr._frames import WorldPlacement as WorldPlacement
 from spd_vr._messages import HandsMessage as HandsMessage
 from spd_vr._messages import MeshMessage as MeshMessage
 from spd_vr._messages import PosesMessage as PosesMessage
 from spd_vr._pedal import PedalKeys as PedalKeys
 from spd_vr._policy_rollout import rollout as rollout
-from spd_vr._scripted import run_episode as run_episode
+from spd_vr._scripted import run_scripted_episode as run_scripted_episode
 from spd_vr._scripted import scripted_tasks as scripted_tasks
 from spd_vr._server import ServerConfig as ServerConfig
 from spd_vr._server import SimServer as SimServer
@@ -39,6 +39,7 @@ from spd_vr._trial import TrialResult as TrialResult
 from spd_vr._trial import summarize_trials as summarize_trials
 
 __all__ = [
+    "ActionOutcome",
     "Collection",
     "CollectionConfig",
     "EvalConfig",
@@ -47,7 +48,6 @@ __all__ = [
     "InvalidConfigError",
     "MeshMessage",
     "MessageRejected",
-    "Outcome",
     "PedalKeys",
     "PosesMessage",
     "ServerConfig",
@@ -60,9 +60,9 @@ __all__ = [
     "WorldPlacement",
     "__version__",
     "collect_command",
-    "evaluate",
+    "evaluate_policies",
     "rollout",
-    "run_episode",
+    "run_scripted_episode",
     "scripted_tasks",
     "serve_episode",
     "summarize_trials",

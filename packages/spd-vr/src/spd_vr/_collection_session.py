@@ -40,8 +40,8 @@ class CollectionConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class Outcome:
-    """What an action did: `cue` kind (see `spd_vr._messages.CUE_KINDS`) and a line for the operator."""
+class ActionOutcome:
+    """What a pedal (or direct) action did: `cue` kind (see `spd_vr._messages.CUE_KINDS`) and a line for the operator."""
 
     cue: str
     text: str
@@ -128,41 +128,43 @@ class Collection:
 
     # ------------------------------------------------------------------------------------ actions
 
-    def apply(self, action: str, t_ns: int) -> Outcome:
+    def apply(self, action: str, t_ns: int) -> ActionOutcome:
         """Run one resolved pedal action (`spd_vr._pedal.ACTIONS`)."""
         return getattr(self, f"_do_{action}")(t_ns)
 
-    def _do_checkpoint(self, t_ns: int) -> Outcome:
+    def _do_checkpoint(self, t_ns: int) -> ActionOutcome:
         left, right = hand_contacts(self.scene)
         if left or right:
             which = "both hands" if left and right else ("left hand" if left else "right hand")
-            return Outcome("checkpoint_refused", f"No checkpoint: {which} touching an object", False)
+            return ActionOutcome("checkpoint_refused", f"No checkpoint: {which} touching an object", False)
         self.checkpoints.append(self.scene.get_state())
         self._event("checkpoint", t_ns, {"index": len(self.checkpoints) - 1})
-        return Outcome("checkpoint", f"Checkpoint {len(self.checkpoints) - 1}")
+        return ActionOutcome("checkpoint", f"Checkpoint {len(self.checkpoints) - 1}")
 
-    def _do_pause(self, t_ns: int) -> Outcome:
+    def _do_pause(self, t_ns: int) -> ActionOutcome:
         if self.paused:
-            return Outcome("paused", "Paused", False)
+            return ActionOutcome("paused", "Paused", False)
         self._event("pause", t_ns)
         self.paused = True
-        return Outcome("paused", "Paused: pedal 1 = done, 2 = resume, 3 = skip")
+        return ActionOutcome("paused", "Paused: pedal 1 = done, 2 = resume, 3 = skip")
 
-    def _do_resume(self, t_ns: int) -> Outcome:
+    def _do_resume(self, t_ns: int) -> ActionOutcome:
         if not self.paused:
-            return Outcome("resumed", "Running", False)
+            return ActionOutcome("resumed", "Running", False)
         self.paused = False
         self._event("resume", t_ns)
-        return Outcome("resumed", "Resumed")
+        return ActionOutcome("resumed", "Resumed")
 
-    def _do_revert(self, t_ns: int) -> Outcome:
+    def _do_revert(self, t_ns: int) -> ActionOutcome:
         """Restore the last checkpoint exactly (`Scene.set_state`); the next row is a reset row."""
         index = len(self.checkpoints) - 1
         self.scene.set_state(self.checkpoints[-1])
         self._event("revert", t_ns, {"index": index})
-        return Outcome("revert", "Reverted to the start" if index == 0 else f"Reverted to checkpoint {index}")
+        return ActionOutcome(
+            "revert", "Reverted to the start" if index == 0 else f"Reverted to checkpoint {index}"
+        )
 
-    def _do_skip(self, t_ns: int) -> Outcome:
+    def _do_skip(self, t_ns: int) -> ActionOutcome:
         """Discard this episode (closed incomplete, moved to skipped/) and reset to a new task."""
         self._event("skip", t_ns)
         path = self.last_path if self.writer is not None else None
@@ -173,16 +175,16 @@ class Collection:
             path.rename(skipped / path.name)
         self.skipped += 1
         self.reset()
-        return Outcome("skip", f"Skipped. New task: {self.scene.prompt}")
+        return ActionOutcome("skip", f"Skipped. New task: {self.scene.prompt}")
 
-    def _do_done(self, t_ns: int) -> Outcome:
+    def _do_done(self, t_ns: int) -> ActionOutcome:
         """Finish this episode (completion marker written) and reset to a new task."""
         recorded = self.ticks
         self.close(complete=True)
         if recorded:
             self.saved += 1
         self.reset()
-        return Outcome("done", f"Saved ({recorded} ticks). New task: {self.scene.prompt}")
+        return ActionOutcome("done", f"Saved ({recorded} ticks). New task: {self.scene.prompt}")
 
 
 def _safe(name: str) -> str:

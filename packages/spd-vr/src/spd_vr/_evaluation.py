@@ -1,6 +1,6 @@
 """Sim evaluation: N closed-loop trials per task and policy, the stage table (CSV + markdown), the stage plot.
 
-    report = evaluate({"ft": policy_a, "scratch": policy_b}, ["jenga_tower_extract"], EvalConfig(trials=20),
+    report = evaluate_policies({"ft": policy_a, "scratch": policy_b}, ["jenga_tower_extract"], EvalConfig(trials=20),
                       clamp=JointSpeedClamp(), out_dir="runs/eval")
     report.rows[0].stage_fractions, report.md_path, report.png_path
 
@@ -157,7 +157,7 @@ def plot_stages(rows: list[EvalRow], path: str | Path) -> Path:
     return path
 
 
-def evaluate(
+def evaluate_policies(
     policies: dict[str, ClosedLoopPolicy],
     tasks: list[str],
     config: EvalConfig,
@@ -170,9 +170,9 @@ def evaluate(
     the rollouts with `config.record`) to `out_dir`. `on_trial(done, total, policy_name, result)` after
     each trial."""
     if not policies:
-        raise ValueError("evaluate needs at least one policy (name -> policy)")
+        raise ValueError("evaluate_policies needs at least one policy (name -> policy)")
     if not tasks:
-        raise ValueError("evaluate needs at least one task")
+        raise ValueError("evaluate_policies needs at least one task")
     out = Path(out_dir)
     rows, raw = [], []
     total = len(policies) * len(tasks) * config.trials

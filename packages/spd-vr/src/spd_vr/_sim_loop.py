@@ -30,7 +30,7 @@ from spd_retarget import HandInput, Retargeter
 from spd_sim import body_meshes, joints
 from spd_sim.rates import CONTROL_DT_S
 from spd_vr import _pedal as pedal
-from spd_vr._collection_session import Collection, Outcome, hand_contacts
+from spd_vr._collection_session import Collection, ActionOutcome, hand_contacts
 from spd_vr._frames import WorldPlacement
 from spd_vr._messages import (
     BodyInfo,
@@ -128,12 +128,12 @@ class SimLoop:
         with self._hands_lock:
             self._hands = (message, time.monotonic())
 
-    def submit_action(self, action: str) -> concurrent.futures.Future[Outcome]:
-        """Queue a pedal button or direct action; the future resolves on the sim thread with its `Outcome`.
+    def submit_action(self, action: str) -> concurrent.futures.Future[ActionOutcome]:
+        """Queue a pedal button or direct action; the future resolves on the sim thread with its `ActionOutcome`.
 
         Raises `MessageRejected` at once for an unknown action name."""
         pedal.resolve(action, False)  # validates the name
-        future: concurrent.futures.Future[Outcome] = concurrent.futures.Future()
+        future: concurrent.futures.Future[ActionOutcome] = concurrent.futures.Future()
         self._actions.put((action, future))
         return future
 

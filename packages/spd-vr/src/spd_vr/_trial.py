@@ -14,7 +14,7 @@
         scene.step(command); scorer.update(scene); on_tick(t, command)
 
 The action source is the only difference between a trial kind: `spd_vr.rollout` starts a policy's
-`spd_sim.ClosedLoop` (rendered cameras, 30 Hz steps held over two ticks), `spd_vr.run_episode` the scripted
+`spd_sim.ClosedLoop` (rendered cameras, 30 Hz steps held over two ticks), `spd_vr.run_scripted_episode` the scripted
 operator through spd-retarget's `Retargeter`. Both return a `TrialResult`; `summarize_trials` tabulates them.
 """
 

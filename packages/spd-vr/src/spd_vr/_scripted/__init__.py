@@ -1,7 +1,7 @@
 """The scripted operator: demonstrations in sim without a headset, through the path a human takes.
 
-    from spd_vr._scripted import run_episode
-    result = run_episode("jenga_tower_extract", seed=3, out_dir="episodes/")   # recorded like spd-vr's
+    from spd_vr._scripted import run_scripted_episode
+    result = run_scripted_episode("jenga_tower_extract", seed=3, out_dir="episodes/")   # recorded like spd-vr's
 
 `SCRIPTS` is the literal registry task -> operator script (one module per scene).
 """
@@ -12,7 +12,7 @@ from spd_vr._errors import UnknownScriptedTask
 from spd_vr._scripted.bottles import bottles_toss
 from spd_vr._scripted.jenga import jenga_push
 from spd_vr._scripted.mugs import mug_lift
-from spd_vr._scripted.operator import Operator, Script, hand_shape, run_episode
+from spd_vr._scripted.operator import Operator, Script, hand_shape, run_scripted_episode
 from spd_vr._scripted.spelling import spelling_first_letter
 
 SCRIPTS: dict[str, Script] = {
@@ -42,7 +42,7 @@ __all__ = [
     "Operator",
     "Script",
     "hand_shape",
-    "run_episode",
+    "run_scripted_episode",
     "script_for",
     "scripted_tasks",
 ]

@@ -216,7 +216,7 @@ class Operator:
 Script = Callable[[Operator], Generator[None, None, None]]
 
 
-def run_episode(
+def run_scripted_episode(
     task: str,
     seed: int,
     out_dir: str | Path | None = None,

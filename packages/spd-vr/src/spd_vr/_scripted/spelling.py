@@ -110,13 +110,7 @@ def spelling_first_letter(op: Operator, cfg: PushConfig | None = None) -> Iterat
     op.set_point(side, op.point_offset(side, op.fingertip(side, "middle")))
     op.servo[side] = True
     yield from _slide_onto(op, side, block.body, edge, mark, cfg, speed)
-    # Clear of the block before the end: up, then out to the hand's own side.
-    away = op.target[side].p_world_m.copy()
-    away[2] = 0.2
-    yield from op.move(side, 0.6 * speed, p_world_m=away)
-    away[1] += 0.1 if side == "left" else -0.1
-    yield from op.move(side, 0.6 * speed, p_world_m=away)
-    op.servo[side] = False
+    yield from _clear(op, side, speed)  # clear of the block before the end
     yield from op.wait(0.5)
 
 
