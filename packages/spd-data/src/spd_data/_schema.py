@@ -6,7 +6,7 @@ Two formats (see README.md for the full layout):
   60 Hz control tick.
 * `spd.real_episode` v1: one folder per real episode, `<root>/<episode_id>/`, one HDF5 file per stream
   (`<stream>.h5`) with its own `t_ns` and data datasets, `episode.json` metadata and a `COMPLETE` marker
-  file written last (spd-hw's recorder, or `RealEpisodeWriter`).
+  file written last (`RealEpisodeWriter`, the one writer; spd-hw's recorder node writes through it).
 
 A reader meeting another version looks for a migration in `MIGRATIONS` (schema, from_version) -> function;
 without one it raises `SchemaVersionError` naming both versions.
@@ -64,21 +64,41 @@ def _joint_datasets(n: int) -> dict[str, DatasetSpec]:
         "q_rad": DatasetSpec((n,), "float64"),
         "dq_rad_s": DatasetSpec((n,), "float64", required=False),
         "tau_nm": DatasetSpec((n,), "float64", required=False),
+        "q_target_rad": DatasetSpec((n,), "float64", required=False),
     }
 
 
-_CAMERA = {"jpeg": DatasetSpec((), "uint8", vlen=True)}
+def _arm_datasets(n: int) -> dict[str, DatasetSpec]:
+    """An arm's joints plus what its follower reports (spd-hw's `ArmState`): DM motor state codes,
+    MOSFET/rotor temperatures [degC], the safety and fault codes, the header time of the last command."""
+    return {
+        **_joint_datasets(n),
+        "motor_state": DatasetSpec((n,), "uint8", required=False),
+        "temp_mosfet_c": DatasetSpec((n,), "float32", required=False),
+        "temp_rotor_c": DatasetSpec((n,), "float32", required=False),
+        "safety": DatasetSpec((), "uint8", required=False),
+        "fault": DatasetSpec((), "uint8", required=False),
+        "command_t_ns": DatasetSpec((), "int64", required=False),
+    }
+
+
+_CAMERA = {
+    "jpeg": DatasetSpec((), "uint8", vlen=True),
+    "publish_t_ns": DatasetSpec((), "int64", required=False),
+}
+"""A camera frame: its JPEG bytes (the row's `t_ns` is the capture time) and when it was published [ns]."""
 REAL_STREAMS: dict[str, StreamSpec] = {
     "cam_top": StreamSpec("camera", float(CAMERA_FPS), _CAMERA),
     "cam_left_wrist": StreamSpec("camera", float(CAMERA_FPS), _CAMERA),
     "cam_right_wrist": StreamSpec("camera", float(CAMERA_FPS), _CAMERA),
-    "left_arm": StreamSpec("arm", float(FOLLOWER_HZ), _joint_datasets(NUM_ARM_JOINTS)),
-    "right_arm": StreamSpec("arm", float(FOLLOWER_HZ), _joint_datasets(NUM_ARM_JOINTS)),
+    "left_arm": StreamSpec("arm", float(FOLLOWER_HZ), _arm_datasets(NUM_ARM_JOINTS)),
+    "right_arm": StreamSpec("arm", float(FOLLOWER_HZ), _arm_datasets(NUM_ARM_JOINTS)),
     "left_hand": StreamSpec("hand", float(FOLLOWER_HZ), _joint_datasets(NUM_HAND_JOINTS)),
     "right_hand": StreamSpec("hand", float(FOLLOWER_HZ), _joint_datasets(NUM_HAND_JOINTS)),
     "command": StreamSpec("command", float(CONTROL_HZ), {"command": DatasetSpec((NUM_JOINTS,), "float64")}),
 }
-"""Every stream of a real episode; all are required. Camera streams are in `CAMERA_NAMES` order."""
+"""Every stream of a real episode; all are required (datasets with `required=False` are optional within
+their stream). Camera streams are in `CAMERA_NAMES` order."""
 
 CAMERA_STREAMS: dict[str, str] = {
     "top": "cam_top",
