@@ -5,7 +5,7 @@
     spd train --dataset DATA --run-dir runs/pre                          the published 222M configuration
 
 Every spd-policy training flag applies (below); `--dataset` feeds spd-data's window loader
-(`spd_data._loader.policy_source`: windows of the model's `seq_steps`), whose normalisation statistics the
+(`spd_data.policy_source`: windows of the model's `seq_steps`), whose normalisation statistics the
 checkpoints carry (`norm_stats.json`), so that `spd deploy`, `spd eval` and `spd serve` normalise exactly as
 training did.
 """
@@ -18,7 +18,7 @@ import sys
 
 
 def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    from spd_policy import build_parser as policy_parser
+    from spd_policy import train_parser as policy_parser
 
     p = policy_parser(prog)
     p.description = description + "\n" + (__doc__ or "")
@@ -29,7 +29,7 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
 
 def run_training(args: argparse.Namespace, entry: str = "train") -> dict:
     from spd_data import policy_source
-    from spd_policy import config_from_args, train
+    from spd_policy import train_config_from_args, train_policy
 
     if args.dataset is not None and args.synthetic:
         raise ValueError("give either --dataset or --synthetic, not both")
@@ -39,12 +39,12 @@ def run_training(args: argparse.Namespace, entry: str = "train") -> dict:
         raise ValueError("fine-tuning needs --from CKPT (a run folder or a checkpoint step folder)")
     if entry == "train" and args.dataset is None and not args.synthetic:
         raise ValueError("give --dataset DIR (a training dataset) or --synthetic (the synthetic task)")
-    cfg = config_from_args(args)
+    cfg = train_config_from_args(args)
     if args.print_config:
         print(json.dumps(cfg.to_dict(), indent=2, default=str))
         return cfg.to_dict()
     data = None if args.dataset is None else policy_source(cfg, 0, 1, num_workers=args.workers)
-    summary = train(cfg, data)
+    summary = train_policy(cfg, data)
     if not args.quiet:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")

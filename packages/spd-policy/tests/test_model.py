@@ -195,3 +195,17 @@ def test_compiled_regions_trace_without_graph_breaks_and_change_nothing(tiny_cfg
     assert counters["stats"]["unique_graphs"] <= 6
     strip_compiled(model)
     assert all(m._compiled_call_impl is None for m in model.modules())
+
+
+def test_config_numbers_that_do_not_fit_raise_invalid_config_error_naming_the_fields():
+    from spd_policy._errors import InvalidConfigError, SpdPolicyError
+
+    base = PolicyConfig.tiny()
+    PolicyConfig.tiny(execute_steps=base.chunk_size)  # at the bound: fine
+    with pytest.raises(InvalidConfigError, match="execute_steps") as info:
+        PolicyConfig.tiny(execute_steps=base.chunk_size + 1)
+    assert isinstance(info.value, SpdPolicyError) and isinstance(info.value, ValueError)
+    with pytest.raises(InvalidConfigError, match="seq_steps"):
+        PolicyConfig.tiny(seq_steps=base.seq_steps + 1)
+    with pytest.raises(InvalidConfigError, match="n_head"):
+        PolicyConfig.tiny(d_model=base.d_model + 1)

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from spd_policy._checkpoint import latest_checkpoint, load_normalization
-from spd_policy._errors import CheckpointError, SpdPolicyError
+from spd_policy._errors import CheckpointError, InvalidInputError, SpdPolicyError
 from spd_policy._inference import InferenceEngine
 from spd_policy._model import PolicyConfig
 from spd_policy._normalization import NORM_STATS_JSON, Normalization
@@ -110,7 +110,7 @@ def test_the_runtime_normalises_steps_the_engine_and_returns_radians():
 
 def test_an_image_step_without_images_is_refused(tiny_model):
     runtime = PolicyRuntime(tiny_model, Normalization.identity(56))
-    with pytest.raises(ValueError, match="image step"):
+    with pytest.raises(InvalidInputError, match="image step"):  # a ValueError of spd_policy's
         runtime.step(np.zeros(56), np.zeros(56), 0.0, None)
 
 

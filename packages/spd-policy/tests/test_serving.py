@@ -13,6 +13,7 @@ pytest.importorskip("msgpack", reason="the policy server needs the serve extra: 
 
 import msgpack
 
+from spd_policy._errors import InvalidInputError
 from spd_policy._normalization import Normalization
 from spd_policy._runtime import PolicyRuntime
 from spd_policy._serving import PolicyServer, RemotePolicy, packb, unpackb
@@ -72,7 +73,7 @@ def test_the_codec_is_openpis_wire_format_both_ways():
         for got in (ours, theirs):
             np.testing.assert_array_equal(got["a"], obs["a"])
             assert got["a"].dtype == np.float32 and got["t"] == np.float64(0.5) and got["n"] == 3
-    with pytest.raises(ValueError, match="unsupported dtype"):
+    with pytest.raises(InvalidInputError, match="unsupported dtype"):  # a ValueError of spd_policy's
         packb({"c": np.zeros(2, np.complex64)})
 
 
@@ -135,18 +136,29 @@ def test_the_client_gets_the_actions_of_a_local_session_with_the_same_seed(serve
         remote.close()
 
 
-def test_a_missing_image_on_an_image_step_is_reported_as_text_and_closes(server):
-    from websockets.exceptions import ConnectionClosed
+def test_a_missing_image_on_an_image_step_is_rejected_as_text_and_the_connection_keeps_serving(server):
     from websockets.sync.client import connect
 
     with connect(f"ws://127.0.0.1:{server.port}", max_size=None) as ws:
-        ws.recv(timeout=30)
+        meta = msgpack.unpackb(ws.recv(timeout=30), object_hook=openpi_unpack)
         q = np.zeros(56, np.float32)
         ws.send(msgpack.packb({"proprio": q, "prev_action": q, "timestamp_s": 0.0}, default=openpi_pack))
         msg = ws.recv(timeout=30)
-        assert isinstance(msg, str) and "image step" in msg
-        with pytest.raises(ConnectionClosed):
-            ws.recv(timeout=30)
+        assert isinstance(msg, str) and "image_step" in msg and "images are required" in msg
+        ws.send(
+            msgpack.packb(
+                {
+                    "proprio": q,
+                    "prev_action": q,
+                    "timestamp_s": 0.0,
+                    "reset": True,
+                    "images": np.zeros((3, *meta["image_hw"], 3), np.uint8),
+                },
+                default=openpi_pack,
+            )
+        )
+        reply = msgpack.unpackb(ws.recv(timeout=60), object_hook=openpi_unpack)
+        assert reply["actions"].shape == (8, 56)
 
 
 def test_a_server_with_a_token_refuses_clients_without_it(runtime):
@@ -166,3 +178,16 @@ def test_a_server_with_a_token_refuses_clients_without_it(runtime):
     finally:
         srv.stop()
         t.join(10)
+
+
+def test_the_client_raises_policy_server_error_with_the_servers_message(server):
+    from spd_policy._errors import PolicyServerError, SpdPolicyError
+
+    remote = RemotePolicy(f"ws://127.0.0.1:{server.port}")
+    try:
+        q = np.zeros(56)
+        with pytest.raises(PolicyServerError, match="image step") as info:
+            remote.step(q, q, 0.0, None)  # step 0 is an image step: the server answers with an error
+        assert isinstance(info.value, SpdPolicyError)
+    finally:
+        remote.close()

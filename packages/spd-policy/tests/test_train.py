@@ -178,7 +178,7 @@ def test_small_is_the_cpu_config_at_the_camera_resolution_and_dataset_needs_a_so
     assert cfg.model == PolicyConfig.small(attn_window_steps=1) and cfg.model.image_hw == (168, 224)
     assert cfg.batch_size == 4 and cfg.dataset == str(tmp_path)
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg
-    with pytest.raises(SpdPolicyError, match=r"spd_data\.loader:policy_source"):
+    with pytest.raises(SpdPolicyError, match=r"spd_data:policy_source"):
         train_mod.main(["--dataset", str(tmp_path), "--run-dir", str(tmp_path / "run")])
     with pytest.raises(SpdPolicyError, match="--tiny or --small"):
         train_mod.config_from_args(train_mod.build_parser().parse_args(["--tiny", "--small"]))

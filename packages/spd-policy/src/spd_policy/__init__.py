@@ -18,7 +18,11 @@ from spd_policy._checkpoint import save_checkpoint as save_checkpoint
 from spd_policy._ema import Ema as Ema
 from spd_policy._ema import ema_decay as ema_decay
 from spd_policy._errors import CheckpointError as CheckpointError
+from spd_policy._errors import InvalidConfigError as InvalidConfigError
+from spd_policy._errors import InvalidInputError as InvalidInputError
+from spd_policy._errors import MissingExtraError as MissingExtraError
 from spd_policy._errors import PolicyBatchError as PolicyBatchError
+from spd_policy._errors import PolicyServerError as PolicyServerError
 from spd_policy._errors import SpdPolicyError as SpdPolicyError
 from spd_policy._errors import UnknownChoiceError as UnknownChoiceError
 from spd_policy._errors import WeightLoadingError as WeightLoadingError
@@ -43,13 +47,23 @@ from spd_policy._vision import load_dinov3_weights as load_dinov3_weights
 __version__ = "0.1.0"
 
 
+_LAZY_TRAINING = {
+    "TrainConfig": "TrainConfig",
+    "Trainer": "Trainer",
+    "train_policy": "train",
+    "train_parser": "build_parser",
+    "train_config_from_args": "config_from_args",
+}
+"""Exported name -> name in `spd_policy._train`, loaded on first use."""
+
+
 def __getattr__(name: str):
-    # TrainConfig and Trainer load lazily, so that `python -m spd_policy._train` (torchrun) runs the module
-    # fresh instead of over a copy imported by this package.
-    if name in ("TrainConfig", "Trainer", "train", "build_parser", "config_from_args"):
+    # The trainer loads lazily, so that `python -m spd_policy._train` (torchrun) runs the module fresh
+    # instead of over a copy imported by this package.
+    if name in _LAZY_TRAINING:
         from spd_policy import _train as _train
 
-        return getattr(_train, name)
+        return getattr(_train, _LAZY_TRAINING[name])
     raise AttributeError(f"module 'spd_policy' has no attribute {name!r}")
 
 
@@ -63,6 +77,9 @@ __all__ = [
     "CheckpointError",
     "Ema",
     "InferenceEngine",
+    "InvalidConfigError",
+    "InvalidInputError",
+    "MissingExtraError",
     "Normalization",
     "OptimConfig",
     "Policy",
@@ -71,6 +88,7 @@ __all__ = [
     "PolicyConfig",
     "PolicyRuntime",
     "PolicyServer",
+    "PolicyServerError",
     "RemotePolicy",
     "SpdPolicyError",
     "SyntheticTask",
@@ -82,8 +100,6 @@ __all__ = [
     "__version__",
     "build_encoder",
     "build_optimizers",
-    "build_parser",
-    "config_from_args",
     "count_parameters",
     "ema_decay",
     "load_dinov3_weights",
@@ -94,5 +110,7 @@ __all__ = [
     "save_checkpoint",
     "serve",
     "split_parameters",
-    "train",
+    "train_config_from_args",
+    "train_parser",
+    "train_policy",
 ]

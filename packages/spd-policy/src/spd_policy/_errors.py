@@ -26,6 +26,19 @@ class UnknownChoiceError(SpdPolicyError, ValueError):
         super().__init__(f"unknown {what} {value!r}; valid choices: {', '.join(map(str, choices))}")
 
 
+class InvalidConfigError(SpdPolicyError, ValueError):
+    """A configuration whose numbers do not fit together; the message names the fields and the rule."""
+
+
+class InvalidInputError(SpdPolicyError, ValueError):
+    """An input of the wrong shape, dtype or content (a runtime step's images, a wire observation); the
+    message names it, what was expected and what was given."""
+
+
+class PolicyServerError(SpdPolicyError):
+    """The policy server answered a request with an error; the message is the server's."""
+
+
 class MissingExtraError(SpdPolicyError, ImportError):
     """An optional dependency (an extra of spd-policy) is not installed; the message names the extra."""
 

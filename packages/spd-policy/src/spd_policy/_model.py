@@ -35,7 +35,7 @@ from spd_policy._batch import (
     JOINT_DIM,
     PolicyBatch,
 )
-from spd_policy._errors import UnknownChoiceError
+from spd_policy._errors import InvalidConfigError, UnknownChoiceError
 from spd_policy._vision import VisionConfig, build_encoder
 
 ATTENTION_BACKENDS = ("auto", "flex", "sdpa")
@@ -84,11 +84,15 @@ class PolicyConfig:
         if self.attention_backend not in ATTENTION_BACKENDS:
             raise UnknownChoiceError("attention_backend", self.attention_backend, ATTENTION_BACKENDS)
         if self.seq_steps % self.image_every_steps:
-            raise ValueError(f"seq_steps={self.seq_steps} must be a multiple of {self.image_every_steps}")
+            raise InvalidConfigError(
+                f"seq_steps={self.seq_steps} must be a multiple of {self.image_every_steps}"
+            )
         if self.d_model % self.n_head:
-            raise ValueError(f"d_model={self.d_model} must be a multiple of n_head={self.n_head}")
+            raise InvalidConfigError(f"d_model={self.d_model} must be a multiple of n_head={self.n_head}")
         if self.execute_steps > self.chunk_size:
-            raise ValueError(f"execute_steps={self.execute_steps} exceeds chunk_size={self.chunk_size}")
+            raise InvalidConfigError(
+                f"execute_steps={self.execute_steps} exceeds chunk_size={self.chunk_size}"
+            )
 
     @property
     def n_cameras(self) -> int:
@@ -129,17 +133,17 @@ class PolicyConfig:
 
     @classmethod
     def small(cls, **overrides) -> PolicyConfig:
-        """A CPU-sized configuration (0.54 M parameters) at the real camera resolution (168 x 224), for demos.
+        """A CPU-sized configuration (0.54 M parameters) at the real camera resolution (`IMAGE_HW`, 168 x 224), for demos.
 
         28 px patches give a 6 x 8 grid over the full frame (no crop); 64-step windows are 2.1 s at 30 Hz
         (8 image steps). `tiny` uses 24 x 32 images, which the renderer does not produce.
         """
         kw = dict(
-            image_hw=(168, 224),
+            image_hw=IMAGE_HW,
             seq_steps=64,
             attn_window_steps=16,
             vision=VisionConfig(
-                patch_size=28, embed_dim=32, depth=2, n_heads=2, crop_hw=(168, 224), layerscale_init=1.0
+                patch_size=28, embed_dim=32, depth=2, n_heads=2, crop_hw=IMAGE_HW, layerscale_init=1.0
             ),
             n_layer=4,
             d_model=64,

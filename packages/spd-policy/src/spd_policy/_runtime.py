@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from spd_policy._errors import CheckpointError, InvalidInputError
 from spd_policy._inference import InferenceEngine
 from spd_policy._model import Policy
 from spd_policy._normalization import Normalization
@@ -42,7 +43,7 @@ class PolicyRuntime:
         seed: int = 0,
     ) -> None:
         if norm.dim != model.cfg.action_dim or model.cfg.proprio_dim != model.cfg.action_dim:
-            raise ValueError(
+            raise CheckpointError(
                 f"normalisation of {norm.dim} joints for a model of proprio {model.cfg.proprio_dim}, "
                 f"actions {model.cfg.action_dim}"
             )
@@ -122,7 +123,9 @@ class PolicyRuntime:
         c, n, dev = self.cfg, self.norm, self.device
         image_step = self.is_image_step()
         if image_step and images is None:
-            raise ValueError(f"step {self.steps} is an image step: camera images (K, H, W, 3) are required")
+            raise InvalidInputError(
+                f"step {self.steps} is an image step: camera images (K, H, W, 3) are required"
+            )
         proprio = torch.as_tensor(n.normalize_proprio(q_rad)[None], dtype=torch.float32)
         prev = torch.as_tensor(n.normalize_actions(prev_action_rad)[None], dtype=torch.float32)
         img = None
@@ -130,7 +133,9 @@ class PolicyRuntime:
             frames = np.array(images, dtype=np.uint8)  # a copy: arrays off the wire are read-only
             h, w = c.image_hw
             if frames.shape != (c.n_cameras, h, w, 3):
-                raise ValueError(f"images must be ({c.n_cameras}, {h}, {w}, 3) uint8, got {frames.shape}")
+                raise InvalidInputError(
+                    f"images must be ({c.n_cameras}, {h}, {w}, 3) uint8, got {frames.shape}"
+                )
             img = torch.as_tensor(frames).permute(0, 3, 1, 2)[None].contiguous().to(dev)  # (1, K, 3, H, W)
         noise = torch.randn(1, c.chunk_size, c.action_dim, generator=self._gen)
         out = self.engine.step(proprio.to(dev), prev.to(dev), float(t_s), img, noise=noise.to(dev))

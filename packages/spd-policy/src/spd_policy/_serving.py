@@ -12,7 +12,16 @@ Protocol (binary frames, msgpack with numpy arrays as openpi's `openpi_client.ms
     server -> client:
         {"actions": (n, 56) float32 [rad] (n = execute_steps on image steps, else 0),
          "next_is_image_step": bool, "server_timing": {"infer_ms": float}}
-    on an error: a text frame with the error, then close (code 1011), as openpi does
+    a rejected request: a text frame "policy server: rejected (<reason>): ..." and the connection keeps
+    serving (reasons in `REJECT_REASONS`, counted in `PolicyServer.rejects`); an internal error: a text
+    frame with the error, then close (code 1011), as openpi does
+
+Hostile input: each client frame is at most `MAX_FRAME_BYTES` (websockets closes a larger one with 1009,
+counted as `oversized`, before it is buffered); msgpack and the array codec allocate nothing a frame does not
+carry (an array's declared shape must match its bytes); an observation is checked before it reaches the
+session (keys, dtypes, shapes `(proprio_dim,)` / `(action_dim,)` / `(K, H, W, 3)` uint8, finite numbers,
+`timestamp_s` increasing within a session, images exactly on image steps). Tested in
+`tests/test_serving_hostile.py`.
 
 HTTP GET /healthz answers 200 "OK". Every connection gets its own session (`make_session()`, e.g.
 `PolicyRuntime.new_session`: its own KV cache) over the one loaded model. Binds 127.0.0.1 by default; on
@@ -40,12 +49,35 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from spd_policy._errors import SpdPolicyError
+from spd_policy._errors import InvalidInputError, MissingExtraError, PolicyServerError, SpdPolicyError
 
 _log = logging.getLogger(__name__)
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 """Bind addresses that need no token."""
+MAX_FRAME_BYTES = 8 << 20
+"""Largest client frame [bytes]: an image step (3 cameras of 168 x 224 x 3 uint8) is ~0.34 MB."""
+REJECT_REASONS: tuple[str, ...] = (
+    "oversized",
+    "text_frame",
+    "bad_msgpack",
+    "not_a_map",
+    "missing_key",
+    "bad_array",
+    "non_finite",
+    "out_of_order",
+    "image_step",
+)
+"""Why a request was rejected (`PolicyServer.rejects` counts them)."""
+
+
+class RejectedRequest(SpdPolicyError, ValueError):
+    """A client request the server refuses; `reason` is one of `REJECT_REASONS`."""
+
+    def __init__(self, reason: str, detail: str):
+        self.reason = reason
+        self.detail = detail
+        super().__init__(f"rejected ({reason}): {detail}")
 
 
 def _require(module: str):
@@ -54,9 +86,7 @@ def _require(module: str):
     try:
         return importlib.import_module(module)
     except ImportError as e:
-        raise SpdPolicyError(
-            f"spd_policy._serving needs {module.split('.')[0]}: install the extra, pip install 'spd-policy[serve]'"
-        ) from e
+        raise MissingExtraError(module.split(".")[0], "serve", "the policy server and client") from e
 
 
 # ----------------------------------------------------------------------------------------------
@@ -65,7 +95,9 @@ def _require(module: str):
 
 def pack_array(obj: Any) -> Any:
     if isinstance(obj, np.ndarray | np.generic) and obj.dtype.kind in ("V", "O", "c"):
-        raise ValueError(f"unsupported dtype for msgpack-numpy: {obj.dtype}")
+        raise InvalidInputError(
+            f"unsupported dtype for msgpack-numpy: {obj.dtype}; arrays of numbers or bools travel (kinds b, i, u, f)"
+        )
     if isinstance(obj, np.ndarray):
         return {
             b"__ndarray__": True,
@@ -134,6 +166,13 @@ class PolicyServer:
         self._stop: asyncio.Future | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self.connections = 0
+        self.rejects: dict[str, int] = {}
+        """Rejected requests by reason (all connections)."""
+
+    def _reject(self, e: RejectedRequest) -> None:
+        n = self.rejects[e.reason] = self.rejects.get(e.reason, 0) + 1
+        if n == 1 or n % 100 == 0:
+            _log.warning("policy server: rejected request #%d for %s: %s", n, e.reason, e.detail)
 
     # --- HTTP side
     def _process_request(self, connection, request):
@@ -149,17 +188,24 @@ class PolicyServer:
 
         session = await asyncio.to_thread(self.make_session)
         self.connections += 1
-        await ws.send(packb(session.metadata()))
+        meta = session.metadata()
+        await ws.send(packb(meta))
+        last_t_s: list[float | None] = [None]
         try:
             async for message in ws:
-                if isinstance(message, str):
-                    raise ValueError("expected binary msgpack frames, got text")
-                obs = unpackb(message)
+                try:
+                    obs = _checked_observation(message, meta, session, last_t_s)
+                except RejectedRequest as e:
+                    self._reject(e)
+                    await ws.send(f"policy server: {e}")
+                    continue
                 t0 = time.perf_counter()
                 reply = await asyncio.to_thread(self._infer, session, obs)
                 reply["server_timing"] = {"infer_ms": 1e3 * (time.perf_counter() - t0)}
                 await ws.send(packb(reply))
         except websockets.ConnectionClosed:
+            if ws.close_code == 1009:  # the library refused a frame above MAX_FRAME_BYTES
+                self._reject(RejectedRequest("oversized", f"frame above {MAX_FRAME_BYTES} bytes"))
             return
         except Exception as e:
             _log.exception("policy server: request failed")
@@ -173,7 +219,7 @@ class PolicyServer:
             session.reset()
         missing = [k for k in ("proprio", "prev_action", "timestamp_s") if k not in obs]
         if missing:
-            raise ValueError(
+            raise InvalidInputError(
                 f"observation lacks {missing}; keys: proprio, prev_action, timestamp_s, images, reset"
             )
         actions = session.step(
@@ -196,7 +242,7 @@ class PolicyServer:
             self.port,
             process_request=self._process_request,
             compression=None,
-            max_size=None,
+            max_size=MAX_FRAME_BYTES,
         ) as server:
             self.port = server.sockets[0].getsockname()[1]
             self.ready.set()
@@ -211,6 +257,61 @@ class PolicyServer:
     def stop(self) -> None:
         if self._loop is not None and self._stop is not None:
             self._loop.call_soon_threadsafe(lambda: self._stop.done() or self._stop.set_result(None))
+
+
+def _checked_observation(message: Any, meta: dict, session: PolicySession, last_t_s: list) -> dict:
+    """The observation of one client frame, checked against the session's metadata, or `RejectedRequest`."""
+    if isinstance(message, str):
+        raise RejectedRequest("text_frame", "expected binary msgpack frames, got text")
+    try:
+        obs = unpackb(message)
+    except Exception as e:
+        raise RejectedRequest("bad_msgpack", f"{type(e).__name__}: {str(e)[:200]}") from None
+    if not isinstance(obs, dict):
+        raise RejectedRequest("not_a_map", f"the frame holds a {type(obs).__name__}, not a map")
+    obs = _str_keys(obs)
+    missing = [k for k in ("proprio", "prev_action", "timestamp_s") if k not in obs]
+    if missing:
+        raise RejectedRequest(
+            "missing_key",
+            f"observation lacks {missing}; keys: proprio, prev_action, timestamp_s, images, reset",
+        )
+    for key, dim in (
+        ("proprio", meta.get("proprio_dim", meta["action_dim"])),
+        ("prev_action", meta["action_dim"]),
+    ):
+        a = obs[key]
+        if not isinstance(a, np.ndarray) or a.dtype.kind not in "fiu" or a.shape != (dim,):
+            what = f"{a.dtype}{a.shape}" if isinstance(a, np.ndarray) else type(a).__name__
+            raise RejectedRequest("bad_array", f"{key} is {what}; expected a ({dim},) float array [rad]")
+        if not np.all(np.isfinite(a)):
+            raise RejectedRequest("non_finite", f"{key} holds NaN or inf")
+    t = obs["timestamp_s"]
+    if isinstance(t, bool) or not isinstance(t, int | float | np.integer | np.floating) or not np.isfinite(t):
+        raise RejectedRequest("bad_array", f"timestamp_s {str(t)[:40]} is not a finite number [s]")
+    reset = obs.get("reset", False)
+    if not isinstance(reset, bool | np.bool_):
+        raise RejectedRequest("bad_array", f"reset is a {type(reset).__name__}, not a bool")
+    if not reset and last_t_s[0] is not None and float(t) <= last_t_s[0]:
+        raise RejectedRequest("out_of_order", f"timestamp_s {float(t)} after {last_t_s[0]} (must increase)")
+    images = obs.get("images")
+    if images is not None:
+        shape = (len(meta["cameras"]), *meta["image_hw"], 3)
+        if not isinstance(images, np.ndarray) or images.dtype != np.uint8 or images.shape != shape:
+            what = (
+                f"{images.dtype}{images.shape}" if isinstance(images, np.ndarray) else type(images).__name__
+            )
+            raise RejectedRequest("bad_array", f"images are {what}; expected uint8 {shape}")
+    image_step = True if reset else session.is_image_step()
+    if image_step != (images is not None):
+        raise RejectedRequest(
+            "image_step",
+            "this is an image step: images are required"
+            if image_step
+            else "images sent on a step between images",
+        )
+    last_t_s[0] = float(t)
+    return obs
 
 
 def needs_token(host: str) -> bool:
@@ -289,7 +390,7 @@ class RemotePolicy:
         self.ws.send(packb(obs))
         reply = self.ws.recv(timeout=self.timeout_s)
         if isinstance(reply, str):
-            raise RuntimeError(reply)
+            raise PolicyServerError(reply)
         reply = _str_keys(unpackb(reply))
         self._next_image = bool(reply["next_is_image_step"])
         a = np.asarray(reply["actions"], np.float64)

@@ -8,7 +8,7 @@
 Data: `--synthetic` uses :class:`spd_policy._synthetic.SyntheticTask`; `--data MODULE:FUNCTION` calls
 `FUNCTION(train_config, rank, world_size)`, which returns an object with `batch(step)` (resumable,
 bit-exact) or an iterable of mappings in the layout of :mod:`spd_policy._batch` (spd-data's loader:
-`--data spd_data._loader:policy_source --dataset DIR`, DIR in `train_config.dataset`).
+`--data spd_data:policy_source --dataset DIR`, DIR in `train_config.dataset`).
 Python callers pass `data=` to :func:`train` directly. A source with a `norm_stats` attribute (a
 :class:`spd_policy._normalization.Normalization` or its JSON mapping) has it written into every checkpoint
 (`norm_stats.json`), so the checkpoint alone runs the policy in joint units.
@@ -81,7 +81,7 @@ class TrainConfig:
     resume: bool = True  # continue from run_dir's latest checkpoint if there is one
     device: str = "auto"
     quiet: bool = False
-    dataset: str | None = None  # dataset folder for the `--data` source (spd_data._loader:policy_source)
+    dataset: str | None = None  # dataset folder for the `--data` source (spd_data:policy_source)
     model: PolicyConfig = dataclasses.field(default_factory=PolicyConfig)
 
     @property
@@ -174,9 +174,7 @@ def _autocast(device: torch.device, enabled: bool):
 
 def _load_data(spec: str, cfg: TrainConfig, dist_info: Distributed) -> Any:
     if ":" not in spec:
-        raise SpdPolicyError(
-            f"--data expects MODULE:FUNCTION (e.g. spd_data._loader:policy_source), got {spec!r}"
-        )
+        raise SpdPolicyError(f"--data expects MODULE:FUNCTION (e.g. spd_data:policy_source), got {spec!r}")
     mod, fn = spec.split(":", 1)
     return getattr(importlib.import_module(mod), fn)(cfg, dist_info.rank, dist_info.world_size)
 
@@ -471,7 +469,7 @@ def main(argv: list[str] | None = None, data: Any = None) -> dict:
     if args.dataset is not None and args.data is None and data is None:
         raise SpdPolicyError(
             "--dataset DIR is read by a --data source: give --data MODULE:FUNCTION too "
-            "(spd-data's window loader: --data spd_data._loader:policy_source)"
+            "(spd-data's window loader: --data spd_data:policy_source)"
         )
     if args.print_config:
         print(json.dumps(cfg.to_dict(), indent=2, default=str))

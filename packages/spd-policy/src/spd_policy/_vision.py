@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from spd_policy._errors import UnknownChoiceError, WeightLoadingError
+from spd_policy._errors import MissingExtraError, UnknownChoiceError, WeightLoadingError
 
 PROVIDERS = ("native", "timm", "transformers")
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -219,9 +219,10 @@ class TimmEncoder(nn.Module):
         try:
             import timm
         except ImportError as e:  # pragma: no cover - depends on the environment
-            raise ImportError(
-                "VisionConfig(provider='timm') needs timm: install the extra with `pip install spd-policy[timm]`"
-                " or use provider='native' with a local checkpoint_path"
+            raise MissingExtraError(
+                "timm",
+                "timm",
+                "VisionConfig(provider='timm') (or use provider='native' with a local checkpoint_path)",
             ) from e
         kwargs = {"pretrained": cfg.checkpoint_path is None, "num_classes": 0, "dynamic_img_size": True}
         if cfg.checkpoint_path is not None:
