@@ -41,6 +41,7 @@ from __future__ import annotations
 import asyncio
 import http
 import logging
+import math
 import secrets
 import threading
 import time
@@ -110,11 +111,34 @@ def pack_array(obj: Any) -> Any:
     return obj
 
 
+def _wire_dtype(spec: Any) -> np.dtype:
+    dtype = np.dtype(spec) if isinstance(spec, str | bytes) else None
+    if dtype is None or dtype.kind not in "biuf":
+        raise InvalidInputError(
+            f"array dtype {str(spec)[:40]} refused; arrays of numbers or bools travel (b, i, u, f)"
+        )
+    return dtype
+
+
 def unpack_array(obj: dict) -> Any:
+    """Arrays view the frame's bytes: the declared shape must match them exactly (nothing is allocated from
+    a declaration), and object, void and complex dtypes are refused (an object array from bytes would be
+    pointers)."""
     if b"__ndarray__" in obj:
-        return np.ndarray(buffer=obj[b"data"], dtype=np.dtype(obj[b"dtype"]), shape=obj[b"shape"])
+        dtype = _wire_dtype(obj.get(b"dtype"))
+        shape, data = obj.get(b"shape"), obj.get(b"data")
+        if (
+            not isinstance(data, bytes)
+            or not isinstance(shape, list | tuple)
+            or not all(isinstance(n, int) and n >= 0 for n in shape)
+            or math.prod(shape) * dtype.itemsize != len(data)
+        ):
+            raise InvalidInputError(
+                f"array of shape {str(shape)[:60]} does not match its {len(data or b'')} bytes"
+            )
+        return np.ndarray(buffer=data, dtype=dtype, shape=tuple(shape))
     if b"__npgeneric__" in obj:
-        return np.dtype(obj[b"dtype"]).type(obj[b"data"])
+        return _wire_dtype(obj.get(b"dtype")).type(obj[b"data"])
     return obj
 
 
@@ -204,13 +228,15 @@ class PolicyServer:
                 reply["server_timing"] = {"infer_ms": 1e3 * (time.perf_counter() - t0)}
                 await ws.send(packb(reply))
         except websockets.ConnectionClosed:
-            if ws.close_code == 1009:  # the library refused a frame above MAX_FRAME_BYTES
-                self._reject(RejectedRequest("oversized", f"frame above {MAX_FRAME_BYTES} bytes"))
             return
         except Exception as e:
             _log.exception("policy server: request failed")
             await ws.send(f"policy server: error: {type(e).__name__}: {e}")
             await ws.close(code=1011, reason="internal error")
+        finally:
+            sent = getattr(ws.protocol, "close_sent", None)
+            if sent is not None and sent.code == 1009:  # the library refused a frame above MAX_FRAME_BYTES
+                self._reject(RejectedRequest("oversized", f"frame above {MAX_FRAME_BYTES} bytes"))
 
     @staticmethod
     def _infer(session: PolicySession, obs: dict) -> dict:
