@@ -100,14 +100,14 @@ def test_the_arms_tracked_the_policys_commands(cli_run):
 
 
 def test_killing_the_policy_process_makes_the_arms_safe_within_the_bound(checkpoint, tmp_path_factory):
-    from spd_hw import FAULT_CODES, SIM_WATCHDOG, Safety, WatchdogConfig, read_stats
+    from spd_hw import FAULT_CODES, SIM_WATCHDOG, Safety, WatchdogConfig, read_node_stats
 
     out = tmp_path_factory.mktemp("kill_episodes")
     policy = PolicyNodeConfig(checkpoint=str(checkpoint), arm_speed_rad_s=ARM_SPEED_RAD_S)
     launcher = start_real_deploy(RealDeployConfig(policy, sim=True, camera_fps=5.0), out)
     try:
         t_end = time.monotonic() + 30
-        while read_stats(launcher.run_dir).get(POLICY_PROCESS, {}).get("commands", 0) < 60:
+        while read_node_stats(launcher.run_dir).get(POLICY_PROCESS, {}).get("commands", 0) < 60:
             assert time.monotonic() < t_end, "the policy node published no commands"
             launcher.poll()
             time.sleep(0.05)
@@ -140,7 +140,7 @@ def test_the_policy_node_can_use_a_policy_server(checkpoint, tmp_path_factory):
     """`spd deploy --real --sim --server ws://...`: the policy node steps a `spd serve` server instead."""
     import threading
 
-    from spd_hw import read_stats
+    from spd_hw import read_node_stats
     from spd_policy import PolicyRuntime, PolicyServer
 
     srv = PolicyServer(PolicyRuntime.load(checkpoint).new_session, "127.0.0.1", 0, token=None)
@@ -153,7 +153,7 @@ def test_the_policy_node_can_use_a_policy_server(checkpoint, tmp_path_factory):
         launcher = start_real_deploy(RealDeployConfig(policy, sim=True, camera_fps=5.0), out)
         try:
             t_end = time.monotonic() + 30
-            while read_stats(launcher.run_dir).get(POLICY_PROCESS, {}).get("image_steps", 0) < 2:
+            while read_node_stats(launcher.run_dir).get(POLICY_PROCESS, {}).get("image_steps", 0) < 2:
                 assert time.monotonic() < t_end, "the policy node published nothing through the server"
                 launcher.poll()
                 time.sleep(0.05)
@@ -193,9 +193,9 @@ def test_station_flags_fill_the_robot_graph_without_hardware(tmp_path):
     config = real_deploy_config(args)
     assert config.sim is False
     graph = robot_graph(config, tmp_path / "episodes", str(tmp_path / "run"))
-    params = {p.name: p.params for p in graph.processes}
+    params = {p.name: p.params if isinstance(p.params, dict) else vars(p.params) for p in graph.processes}
     assert (params["left_arm"]["can_channel"], params["right_arm"]["can_channel"]) == ("can2", "can3")
-    assert params["left_arm"]["can_interface"] == "pcan" and params["left_arm"]["leader"] == POLICY_PROCESS
+    assert params["left_arm"]["can_interface"] == "pcan" and params["left_arm"]["leader"] == (POLICY_PROCESS,)
     assert params["left_hand"]["backend_args"] == {"ip": "10.0.0.11"}
     assert params["right_hand"]["backend_args"] == {"ip": "10.0.0.12"}
     assert params["cam_top"]["backend"] == "realsense"

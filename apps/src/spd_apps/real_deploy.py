@@ -59,9 +59,9 @@ def start_real_deploy(config: RealDeployConfig, out_dir: str | os.PathLike):
             **kw,
         )
         return start_sim_teleop(sim, out_dir)
-    from spd_hw import Launcher, preflight
+    from spd_hw import Launcher, preflight_episode_root
 
-    preflight(out_dir)
+    preflight_episode_root(out_dir)
     run_dir = config.run_dir or tempfile.mkdtemp(prefix="spd-hw-")
     launcher = Launcher(robot_graph(config, out_dir, run_dir))  # the pedal records
     launcher.start()

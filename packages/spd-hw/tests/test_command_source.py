@@ -19,7 +19,7 @@ import pytest
 from spd_hw._command_source import CommandSource, resolve_entry
 from spd_hw._errors import ConfigError
 from spd_hw._messages import Safety
-from spd_hw._teleop import SIM_WATCHDOG, SimTeleopConfig, build_sim_graph, read_stats, start_sim_teleop
+from spd_hw._teleop import SIM_WATCHDOG, SimTeleopConfig, build_sim_graph, read_node_stats, start_sim_teleop
 from spd_hw._watchdog import FAULT_CODES, WatchdogConfig
 from spd_sim import joints
 
@@ -48,12 +48,12 @@ def test_the_command_source_replaces_operator_and_leader_and_sees_every_observat
         "left_arm", "right_arm", "left_hand", "right_hand", "cam_top", "cam_left_wrist", "cam_right_wrist"
     }  # fmt: skip
     for side in joints.SIDES:
-        assert graph.process(f"{side}_arm").params["leader"] == ["policy"]
-        assert graph.process(f"{side}_hand").params["leader"] == ["policy"]
-    assert graph.process("recorder").params["sources"]["command"] == "policy"
+        assert graph.process(f"{side}_arm").params.leader == ("policy",)
+        assert graph.process(f"{side}_hand").params.leader == ("policy",)
+    assert graph.process("recorder").params.sources["command"] == "policy"
     # The default is still the leader.
     default = build_sim_graph(SimTeleopConfig(), tmp_path / "eps", str(tmp_path))
-    assert default.process("left_arm").params["leader"] == ["leader"]
+    assert default.process("left_arm").params.leader == ("leader",)
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +77,7 @@ def stalled_run(tmp_path_factory):
     marks = {}
     try:
         t_end = time.monotonic() + 30
-        while read_stats(launcher.run_dir).get("policy", {}).get("commands", 0) < 150:
+        while read_node_stats(launcher.run_dir).get("policy", {}).get("commands", 0) < 150:
             assert time.monotonic() < t_end, "the command source published nothing"
             launcher.poll()
             time.sleep(0.05)
@@ -138,9 +138,9 @@ def test_the_robot_graph_takes_a_command_source_in_place_of_webxr_glove_and_lead
     names = {p.name for p in graph.processes}
     assert not names & {"webxr", "glove", "leader"} and {"policy", "pedal"} <= names
     for side in joints.SIDES:
-        assert graph.process(f"{side}_arm").params["leader"] == "policy"
-        assert graph.process(f"{side}_hand").params["leader"] == "policy"
-    assert graph.process("recorder").params["sources"]["command"] == "policy"
+        assert graph.process(f"{side}_arm").params.leader == ("policy",)
+        assert graph.process(f"{side}_hand").params.leader == ("policy",)
+    assert graph.process("recorder").params.sources["command"] == "policy"
     default = build_robot_graph(RobotTeleopConfig(), tmp_path / "eps", str(tmp_path))
-    assert default.process("left_hand").params["leader"] == "leader"
+    assert default.process("left_hand").params.leader == ("leader",)
     assert {"webxr", "glove", "leader"} <= {p.name for p in default.processes}

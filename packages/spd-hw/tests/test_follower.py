@@ -129,6 +129,39 @@ def test_arm_tracks_a_moving_target_with_gravity_compensation(left_arm):
         rig.close()
 
 
+def test_the_command_on_the_bus_stays_inside_the_joint_limits_when_the_leaders_goal_is_far_outside(left_arm):
+    """The follower is the one joint-limit clip between the leader and CAN: goals 2 rad past every upper
+    limit reach the bus as MIT positions inside the limits (decoded from the frames themselves)."""
+    rig = _Rig(left_arm, "bus_limits")
+    sniffer = can.Bus(interface="virtual", channel="spd-test-bus_limits")
+    lim = joints.JOINT_LIMITS_RAD[joints.LEFT_ARM]
+    motors = {m.can_id: m for m in dm_motor.YAM_PRO_MOTORS}
+    try:
+        for _ in range(300):  # by ticks, not time: the reference moves max_speed_rad_s / 120 Hz a tick
+            rig.ctl.command(lim[:, 1] + 2.0, time.monotonic_ns())
+            rig.ctl.tick()
+            time.sleep(1 / 120)
+        p_joint = []
+        while (msg := sniffer.recv(0)) is not None:
+            m = motors.get(msg.arbitration_id)
+            if (
+                m is None or len(msg.data) != 8 or bytes(msg.data[:7]) == b"\xff" * 7
+            ):  # replies, enable/disable
+                continue
+            p_motor = dm_motor.unpack_mit(bytes(msg.data), m.limits)[0]
+            p_joint.append((m.can_id, m.direction * (p_motor - m.zero_offset_rad)))
+    finally:
+        sniffer.shutdown()
+        rig.close()
+    assert len(p_joint) > 100
+    quantum = 25.0 / 0xFFFF  # 16-bit MIT position over +-12.5 rad
+    for i, m in enumerate(dm_motor.YAM_PRO_MOTORS):
+        ps = np.array([p for cid, p in p_joint if cid == m.can_id])
+        assert np.all(ps >= lim[i, 0] - quantum) and np.all(ps <= lim[i, 1] + quantum), m.joint
+    # The goal was clipped, not ignored: the reference went to the (margin-shrunk) upper limits.
+    np.testing.assert_allclose(rig.ctl.follower.q_ref, rig.ctl.follower.hi, atol=1e-9)
+
+
 def test_without_gravity_compensation_the_arm_sags_more(left_arm):
     home = home_arm_q_rad("left")
     out = {}

@@ -8,7 +8,7 @@ import pytest
 
 from spd_hw._errors import ConfigError, UnknownNameError
 from spd_hw._launcher import GraphConfig, Launcher, ProcessSpec
-from spd_hw._nodes import entry
+from spd_hw._node_kinds import entry
 
 
 def test_a_killed_process_is_restarted(tmp_path, wait_until):
@@ -91,7 +91,7 @@ def test_unknown_kinds_and_policies_name_the_valid_choices():
 
 
 def test_the_robot_graph_is_one_config_that_round_trips_through_json(tmp_path):
-    from spd_hw._nodes import KINDS
+    from spd_hw._node_kinds import KINDS
     from spd_hw._teleop import RobotTeleopConfig, build_robot_graph
 
     graph = build_robot_graph(RobotTeleopConfig(), tmp_path / "episodes", str(tmp_path))
@@ -99,10 +99,10 @@ def test_the_robot_graph_is_one_config_that_round_trips_through_json(tmp_path):
     assert [p.name for p in back.processes] == [p.name for p in graph.processes]
     assert all(p.kind in KINDS for p in back.processes)
     arms = [p for p in back.processes if p.kind == "arm"]
-    assert [a.params["can_channel"] for a in arms] == ["can0", "can1"] and all(
+    assert [a.params.can_channel for a in arms] == ["can0", "can1"] and all(
         a.on_exit == "stop_graph" for a in arms
     )
-    assert back.process("recorder").params["pedal"] == "pedal"
+    assert back.process("recorder").params.pedal == "pedal"
 
 
 def test_the_launcher_cli_runs_a_graph_file(tmp_path):

@@ -30,13 +30,16 @@ def test_a_broken_operator_stream_is_rejected(tmp_path):
         read_operator_stream(tmp_path / "x.h5")
 
 
-def test_the_retargeter_seam_returns_56_targets_that_follow_the_wrist():
-    pytest.importorskip("spd_retarget._retargeter")
-    from spd_hw._leader import RetargeterSeam
+def test_the_leaders_retarget_tick_returns_56_targets_that_follow_the_wrist():
+    from spd_hw._leader import retarget_tick
+    from spd_retarget import Retargeter
 
-    seam = RetargeterSeam()
+    retargeter = Retargeter()
     s = synthetic_operator_stream(2.0)
-    qs = [seam.tick(s.wrist_pos_m[i], s.wrist_xyzw[i], s.keypoints_m[i], True) for i in range(0, 120, 4)]
+    qs = [
+        retarget_tick(retargeter, s.wrist_pos_m[i], s.wrist_xyzw[i], s.keypoints_m[i], True)
+        for i in range(0, 120, 4)
+    ]
     qs = np.array(qs)
     assert qs.shape == (30, 56) and np.all(np.isfinite(qs))
     lim = joints.JOINT_LIMITS_RAD
@@ -47,7 +50,6 @@ def test_the_retargeter_seam_returns_56_targets_that_follow_the_wrist():
 
 
 def test_the_leader_process_drives_an_arm_through_spd_retarget(tmp_path):
-    pytest.importorskip("spd_retarget._retargeter")
     import json
     import time
     from pathlib import Path
@@ -63,7 +65,10 @@ def test_the_leader_process_drives_an_arm_through_spd_retarget(tmp_path):
             ProcessSpec("operator", "operator_replay", {}, stop_order=0),
             ProcessSpec("leader", "leader", {"operator": "operator", "mode": "retarget"}, stop_order=0),
             ProcessSpec(
-                "left_arm", "arm", {"side": "left", "sim": True, "leader": "leader"}, on_exit="stop_graph"
+                "left_arm",
+                "arm",
+                {"side": "left", "backend": "emulated", "leader": "leader"},
+                on_exit="stop_graph",
             ),
         ],
     )
@@ -90,7 +95,6 @@ def test_the_leader_process_drives_an_arm_through_spd_retarget(tmp_path):
 
 
 def test_the_leader_retargets_webxr_wrists_with_the_pedal_clutch(tmp_path):
-    pytest.importorskip("spd_retarget._retargeter")
     import json
     import time
     from pathlib import Path

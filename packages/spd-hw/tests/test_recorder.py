@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from spd_hw._errors import RecorderError, SpdHwError
-from spd_hw._recorder import STREAMS, EpisodeRecorder, preflight
+from spd_hw._recorder import EPISODE_STREAMS, StreamRecorder, preflight_episode_root
 
 
 def _arm_sample(i):
@@ -29,7 +29,7 @@ def _arm_sample(i):
 
 
 def test_an_episode_has_the_documented_layout(tmp_path):
-    rec = EpisodeRecorder(tmp_path, "ep1", {"operator": "ana", "task": "cup"}, min_free_bytes=0)
+    rec = StreamRecorder(tmp_path, "ep1", {"operator": "ana", "task": "cup"}, min_free_bytes=0)
     for i in range(10):
         rec.append("command", 1000 + i, command=np.full(56, float(i)))
         rec.append("left_arm", 1000 + i, **_arm_sample(i))
@@ -52,13 +52,13 @@ def test_an_episode_has_the_documented_layout(tmp_path):
         assert [len(x) for x in f["jpeg"][:]] == [5 + i for i in range(10)]
     with h5py.File(ep / "left_arm.h5") as f:
         assert f["q_rad"].shape == (10, 6) and f["safety"].shape == (10,)
-    for s in STREAMS:
+    for s in EPISODE_STREAMS:
         assert (ep / f"{s}.h5").exists()
 
 
 def test_spd_data_reads_what_the_recorder_writes(tmp_path):
     spd_data = pytest.importorskip("spd_data")
-    rec = EpisodeRecorder(tmp_path, "ep", min_free_bytes=0)
+    rec = StreamRecorder(tmp_path, "ep", min_free_bytes=0)
     for i in range(5):
         t = 10_000 + i
         rec.append("command", t, command=np.zeros(56))
@@ -74,7 +74,7 @@ def test_spd_data_reads_what_the_recorder_writes(tmp_path):
 
 
 def test_non_increasing_timestamps_are_dropped_and_counted(tmp_path):
-    rec = EpisodeRecorder(tmp_path, "ep", streams=("command",), min_free_bytes=0)
+    rec = StreamRecorder(tmp_path, "ep", streams=("command",), min_free_bytes=0)
     assert rec.append("command", 5, command=np.zeros(56))
     assert not rec.append("command", 5, command=np.zeros(56))
     rec.close()
@@ -82,26 +82,26 @@ def test_non_increasing_timestamps_are_dropped_and_counted(tmp_path):
 
 
 def test_an_existing_episode_is_never_overwritten(tmp_path):
-    EpisodeRecorder(tmp_path, "ep", streams=("command",), min_free_bytes=0).close()
+    StreamRecorder(tmp_path, "ep", streams=("command",), min_free_bytes=0).close()
     with pytest.raises(RecorderError, match="refusing to overwrite"):
-        EpisodeRecorder(tmp_path, "ep", streams=("command",), min_free_bytes=0)
+        StreamRecorder(tmp_path, "ep", streams=("command",), min_free_bytes=0)
 
 
 def test_unwritable_paths_and_full_disks_fail_before_recording(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(RecorderError, match="cannot be created"):
-        preflight(tmp_path / "file" / "episodes")
+        preflight_episode_root(tmp_path / "file" / "episodes")
     with pytest.raises(RecorderError, match=r"cannot be created|not writable"):
-        preflight("/proc/spd-episodes")
+        preflight_episode_root("/proc/spd-episodes")
     with pytest.raises(RecorderError, match="disk full"):
-        preflight(tmp_path, min_free_bytes=1 << 60)
+        preflight_episode_root(tmp_path, min_free_bytes=1 << 60)
     assert isinstance(RecorderError("x"), SpdHwError)
 
 
 _WRITER = """
 import sys, time, numpy as np
-from spd_hw._recorder import EpisodeRecorder
-rec = EpisodeRecorder(sys.argv[1], "ep", streams=("command", "cam_top"), min_free_bytes=0)
+from spd_hw._recorder import StreamRecorder
+rec = StreamRecorder(sys.argv[1], "ep", streams=("command", "cam_top"), min_free_bytes=0)
 print("ready", flush=True)
 while True:
     t = time.monotonic_ns()
@@ -135,7 +135,7 @@ def test_a_sigkilled_recorder_leaves_readable_files_up_to_one_second_before_the_
 
 def test_a_nearly_full_disk_stops_the_recording_cleanly_keeping_every_sample(tmp_path):
     # The threshold is above any real free space: the first flush sees "nearly full" (real statvfs).
-    rec = EpisodeRecorder(tmp_path, "ep", streams=("command",), min_free_bytes=0, stop_free_bytes=1 << 60)
+    rec = StreamRecorder(tmp_path, "ep", streams=("command",), min_free_bytes=0, stop_free_bytes=1 << 60)
     for i in range(10):
         rec.append("command", 100 + i, command=np.zeros(56))
     rec.flush()
@@ -150,8 +150,8 @@ def test_a_nearly_full_disk_stops_the_recording_cleanly_keeping_every_sample(tmp
 _LIMITED_WRITER = """
 import json, resource, signal, sys, time, numpy as np
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-from spd_hw._recorder import EpisodeRecorder
-rec = EpisodeRecorder(sys.argv[1], "ep", streams=("cam_top", "command"), min_free_bytes=0, flush_every_s=0.05)
+from spd_hw._recorder import StreamRecorder
+rec = StreamRecorder(sys.argv[1], "ep", streams=("cam_top", "command"), min_free_bytes=0, flush_every_s=0.05)
 resource.setrlimit(resource.RLIMIT_FSIZE, (2_000_000, 2_000_000))  # writes past 2 MB fail: EFBIG
 rng = np.random.default_rng(0)
 while not rec.closed:

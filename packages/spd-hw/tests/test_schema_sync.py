@@ -10,19 +10,19 @@ from spd_hw import _webxr as webxr
 
 
 def test_recorded_arm_and_hand_datasets_are_the_state_message_fields():
-    assert set(recorder.STREAMS["left_arm"].datasets) == set(messages.ArmState.SCHEMA)
-    assert set(recorder.STREAMS["left_hand"].datasets) == set(messages.HandState.SCHEMA)
+    assert set(recorder.EPISODE_STREAMS["left_arm"].datasets) == set(messages.ArmState.SCHEMA)
+    assert set(recorder.EPISODE_STREAMS["left_hand"].datasets) == set(messages.HandState.SCHEMA)
     for name, (dtype, shape) in messages.ArmState.SCHEMA.items():
-        rec_dtype, rec_shape = recorder.STREAMS["left_arm"].datasets[name]
+        rec_dtype, rec_shape = recorder.EPISODE_STREAMS["left_arm"].datasets[name]
         assert rec_shape == shape and np.dtype(rec_dtype).kind == np.dtype(dtype).kind, name
 
 
 def test_recorder_streams_match_spd_data_real_episode_schema():
     schema = pytest.importorskip("spd_data._schema")
     assert schema.REAL_SCHEMA == recorder.SCHEMA and schema.REAL_SCHEMA_VERSION == recorder.SCHEMA_VERSION
-    assert set(schema.REAL_STREAMS) == set(recorder.STREAMS)
+    assert set(schema.REAL_STREAMS) == set(recorder.EPISODE_STREAMS)
     for name, spec in schema.REAL_STREAMS.items():
-        ours = recorder.STREAMS[name]
+        ours = recorder.EPISODE_STREAMS[name]
         assert spec.nominal_rate_hz == ours.rate_hz, name
         for ds_name, ds in spec.datasets.items():
             if not ds.required and ds_name not in ours.datasets:
@@ -39,7 +39,7 @@ def test_camera_streams_are_named_for_spd_sim_cameras():
     import spd_sim
 
     assert {messages.CameraFrame.topic(c) for c in spd_sim.CAMERA_NAMES} == {
-        s for s in recorder.STREAMS if s.startswith("cam_")
+        s for s in recorder.EPISODE_STREAMS if s.startswith("cam_")
     }
 
 

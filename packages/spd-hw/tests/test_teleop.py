@@ -23,7 +23,7 @@ from spd_hw import _messages as messages
 from spd_hw import _wire as wire
 from spd_hw._messages import Safety, SimFault
 from spd_hw._node import Node
-from spd_hw._teleop import SIM_WATCHDOG, SimTeleopConfig, read_stats, start_sim_teleop
+from spd_hw._teleop import SIM_WATCHDOG, SimTeleopConfig, read_node_stats, start_sim_teleop
 from spd_hw._watchdog import FAULT_CODES, WatchdogConfig
 from spd_sim import joints
 
@@ -89,7 +89,7 @@ def run(tmp_path_factory):
         # Wait until the restarted recorder (and the restarted leader) have put samples in every stream.
         t_end = time.monotonic() + 60
         while time.monotonic() < t_end:
-            rec = read_stats(run_dir).get("recorder", {})
+            rec = read_node_stats(run_dir).get("recorder", {})
             samples = rec.get("samples", {})
             if rec.get("pid") != old_pid and len(samples) == 8 and min(samples.values()) > 0:
                 break
@@ -98,7 +98,7 @@ def run(tmp_path_factory):
     finally:
         launcher.stop("test over")
         fuzz.close()
-    stats = read_stats(run_dir)
+    stats = read_node_stats(run_dir)
     episodes = sorted(p for p in out.iterdir() if p.is_dir())
     return {"launcher": launcher, "marks": marks, "stats": stats, "episodes": episodes, "run_dir": run_dir}
 

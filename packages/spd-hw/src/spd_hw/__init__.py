@@ -7,6 +7,7 @@ import os as _os
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
 from spd_hw import _messages as messages
+from spd_hw import _node_settings as node_settings
 from spd_hw import _wire as wire
 from spd_hw._arm_node import ArmController as ArmController
 from spd_hw._command_source import CommandSource as CommandSource
@@ -40,20 +41,23 @@ from spd_hw._node import Node as Node
 from spd_hw._node import Subscription as Subscription
 from spd_hw._rate_loop import LoopStats as LoopStats
 from spd_hw._rate_loop import RateLoop as RateLoop
-from spd_hw._recorder import STREAMS as STREAMS
-from spd_hw._recorder import EpisodeRecorder as EpisodeRecorder
-from spd_hw._recorder import preflight as preflight
+from spd_hw._recorder import EPISODE_STREAMS as EPISODE_STREAMS
+from spd_hw._recorder import StreamRecorder as StreamRecorder
+from spd_hw._recorder import preflight_episode_root as preflight_episode_root
 from spd_hw._speed_clamp import JointSpeedClamp as JointSpeedClamp
 from spd_hw._station_check import CheckResult as CheckResult
 from spd_hw._station_check import station_checks as station_checks
 from spd_hw._teleop import SIM_WATCHDOG as SIM_WATCHDOG
 from spd_hw._teleop import RobotTeleopConfig as RobotTeleopConfig
 from spd_hw._teleop import SimTeleopConfig as SimTeleopConfig
+from spd_hw._teleop import Station as Station
 from spd_hw._teleop import TeleopReport as TeleopReport
+from spd_hw._teleop import build_graph as build_graph
 from spd_hw._teleop import build_robot_graph as build_robot_graph
-from spd_hw._teleop import read_stats as read_stats
-from spd_hw._teleop import report as report
+from spd_hw._teleop import read_node_stats as read_node_stats
+from spd_hw._teleop import robot_station as robot_station
 from spd_hw._teleop import run_sim_teleop as run_sim_teleop
+from spd_hw._teleop import sim_station as sim_station
 from spd_hw._teleop import start_sim_teleop as start_sim_teleop
 from spd_hw._watchdog import FAULT_CODES as FAULT_CODES
 from spd_hw._watchdog import Watchdog as Watchdog
@@ -62,10 +66,10 @@ from spd_hw._watchdog import WatchdogConfig as WatchdogConfig
 __version__ = "0.1.0"
 
 __all__ = [
+    "EPISODE_STREAMS",
     "FAULT_CODES",
     "MOTOR_MODELS",
     "SIM_WATCHDOG",
-    "STREAMS",
     "YAM_PRO_MOTORS",
     "ArmController",
     "ArmFollower",
@@ -80,7 +84,6 @@ __all__ = [
     "DmMotorEmulator",
     "DriverConfig",
     "EmulatorConfig",
-    "EpisodeRecorder",
     "FollowerConfig",
     "GraphConfig",
     "HandState",
@@ -100,19 +103,23 @@ __all__ = [
     "Safety",
     "SimTeleopConfig",
     "SpdHwError",
+    "Station",
+    "StreamRecorder",
     "Subscription",
     "TeleopReport",
     "UnknownNameError",
     "Watchdog",
     "WatchdogConfig",
     "__version__",
-    "_os",
+    "build_graph",
     "build_robot_graph",
     "messages",
-    "preflight",
-    "read_stats",
-    "report",
+    "node_settings",
+    "preflight_episode_root",
+    "read_node_stats",
+    "robot_station",
     "run_sim_teleop",
+    "sim_station",
     "start_sim_teleop",
     "station_checks",
     "wire",

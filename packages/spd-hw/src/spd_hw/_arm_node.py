@@ -4,12 +4,12 @@
 it subscribes to the leader's `command` (latest value wins) and, if configured, the pedal (reset button),
 and publishes `{side}_arm` (`ArmState`) every tick.
 
-Params (`ProcessSpec.params`): `side`, `sim` (bool: emulator on a virtual bus inside this process, on its
-own thread: python-can's virtual bus is in-process), `can_interface`/`can_channel` (hardware), `leader`
-(publisher node name, or a list of them), `pedal` (optional: reset button), `hand` (optional: the hand
-process, whose finger pose the gravity model uses), `watchdog`/`follower` (config overrides), and
-in sim mode `sim_control`: a publisher of `sim_fault` (`SimFault`: drop_feedback, motor_error,
-garbage_frames) for fault-injection runs.
+Settings: `spd_hw._node_settings.ArmSettings`. Backend `emulated` runs the DM emulator on a virtual bus inside
+this process, on its own thread (python-can's virtual bus is in-process), and obeys `sim_control`: a publisher
+of `sim_fault` (`SimFault`: drop_feedback, motor_error, garbage_frames) for fault-injection runs; backend
+`can` opens `can_interface`/`can_channel`. The joint limits are enforced once, here, by the follower
+(`ArmFollower.track` clips every goal into the limits shrunk by `limit_margin_rad` before the driver puts it
+on CAN); nothing upstream (leader, command source) needs to clip.
 """
 
 from __future__ import annotations
@@ -28,11 +28,12 @@ from spd_hw._can_bus import CanBusConfig, open_bus
 from spd_hw._dm_driver import DmArmDriver, DriverConfig
 from spd_hw._emulator import DmMotorEmulator, EmulatorConfig
 from spd_hw._errors import MalformedMessage
-from spd_hw._follower import ArmFollower, FollowerConfig
+from spd_hw._follower import ArmFollower
 from spd_hw._launcher import GraphConfig
 from spd_hw._messages import ArmState, HandState, JointCommand, PedalState, Safety, SimFault
 from spd_hw._node import Node
-from spd_hw._watchdog import FAULT_CODES, Watchdog, WatchdogConfig
+from spd_hw._node_settings import ArmSettings
+from spd_hw._watchdog import FAULT_CODES, Watchdog
 from spd_sim import joints
 
 _log = logging.getLogger(__name__)
@@ -174,13 +175,10 @@ def garbage_frames(channel: str, stop: threading.Event, seed: int = 0, rate_hz: 
         bus.shutdown()
 
 
-def run_arm_node(name: str, params: dict, graph: GraphConfig) -> int:
-    side = params["side"]
-    sim = bool(params.get("sim", False))
-    node = Node(name, graph.run_dir)
-    node.install_signal_handlers()
-    node.bind()
-    time.monotonic()
+def run_arm_node(name: str, settings: ArmSettings, graph: GraphConfig) -> int:
+    side = settings.side
+    sim = settings.backend == "emulated"
+    node = Node.for_process(name, graph.run_dir)
     sim_arm = None
     if sim:
         channel = f"spd-{side}-arm"
@@ -189,32 +187,25 @@ def run_arm_node(name: str, params: dict, graph: GraphConfig) -> int:
     else:
         bus = open_bus(
             CanBusConfig(
-                interface=params.get("can_interface", "socketcan"),
-                channel=params.get("can_channel", "can0" if side == "left" else "can1"),
+                interface=settings.can_interface,
+                channel=settings.can_channel or ("can0" if side == "left" else "can1"),
             )
         )
-    fcfg = FollowerConfig(**params.get("follower", {}))
+    fcfg = settings.follower
     driver = DmArmDriver(bus, dm_motor.YAM_PRO_MOTORS, DriverConfig())
     follower = ArmFollower(side, ArmDynamics(arm_model(side)), fcfg)
-    watchdog = Watchdog(follower.limits_rad, WatchdogConfig(**params.get("watchdog", {})))
+    watchdog = Watchdog(follower.limits_rad, settings.watchdog)
     ctl = ArmController(side, driver, follower, watchdog)
     ctl.start()
-    leaders = params.get("leader", "leader")
-    leader_subs = [
-        node.subscribe(p, [JointCommand.TOPIC]) for p in ([leaders] if isinstance(leaders, str) else leaders)
-    ]
-    pedal = node.subscribe(params["pedal"], [PedalState.TOPIC]) if params.get("pedal") else None
+    leader_subs = [node.subscribe(p, [JointCommand.TOPIC]) for p in settings.leader]
+    pedal = node.subscribe(settings.pedal, [PedalState.TOPIC]) if settings.pedal else None
     # The hand's finger pose shifts the payload's centre of mass: keep the gravity model's hand posed.
-    hand = node.subscribe(params["hand"], [HandState.topic(side)]) if params.get("hand") else None
+    hand = node.subscribe(settings.hand, [HandState.topic(side)]) if settings.hand else None
     topic = ArmState.topic(side)
     arm_slice = joints.arm_slice(side)
-    control = (
-        node.subscribe(params["sim_control"], [SimFault.topic(side)])
-        if sim and params.get("sim_control")
-        else None
-    )
+    control = node.subscribe(settings.sim_control, [SimFault.topic(side)]) if settings.sim_control else None
     garbage_stop = threading.Event()
-    last_reset = 0
+    last_reset = False
 
     def apply_fault(f: SimFault) -> None:
         kind = {v: k for k, v in SimFault.KINDS.items()}.get(int(f.kind))
@@ -251,7 +242,7 @@ def run_arm_node(name: str, params: dict, graph: GraphConfig) -> int:
                     sim_arm.emulator.set_hand_ctrl(got[0].q_rad)
         if pedal is not None and pedal.poll():
             got = pedal.get(PedalState.TOPIC, PedalState)
-            pressed = int(got[0].buttons[2]) if got else 0
+            pressed = got[0].pressed("reset") if got else False
             if pressed and not last_reset:
                 ctl.reset()
             last_reset = pressed

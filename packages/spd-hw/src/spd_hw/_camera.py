@@ -18,10 +18,11 @@ import time
 
 import numpy as np
 
-from spd_hw._errors import BackendUnavailable, ConfigError, SpdHwError, UnknownNameError
+from spd_hw._errors import BackendUnavailable, SpdHwError, UnknownNameError, lookup
 from spd_hw._launcher import GraphConfig
 from spd_hw._messages import ArmState, CameraFrame, HandState
 from spd_hw._node import Node
+from spd_hw._node_settings import CameraSettings
 from spd_sim import joints
 from spd_sim.rates import CAMERA_FPS
 
@@ -179,21 +180,13 @@ CAMERA_BACKENDS = {"sim": SimCamera, "opencv": OpenCvCamera, "realsense": RealSe
 
 
 def make_camera(backend: str, camera: str, **kwargs):
-    if backend not in CAMERA_BACKENDS:
-        raise UnknownNameError("camera backend", backend, CAMERA_BACKENDS)
-    return CAMERA_BACKENDS[backend](camera, **kwargs)
+    return lookup(CAMERA_BACKENDS, "camera backend", backend)(camera, **kwargs)
 
 
-def run_camera_node(name: str, params: dict, graph: GraphConfig) -> int:
-    camera = params["camera"]
-    backend_name = params.get("backend", "sim")
-    node = Node(name, graph.run_dir)
-    node.install_signal_handlers()
-    node.bind()
-    cam = make_camera(backend_name, camera, **params.get("backend_args", {}))
-    rate = float(params.get("fps", CAMERA_FPS))
-    if not 0 < rate <= 120:
-        raise ConfigError(f"camera fps must be within (0, 120], got {rate}")
+def run_camera_node(name: str, settings: CameraSettings, graph: GraphConfig) -> int:
+    camera, backend_name = settings.camera, settings.backend
+    node = Node.for_process(name, graph.run_dir)
+    cam = make_camera(backend_name, camera, **settings.backend_args)
     state_subs = []
     if backend_name == "sim":
         # The sim camera shows the robot where the arm and hand processes say it is.
@@ -202,7 +195,7 @@ def run_camera_node(name: str, params: dict, graph: GraphConfig) -> int:
                 ("arm", ArmState, joints.arm_slice(side)),
                 ("hand", HandState, joints.hand_slice(side)),
             ):
-                publisher = params.get(f"{side}_{kind}")
+                publisher = settings.pose_from.get(f"{side}_{kind}")
                 if publisher:
                     topic = ArmState.topic(side) if kind == "arm" else HandState.topic(side)
                     state_subs.append((node.subscribe(publisher, [topic]), topic, cls, sl))
@@ -221,7 +214,7 @@ def run_camera_node(name: str, params: dict, graph: GraphConfig) -> int:
         node.publish_msg(CameraFrame(jpeg=encode_jpeg(rgb), capture_t_ns=np.int64(t_ns)), topic=topic)
 
     try:
-        node.spin(rate, tick)
+        node.spin(settings.fps, tick)
     finally:
         cam.close()
         node.close()

@@ -4,7 +4,7 @@ The graph's default command source is the teleop leader (`spd_hw._leader`). Any 
 `JointCommand` on topic `command` (56-D joint targets [rad] in `spd_sim.joints` order, nominally 60 Hz) can
 take its place: a trained policy (spd-apps' `spd_apps.policy_node`), a scripted trajectory, a replay. spd-hw
 only needs its entry function as an importable `"module:function"` with the process-kind signature
-`run(name, params, graph) -> int` (see `spd_hw._nodes`); it imports nothing of the command source's package
+`run(name, params, graph) -> int` (see `spd_hw._node_kinds`); it imports nothing of the command source's package
 until the process starts, so spd-hw stays free of policy (torch) dependencies.
 
 The command source gets, in `params["inputs"]`, the publisher name of every observation topic of the graph:
@@ -34,7 +34,7 @@ class CommandSource:
 
     entry: str
     """The process entry function as `"module:function"` (for example `"spd_apps.policy_node:run_policy_node"`)
-    or a kind of `spd_hw._nodes.KINDS`."""
+    or a kind of `spd_hw._node_kinds.KINDS`."""
     params: dict = dataclasses.field(default_factory=dict)
     """Its own configuration (JSON-serializable); `inputs` is added (the observation publishers, above)."""
     name: str = "command_source"
@@ -44,7 +44,7 @@ class CommandSource:
     max_restarts: int = 3
 
     def __post_init__(self) -> None:
-        from spd_hw._nodes import KINDS
+        from spd_hw._node_kinds import KINDS
 
         if self.entry not in KINDS:
             module, sep, func = self.entry.partition(":")

@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 
-from spd_hw._errors import UnknownNameError
+from spd_hw._errors import lookup
 
 KP_MAX = 500.0
 """kp range [0, KP_MAX] Nm/rad, all DM models."""
@@ -46,9 +46,7 @@ MOTOR_MODELS: dict[str, MotorLimits] = {
 
 
 def motor_limits(model: str) -> MotorLimits:
-    if model not in MOTOR_MODELS:
-        raise UnknownNameError("DM motor model", model, MOTOR_MODELS)
-    return MOTOR_MODELS[model]
+    return lookup(MOTOR_MODELS, "DM motor model", model)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -3,7 +3,10 @@ choices, the valid ones."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
+from typing import TypeVar
+
+T = TypeVar("T")
 
 
 class SpdHwError(Exception):
@@ -32,6 +35,13 @@ class UnknownNameError(ConfigError, KeyError):
 
     def __str__(self) -> str:  # KeyError would repr() the message
         return self.args[0]
+
+
+def lookup(registry: Mapping[str, T], kind: str, name: str) -> T:
+    """`registry[name]`, or an `UnknownNameError` listing the names there are (backends, models, streams)."""
+    if name not in registry:
+        raise UnknownNameError(kind, name, registry)
+    return registry[name]
 
 
 class BackendUnavailable(SpdHwError, ImportError):

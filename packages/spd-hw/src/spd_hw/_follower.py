@@ -1,7 +1,8 @@
 """The arm follower's control law: joint targets -> MIT commands, with every limit enforced.
 
 Each follower tick (120 Hz), for the 6 arm joints:
-    q_goal   = command clipped into the joint limits shrunk by `limit_margin_rad`
+    q_goal   = command clipped into the joint limits shrunk by `limit_margin_rad` (the one joint-limit clip
+               between the leader or a command source and CAN: upstream targets arrive unclipped)
     q_ref   += clip(q_goal - q_ref, +-max_speed_rad_s * dt)   (velocity limit: the reference never moves
                faster than `max_speed_rad_s`, whatever the leader sends; it starts at the measured pose)
     v_ref    = (q_ref - q_ref_prev) / dt

@@ -14,12 +14,12 @@ import time
 
 import numpy as np
 
-from spd_hw._errors import BackendUnavailable, UnknownNameError
+from spd_hw._errors import BackendUnavailable, lookup
 from spd_hw._launcher import GraphConfig
 from spd_hw._messages import NUM_KEYPOINTS, GloveFrame
 from spd_hw._node import Node
+from spd_hw._node_settings import GloveSettings
 from spd_hw._operator_replay import read_operator_stream
-from spd_sim.rates import CONTROL_HZ
 
 MANUS_SDK_MODULE = "manus_sdk"
 
@@ -62,16 +62,12 @@ GLOVE_SOURCES = {"manus": ManusGlove, "replay": GloveReplay}
 
 
 def make_glove(source: str, **kwargs):
-    if source not in GLOVE_SOURCES:
-        raise UnknownNameError("glove source", source, GLOVE_SOURCES)
-    return GLOVE_SOURCES[source](**kwargs)
+    return lookup(GLOVE_SOURCES, "glove source", source)(**kwargs)
 
 
-def run_glove_node(name: str, params: dict, graph: GraphConfig) -> int:
-    node = Node(name, graph.run_dir)
-    node.install_signal_handlers()
-    node.bind()
-    glove = make_glove(params.get("source", "manus"), **params.get("source_args", {}))
-    node.spin(float(params.get("rate_hz", CONTROL_HZ)), lambda: node.publish_msg(GloveFrame(glove.read())))
+def run_glove_node(name: str, settings: GloveSettings, graph: GraphConfig) -> int:
+    node = Node.for_process(name, graph.run_dir)
+    glove = make_glove(settings.source, **settings.source_args)
+    node.spin(settings.rate_hz, lambda: node.publish_msg(GloveFrame(glove.read())))
     node.close()
     return 0

@@ -23,12 +23,13 @@ import mujoco
 import numpy as np
 
 from spd_hw._arm_model import arm_model, home_arm_q_rad
-from spd_hw._errors import BackendUnavailable, UnknownNameError
+from spd_hw._errors import BackendUnavailable, lookup
 from spd_hw._launcher import GraphConfig
 from spd_hw._messages import HandState, JointCommand
 from spd_hw._node import Node
+from spd_hw._node_settings import HandSettings
 from spd_sim import joints
-from spd_sim.rates import FOLLOWER_HZ, SIM_HZ
+from spd_sim.rates import SIM_HZ
 
 _log = logging.getLogger(__name__)
 
@@ -103,26 +104,19 @@ HAND_BACKENDS = {"sim": SimHandBackend, "sharpa_sdk": SharpaSdkBackend}
 
 
 def make_hand_backend(name: str, side: str, **kwargs) -> HandBackend:
-    if name not in HAND_BACKENDS:
-        raise UnknownNameError("hand backend", name, HAND_BACKENDS)
-    return HAND_BACKENDS[name](side, **kwargs)
+    return lookup(HAND_BACKENDS, "hand backend", name)(side, **kwargs)
 
 
-def run_hand_node(name: str, params: dict, graph: GraphConfig) -> int:
-    side = params["side"]
-    node = Node(name, graph.run_dir)
-    node.install_signal_handlers()
-    node.bind()
-    backend = make_hand_backend(params.get("backend", "sim"), side, **params.get("backend_args", {}))
-    leaders = params.get("leader", "leader")
-    leader_subs = [
-        node.subscribe(p, [JointCommand.TOPIC]) for p in ([leaders] if isinstance(leaders, str) else leaders)
-    ]
+def run_hand_node(name: str, settings: HandSettings, graph: GraphConfig) -> int:
+    side = settings.side
+    node = Node.for_process(name, graph.run_dir)
+    backend = make_hand_backend(settings.backend, side, **settings.backend_args)
+    leader_subs = [node.subscribe(p, [JointCommand.TOPIC]) for p in settings.leader]
     sl = joints.hand_slice(side)
     limits = joints.JOINT_LIMITS_RAD[sl]
     target = np.clip(backend.read_q(), limits[:, 0], limits[:, 1])
-    rate = float(params.get("rate_hz", FOLLOWER_HZ))
-    timeout_ns = int(float(params.get("command_timeout_s", 0.25)) * 1e9)
+    rate = settings.rate_hz
+    timeout_ns = int(settings.command_timeout_s * 1e9)
     stale = {"logged": False}
 
     def tick() -> None:

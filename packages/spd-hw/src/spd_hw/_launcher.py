@@ -1,6 +1,6 @@
 """The launcher: starts the whole process graph from one `GraphConfig` and supervises it.
 
-Each process runs `python -m spd_hw._nodes --graph <run_dir>/graph.json --name <process>`; its output goes to
+Each process runs `python -m spd_hw._node_kinds --graph <run_dir>/graph.json --name <process>`; its output goes to
 `<run_dir>/<process>.log`. When a process dies while the graph runs, its `on_exit` policy applies:
 
     restart     start it again after `restart_backoff_s` (at most `max_restarts` times, then stop_graph)
@@ -25,9 +25,11 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
-from spd_hw._errors import ConfigError
+from spd_hw._errors import ConfigError, UnknownNameError
+from spd_hw._node_kinds import settings_type
+from spd_hw._node_settings import parse_settings
 
 _log = logging.getLogger(__name__)
 
@@ -37,11 +39,14 @@ _POLICIES = ("restart", "stop_graph", "ignore")
 
 @dataclasses.dataclass
 class ProcessSpec:
-    """One process of the graph. `kind` names an entry of `spd_hw._nodes.KINDS`; `params` is its config."""
+    """One process of the graph. `kind` names an entry of `spd_hw._node_kinds.KINDS` (or is a command source's
+    "module:function"); `params` is its settings: for a built-in kind its `spd_hw._node_settings` dataclass
+    (a dict is parsed into it here, so a bad key or value fails when the graph is built, naming the key and
+    the valid ones), for a command source its own JSON-able dict."""
 
     name: str
     kind: str
-    params: dict = dataclasses.field(default_factory=dict)
+    params: Any = dataclasses.field(default_factory=dict)
     on_exit: ExitPolicy = "restart"
     max_restarts: int = 3
     stop_order: int = 1
@@ -50,6 +55,11 @@ class ProcessSpec:
     nice: int = 0
     """Scheduling niceness added at start (0..19): lower the priority of cameras and other non-real-time
     processes so the arm loops get the CPU first."""
+
+    def __post_init__(self) -> None:
+        cls = settings_type(self.kind)
+        if cls is not None:
+            self.params = parse_settings(cls, self.params, f"process {self.name!r} ({self.kind}) settings")
 
 
 @dataclasses.dataclass
@@ -75,8 +85,6 @@ class GraphConfig:
         for p in self.processes:
             if p.name == name:
                 return p
-        from spd_hw._errors import UnknownNameError
-
         raise UnknownNameError("process", name, [p.name for p in self.processes])
 
     def to_json(self) -> str:
@@ -143,7 +151,7 @@ class Launcher:
     def _spawn(self, child: _Child) -> None:
         env = {**os.environ, **self.graph.env}
         env.setdefault("PYTHONUNBUFFERED", "1")
-        cmd = [sys.executable, "-m", "spd_hw._nodes", "--graph", str(self.run_dir / "graph.json")]
+        cmd = [sys.executable, "-m", "spd_hw._node_kinds", "--graph", str(self.run_dir / "graph.json")]
         cmd += ["--name", child.spec.name]
         log = open(self.run_dir / f"{child.spec.name}.log", "ab")  # noqa: SIM115 - closed in _reap
         child.log = log

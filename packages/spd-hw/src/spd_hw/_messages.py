@@ -23,7 +23,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from spd_hw._errors import MalformedMessage
+from spd_hw._errors import MalformedMessage, UnknownNameError
 from spd_hw._wire import Message
 
 NUM_KEYPOINTS = 25
@@ -138,6 +138,12 @@ class PedalState(_Base):
     SCHEMA: ClassVar = {"buttons": ("|u1", (3,))}
     BUTTONS: ClassVar[tuple[str, ...]] = ("record", "clutch", "reset")
     buttons: np.ndarray
+
+    def pressed(self, button: str) -> bool:
+        """Whether `button` (one of `BUTTONS`) is held down."""
+        if button not in self.BUTTONS:
+            raise UnknownNameError("pedal button", button, self.BUTTONS)
+        return bool(self.buttons[self.BUTTONS.index(button)])
 
 
 @dataclasses.dataclass

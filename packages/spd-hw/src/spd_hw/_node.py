@@ -139,6 +139,14 @@ class Node:
         self.loop: RateLoop | None = None
         self._last_stats_ns = 0
 
+    @classmethod
+    def for_process(cls, name: str, run_dir: str | os.PathLike) -> Node:
+        """The node of one graph process: SIGINT/SIGTERM handlers installed, publisher bound."""
+        node = cls(name, run_dir)
+        node.install_signal_handlers()
+        node.bind()
+        return node
+
     @property
     def address(self) -> str:
         return endpoint(self.run_dir, self.name)

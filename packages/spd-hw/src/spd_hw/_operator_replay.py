@@ -21,10 +21,11 @@ import h5py
 import numpy as np
 
 import spd_sim
-from spd_hw._errors import ConfigError, SpdHwError
+from spd_hw._errors import SpdHwError
 from spd_hw._launcher import GraphConfig
 from spd_hw._messages import NUM_KEYPOINTS, OperatorFrame
 from spd_hw._node import Node
+from spd_hw._node_settings import OperatorReplaySettings
 from spd_sim import joints
 from spd_sim.rates import CONTROL_HZ
 
@@ -128,19 +129,12 @@ def read_operator_stream(path: str | os.PathLike) -> OperatorStream:
     return s
 
 
-def run_operator_replay_node(name: str, params: dict, graph: GraphConfig) -> int:
-    """Params: `path` (an `operator.h5`; absent: a synthetic stream), `loop` (default true), `rate_hz`."""
-    node = Node(name, graph.run_dir)
-    node.install_signal_handlers()
-    node.bind()
-    path = params.get("path")
-    stream = (
-        read_operator_stream(path) if path else synthetic_operator_stream(float(params.get("duration_s", 60)))
-    )
-    loop = bool(params.get("loop", True))
-    rate = float(params.get("rate_hz", stream.rate_hz))
-    if rate <= 0:
-        raise ConfigError(f"replay rate must be > 0, got {rate}")
+def run_operator_replay_node(name: str, settings: OperatorReplaySettings, graph: GraphConfig) -> int:
+    node = Node.for_process(name, graph.run_dir)
+    path = settings.path
+    stream = read_operator_stream(path) if path else synthetic_operator_stream(settings.duration_s)
+    loop = settings.loop
+    rate = settings.rate_hz or stream.rate_hz
     t0 = time.monotonic_ns()
     state = {"done": False}
 

@@ -19,11 +19,11 @@ from typing import ClassVar
 
 import numpy as np
 
-from spd_hw._errors import BackendUnavailable, SpdHwError, UnknownNameError
+from spd_hw._errors import BackendUnavailable, SpdHwError, lookup
 from spd_hw._launcher import GraphConfig
 from spd_hw._messages import PedalState
 from spd_hw._node import Node
-from spd_sim.rates import CONTROL_HZ
+from spd_hw._node_settings import PedalSettings
 
 
 class HidPedal:
@@ -93,20 +93,14 @@ PEDAL_BACKENDS = {"hid": HidPedal, "keyboard": KeyboardPedal}
 
 
 def make_pedal(backend: str, **kwargs):
-    if backend not in PEDAL_BACKENDS:
-        raise UnknownNameError("pedal backend", backend, PEDAL_BACKENDS)
-    return PEDAL_BACKENDS[backend](**kwargs)
+    return lookup(PEDAL_BACKENDS, "pedal backend", backend)(**kwargs)
 
 
-def run_pedal_node(name: str, params: dict, graph: GraphConfig) -> int:
-    node = Node(name, graph.run_dir)
-    node.install_signal_handlers()
-    node.bind()
-    pedal = make_pedal(params.get("backend", "keyboard"), **params.get("backend_args", {}))
+def run_pedal_node(name: str, settings: PedalSettings, graph: GraphConfig) -> int:
+    node = Node.for_process(name, graph.run_dir)
+    pedal = make_pedal(settings.backend, **settings.backend_args)
     try:
-        node.spin(
-            float(params.get("rate_hz", CONTROL_HZ)), lambda: node.publish_msg(PedalState(pedal.read()))
-        )
+        node.spin(settings.rate_hz, lambda: node.publish_msg(PedalState(pedal.read())))
     finally:
         pedal.close()
         node.close()

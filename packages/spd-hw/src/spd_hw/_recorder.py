@@ -8,10 +8,10 @@ Layout (`spd.real_episode` v1; spd-data's `read_real_episode` reads it):
                           counts and dropped samples, error (if recording stopped on one); rewritten at stop
         <stream>.h5       attrs schema="spd.real_episode", schema_version=1, stream=<name>, rate_hz=<nominal>
                           t_ns (N,) int64: each sample's own monotonic timestamp [ns], strictly increasing
-                          data datasets (N, ...) per `STREAMS` (below)
+                          data datasets (N, ...) per `EPISODE_STREAMS` (below)
         COMPLETE          empty file, written last, only after a clean stop
 
-Streams (`STREAMS`):
+Streams (`EPISODE_STREAMS`):
     cam_top, cam_left_wrist, cam_right_wrist (30 Hz, native camera rate):
         jpeg (N,) vlen uint8 (h5py.vlen_dtype(np.uint8)), t_ns = capture time, publish_t_ns (N,) int64
     left_arm, right_arm (120 Hz): q_rad, dq_rad_s, tau_nm, q_target_rad (N, 6) float64,
@@ -26,7 +26,7 @@ therefore grow together. A recorder killed with SIGKILL leaves files that open w
 every sample up to the last flush (<= 0.25 s + one flush before the kill; the contract is <= 1 s); only
 COMPLETE is missing. Files use HDF5's default (earliest) format: no SWMR flag that a crash could leave set.
 
-Before recording starts (`preflight`), the root must be a writable directory with at least
+Before recording starts (`preflight_episode_root`), the root must be a writable directory with at least
 `min_free_bytes` free; otherwise `RecorderError` says which. A write error during recording (disk full)
 stops the recording, keeps everything already flushed, records the error in episode.json and writes no
 COMPLETE. Nothing is ever deleted.
@@ -51,6 +51,7 @@ import h5py
 import numpy as np
 
 from spd_hw._errors import RecorderError, UnknownNameError
+from spd_hw._node_settings import RecorderSettings
 
 _log = logging.getLogger(__name__)
 
@@ -84,7 +85,7 @@ _ARM = StreamSpec(
     },
 )
 _HAND = StreamSpec(120.0, {"q_rad": (np.float64, (22,)), "q_target_rad": (np.float64, (22,))})
-STREAMS: dict[str, StreamSpec] = {
+EPISODE_STREAMS: dict[str, StreamSpec] = {
     "cam_top": _CAM,
     "cam_left_wrist": _CAM,
     "cam_right_wrist": _CAM,
@@ -97,7 +98,7 @@ STREAMS: dict[str, StreamSpec] = {
 """Every stream of a real episode (literal registry)."""
 
 
-def preflight(root: str | os.PathLike, min_free_bytes: int = 1 << 30) -> Path:
+def preflight_episode_root(root: str | os.PathLike, min_free_bytes: int = 1 << 30) -> Path:
     """Check that `root` can take an episode: a writable directory (created if missing) with enough space."""
     root = Path(root)
     try:
@@ -212,24 +213,27 @@ class _StreamFile:
             self.f.close()
 
 
-class EpisodeRecorder:
-    """Record one episode. `append(stream, t_ns, **data)` per sample; `close()` finishes it."""
+class StreamRecorder:
+    """Record one real-robot episode as one crash-safe HDF5 file per stream (`spd.real_episode`, layout above).
+
+    `append(stream, t_ns, **data)` per sample (`t_ns` monotonic [ns], data shapes per `EPISODE_STREAMS`); `close()`
+    finishes it. The recorder node (`run_recorder_node`) runs one per episode."""
 
     def __init__(
         self,
         root: str | os.PathLike,
         episode_id: str | None = None,
         metadata: dict | None = None,
-        streams: tuple[str, ...] = tuple(STREAMS),
+        streams: tuple[str, ...] = tuple(EPISODE_STREAMS),
         flush_every_s: float = 0.25,
         chunk_rows: int = 64,
         min_free_bytes: int = 1 << 30,
         stop_free_bytes: int = 64 << 20,
     ):
-        unknown = [s for s in streams if s not in STREAMS]
+        unknown = [s for s in streams if s not in EPISODE_STREAMS]
         if unknown:
-            raise UnknownNameError("stream", unknown[0], STREAMS)
-        root = preflight(root, min_free_bytes)
+            raise UnknownNameError("stream", unknown[0], EPISODE_STREAMS)
+        root = preflight_episode_root(root, min_free_bytes)
         self.episode_id = (
             episode_id or time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid()}-{time.monotonic_ns() % 10**6:06d}"
         )
@@ -254,7 +258,9 @@ class EpisodeRecorder:
             **(metadata or {}),
         }
         self._write_meta()
-        self.files = {s: _StreamFile(self.path / f"{s}.h5", s, STREAMS[s], chunk_rows) for s in streams}
+        self.files = {
+            s: _StreamFile(self.path / f"{s}.h5", s, EPISODE_STREAMS[s], chunk_rows) for s in streams
+        }
         self._last_flush = time.monotonic()
         self.error: str | None = None
         self.failed: set[str] = set()
@@ -348,41 +354,38 @@ def _sample(stream: str, msg) -> tuple[int, dict]:
         return msg.t_ns, {"command": f["q_rad"]}
     if stream.startswith("cam_"):
         return int(f["capture_t_ns"]), {"jpeg": f["jpeg"], "publish_t_ns": msg.t_ns}
-    return msg.t_ns, {k: f[k] for k in STREAMS[stream].datasets}
+    return msg.t_ns, {k: f[k] for k in EPISODE_STREAMS[stream].datasets}
 
 
-def run_recorder_node(name: str, params: dict, graph) -> int:
-    """Params: `root`, `sources` {stream: publisher node}, `auto_start` (record from the start; else the
-    pedal's record button toggles), `pedal` (publisher), `metadata` (operator, task, calibration, ...),
-    `min_free_bytes`, `episode_id` (optional, for the first episode)."""
+def run_recorder_node(name: str, settings: RecorderSettings, graph) -> int:
+    """The recorder process (`RecorderSettings`): records `sources` from the start (`auto_start`) or from
+    each press of the pedal's record button to the next."""
     from spd_hw._errors import MalformedMessage
     from spd_hw._messages import PedalState
     from spd_hw._node import Node
 
-    node = Node(name, graph.run_dir)
-    node.install_signal_handlers()
-    node.bind()
-    root = params["root"]
-    min_free = int(params.get("min_free_bytes", 1 << 30))
-    preflight(root, min_free)  # a clear error before anything is recorded
+    node = Node.for_process(name, graph.run_dir)
+    root = settings.root
+    min_free = settings.min_free_bytes
+    preflight_episode_root(root, min_free)  # a clear error before anything is recorded
     by_pub: dict[str, list[str]] = {}
-    for stream, publisher in params["sources"].items():
-        if stream not in STREAMS:
-            raise UnknownNameError("stream", stream, STREAMS)
+    for stream, publisher in settings.sources.items():
+        if stream not in EPISODE_STREAMS:
+            raise UnknownNameError("stream", stream, EPISODE_STREAMS)
         by_pub.setdefault(publisher, []).append(stream)
     subs = [node.subscribe(pub, streams, mode="all") for pub, streams in by_pub.items()]
-    pedal = node.subscribe(params["pedal"], [PedalState.TOPIC]) if params.get("pedal") else None
-    metadata = dict(params.get("metadata", {}))
+    pedal = node.subscribe(settings.pedal, [PedalState.TOPIC]) if settings.pedal else None
+    metadata = dict(settings.metadata)
     state: dict[str, Any] = {
         "rec": None,
-        "last_button": 0,
+        "last_button": False,
         "episodes": [],
-        "first_id": params.get("episode_id"),
+        "first_id": settings.episode_id,
     }
 
     def start() -> None:
-        rec = EpisodeRecorder(
-            root, state["first_id"], metadata, tuple(params["sources"]), min_free_bytes=min_free
+        rec = StreamRecorder(
+            root, state["first_id"], metadata, tuple(settings.sources), min_free_bytes=min_free
         )
         state["first_id"] = None
         state["rec"] = rec
@@ -396,13 +399,13 @@ def run_recorder_node(name: str, params: dict, graph) -> int:
             _log.info("%s: episode %s closed (%s)", name, rec.path, rec.meta.get("samples"))
         state["rec"] = None
 
-    if params.get("auto_start", False):
+    if settings.auto_start:
         start()
 
     def tick() -> None:
         if pedal is not None and pedal.poll():
             got = pedal.get(PedalState.TOPIC, PedalState)
-            button = int(got[0].buttons[0]) if got else 0
+            button = got[0].pressed("record") if got else False
             if button and not state["last_button"]:
                 stop() if state["rec"] is not None else start()
             state["last_button"] = button
@@ -424,6 +427,6 @@ def run_recorder_node(name: str, params: dict, graph) -> int:
         "samples": state["rec"].counts() if state["rec"] is not None else {},
     }
     node.on_stop.append(stop)
-    node.spin(float(params.get("rate_hz", 100.0)), tick)
+    node.spin(settings.rate_hz, tick)
     node.close()
     return 0

@@ -1,18 +1,24 @@
-"""`spd teleop --sim`: the whole real-teleop process graph against a simulated robot, recording an episode.
+"""The teleop process graph, defined once (`build_graph`), and `spd teleop --sim` that runs it on a sim station.
 
-Processes (one per arm, hand, camera and logical component; `build_sim_graph`):
+A `Station` picks each node's backend; `sim_station` and `robot_station` are the two there are. Processes
+(one per arm, hand, camera and logical component):
 
-    operator   operator_replay  replayed operator stream (`--operator-stream`, or a synthetic one) -> operator
-    leader     leader           operator -> spd-retarget (or the stream's joint targets) -> command, 60 Hz
-    left_arm   arm (sim)        DM driver + follower + watchdog, emulated motors on a virtual CAN bus inside
-    right_arm  arm (sim)          the process (own thread), 120 Hz follower, 250 Hz servo -> {side}_arm
-    left_hand  hand (sim)       command -> sim Sharpa Wave -> {side}_hand, 120 Hz
-    right_hand hand (sim)
-    cam_*      camera (sim)     arm + hand states -> MuJoCo render 224x168 -> JPEG -> cam_<name>, 30 fps
-    recorder   recorder         every stream -> <out_dir>/<episode_id>/ (spd.real_episode)
+    process      kind             sim station                          robot station
+    operator     operator_replay  replayed operator stream (`--operator-stream`, or synthetic)    -
+    webxr, glove webxr, glove     -                                    wrist poses, hand keypoints
+    pedal        pedal            -                                    record / clutch / reset buttons
+    leader       leader           operator -> command (stream targets  webxr + glove + pedal clutch ->
+                                  or spd-retarget), 60 Hz              spd-retarget -> command, 60 Hz
+    {side}_arm   arm              emulated DM motors on a virtual CAN  DM motors on can0 / can1
+                                  bus in the process (own thread); both: 120 Hz follower, 250 Hz servo
+    {side}_hand  hand             sim Sharpa Wave, 120 Hz              Sharpa SDK
+    cam_*        camera           MuJoCo render of the arm + hand      RealSense; both 224x168 JPEG, 30 fps
+                                  states
+    recorder     recorder         every stream -> <out_dir>/<episode_id>/ (spd.real_episode); sim: from
+                                  the start, robot: on the pedal's record button
 
-A `command_source` (`spd_hw._command_source.CommandSource`, e.g. a trained policy) replaces operator + leader:
-it gets the arm, hand and camera topics and publishes `command` in the leader's place.
+A `command_source` (`spd_hw._command_source.CommandSource`, e.g. a trained policy) replaces the operator
+inputs and the leader: it gets the arm, hand and camera topics and publishes `command` in the leader's place.
 
 Exit policies: an arm process that dies stops the graph (its motors time out into damping on a real
 robot); every other process is restarted (the leader's absence meanwhile trips the arms' watchdogs).
@@ -33,7 +39,18 @@ from pathlib import Path
 
 from spd_hw._command_source import CommandSource, command_source_spec
 from spd_hw._launcher import GraphConfig, Launcher, ProcessSpec
-from spd_hw._recorder import preflight
+from spd_hw._node_settings import (
+    ArmSettings,
+    CameraSettings,
+    GloveSettings,
+    HandSettings,
+    LeaderSettings,
+    PedalSettings,
+    RecorderSettings,
+    WebxrSettings,
+)
+from spd_hw._recorder import preflight_episode_root
+from spd_hw._watchdog import WatchdogConfig
 from spd_sim import CAMERA_NAMES, joints
 from spd_sim.rates import CAMERA_FPS
 
@@ -77,11 +94,20 @@ class SimTeleopConfig:
 
 @dataclasses.dataclass
 class TeleopReport:
+    """What a graph run left: its run dir, the episodes recorded, every node's stats file and the launcher's
+    (monotonic s, process, what) events."""
+
     run_dir: str
     episodes: list[str]
     stats: dict[str, dict]
     events: list[tuple[float, str, str]]
     stop_reason: str | None
+
+    @classmethod
+    def from_launcher(cls, launcher: Launcher) -> TeleopReport:
+        stats = read_node_stats(launcher.run_dir)
+        episodes = stats.get("recorder", {}).get("episodes", [])
+        return cls(str(launcher.run_dir), episodes, stats, launcher.events, launcher.stop_reason)
 
 
 def sim_calibration() -> dict:
@@ -96,89 +122,105 @@ def sim_calibration() -> dict:
     }
 
 
-def build_sim_graph(config: SimTeleopConfig, out_dir: str | os.PathLike, run_dir: str) -> GraphConfig:
-    if config.command_source is None:
+@dataclasses.dataclass(frozen=True)
+class Station:
+    """The backends of one station, node by node: what the one graph (`build_graph`) drives.
+
+    `arms`, `hands`, `cameras` hold each node's settings with its backend chosen (emulated motors or CAN, sim
+    or vendor hands, sim or RealSense cameras); `build_graph` adds the wiring (who publishes `command`, the
+    hand and pedal subscriptions, the sim cameras' pose sources). `inputs` are the operator-input processes
+    that feed `leader` (a replayed stream; or WebXR + glove); `pedal` (None: no pedal) is also the arms' reset
+    and the recorder's record button, without it the recorder records from the start."""
+
+    arms: dict[str, ArmSettings]
+    hands: dict[str, HandSettings]
+    cameras: dict[str, CameraSettings]
+    inputs: tuple[ProcessSpec, ...]
+    leader: LeaderSettings
+    pedal: PedalSettings | None
+    metadata: dict
+    """The episodes' metadata (robot, operator, task, calibration)."""
+    record: bool = True
+    min_free_bytes: int = 1 << 30
+    command_source: CommandSource | None = None
+    extra_command_publishers: tuple[str, ...] = ()
+    env: dict = dataclasses.field(default_factory=dict)
+
+
+STATE_TOPICS = tuple(f"{s}_{k}" for s in joints.SIDES for k in ("arm", "hand"))
+"""The arm and hand state streams; each is published by the process of the same name."""
+
+
+def build_graph(station: Station, out_dir: str | os.PathLike, run_dir: str) -> GraphConfig:
+    """The teleop process graph, once for every station: inputs -> leader (or a command source) -> arms and
+    hands; cameras; recorder. Start order: recorder (2), followers and cameras (1), inputs and leader (0)."""
+    pedal = "pedal" if station.pedal is not None else None
+    procs = [] if pedal is None else [ProcessSpec("pedal", "pedal", station.pedal, stop_order=0)]
+    if station.command_source is None:
         source = "leader"
-        procs = [
-            ProcessSpec("operator", "operator_replay", {"path": config.operator_stream}, stop_order=0),
-            ProcessSpec(
-                "leader", "leader", {"operator": "operator", "mode": config.leader_mode}, stop_order=0
-            ),
-        ]
+        procs += [*station.inputs, ProcessSpec("leader", "leader", station.leader, stop_order=0)]
     else:
-        source = config.command_source.name
-        procs = [command_source_spec(config.command_source, tuple(config.cameras))]
-    leaders = [source, *config.extra_command_publishers]
+        source = station.command_source.name
+        procs.append(command_source_spec(station.command_source, tuple(station.cameras)))
+    leaders = (source, *station.extra_command_publishers)
     for side in joints.SIDES:
-        procs.append(
-            ProcessSpec(
-                f"{side}_arm",
-                "arm",
-                {
-                    "side": side,
-                    "sim": True,
-                    "leader": leaders,
-                    "watchdog": config.watchdog,
-                    "sim_control": config.sim_control,
-                    "hand": f"{side}_hand",
-                },
-                on_exit="stop_graph",
-                stop_order=1,
-            )
-        )
-        procs.append(
-            ProcessSpec(
-                f"{side}_hand",
-                "hand",
-                {"side": side, "backend": "sim", "leader": leaders},
-                stop_order=1,
-                nice=2,
-            )
-        )
-    for cam in config.cameras:
-        procs.append(
-            ProcessSpec(
-                f"cam_{cam}",
-                "camera",
-                {
-                    "camera": cam,
-                    "backend": "sim",
-                    "fps": config.camera_fps,
-                    **{f"{s}_{k}": f"{s}_{k}" for s in joints.SIDES for k in ("arm", "hand")},
-                },
-                stop_order=1,
-                nice=5,
-            )
-        )
-    if config.record:
+        arm = dataclasses.replace(station.arms[side], leader=leaders, pedal=pedal, hand=f"{side}_hand")
+        procs.append(ProcessSpec(f"{side}_arm", "arm", arm, on_exit="stop_graph", stop_order=1))
+        hand = dataclasses.replace(station.hands[side], leader=leaders)
+        procs.append(ProcessSpec(f"{side}_hand", "hand", hand, stop_order=1, nice=2))
+    for cam, settings in station.cameras.items():
+        if settings.backend == "sim":  # the render shows the robot where the arm and hand processes say
+            settings = dataclasses.replace(settings, pose_from={t: t for t in STATE_TOPICS})
+        procs.append(ProcessSpec(f"cam_{cam}", "camera", settings, stop_order=1, nice=5))
+    if station.record:
         sources = {
             "command": source,
-            **{f"{s}_{k}": f"{s}_{k}" for s in joints.SIDES for k in ("arm", "hand")},
+            **{t: t for t in STATE_TOPICS},
+            **{f"cam_{c}": f"cam_{c}" for c in station.cameras},
         }
-        sources.update({f"cam_{c}": f"cam_{c}" for c in config.cameras})
-        procs.append(
-            ProcessSpec(
-                "recorder",
-                "recorder",
-                {
-                    "root": str(out_dir),
-                    "sources": sources,
-                    "auto_start": True,
-                    "metadata": {"calibration": sim_calibration(), "robot": "sim", **config.metadata},
-                    "min_free_bytes": config.min_free_bytes,
-                },
-                stop_order=2,
-                nice=1,
-            )
+        recorder = RecorderSettings(
+            root=str(out_dir),
+            sources=sources,
+            auto_start=pedal is None,
+            pedal=pedal,
+            metadata=station.metadata,
+            min_free_bytes=station.min_free_bytes,
         )
-    env = {
-        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-        "OMP_NUM_THREADS": "1",
-        "OPENBLAS_NUM_THREADS": "1",
-        "MKL_NUM_THREADS": "1",
-        "LP_NUM_THREADS": "1",  # Mesa llvmpipe (software EGL): one render thread per camera process
-    }
-    return GraphConfig(run_dir=run_dir, processes=procs, env=env)
+        procs.append(ProcessSpec("recorder", "recorder", recorder, stop_order=2, nice=1))
+    return GraphConfig(run_dir=run_dir, processes=procs, env=dict(station.env))
+
+
+def sim_station(config: SimTeleopConfig) -> Station:
+    """Emulated DM motors on virtual CAN buses inside the arm processes, sim hands, MuJoCo-rendered cameras,
+    a replayed (or synthetic) operator stream; no pedal, so the recorder records from the start."""
+    watchdog = WatchdogConfig(**config.watchdog)
+    return Station(
+        arms={
+            s: ArmSettings(s, backend="emulated", watchdog=watchdog, sim_control=config.sim_control)
+            for s in joints.SIDES
+        },
+        hands={s: HandSettings(s, backend="sim") for s in joints.SIDES},
+        cameras={c: CameraSettings(c, backend="sim", fps=config.camera_fps) for c in config.cameras},
+        inputs=(ProcessSpec("operator", "operator_replay", {"path": config.operator_stream}, stop_order=0),),
+        leader=LeaderSettings(mode=config.leader_mode, operator="operator"),
+        pedal=None,
+        metadata={"calibration": sim_calibration(), "robot": "sim", **config.metadata},
+        record=config.record,
+        min_free_bytes=config.min_free_bytes,
+        command_source=config.command_source,
+        extra_command_publishers=tuple(config.extra_command_publishers),
+        env={
+            "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+            "OMP_NUM_THREADS": "1",
+            "OPENBLAS_NUM_THREADS": "1",
+            "MKL_NUM_THREADS": "1",
+            "LP_NUM_THREADS": "1",  # Mesa llvmpipe (software EGL): one render thread per camera process
+        },
+    )
+
+
+def build_sim_graph(config: SimTeleopConfig, out_dir: str | os.PathLike, run_dir: str) -> GraphConfig:
+    return build_graph(sim_station(config), out_dir, run_dir)
 
 
 @dataclasses.dataclass
@@ -203,99 +245,44 @@ class RobotTeleopConfig:
     pedal still does: reset and record buttons); None: the leader."""
 
 
-def build_robot_graph(config: RobotTeleopConfig, out_dir: str | os.PathLike, run_dir: str) -> GraphConfig:
-    """The hardware graph: webxr + glove + pedal -> leader (spd-retarget) -> DM arms on CAN, vendor hands,
-    RealSense cameras; the recorder starts and stops episodes on the pedal's record button."""
-    procs = [
-        ProcessSpec(
-            "pedal",
-            "pedal",
-            {"backend": config.pedal_backend, "backend_args": config.pedal_args},
-            stop_order=0,
+def robot_station(config: RobotTeleopConfig) -> Station:
+    """DM motors on CAN, vendor hands, RealSense (or OpenCV) cameras, WebXR + glove + pedal into the leader
+    (spd-retarget); the recorder starts and stops episodes on the pedal's record button."""
+    return Station(
+        arms={
+            s: ArmSettings(
+                s, backend="can", can_interface=config.can_interface, can_channel=config.can_channels[s]
+            )
+            for s in joints.SIDES
+        },
+        hands={
+            s: HandSettings(s, backend=config.hand_backend, backend_args=config.hand_args.get(s, {}))
+            for s in joints.SIDES
+        },
+        cameras={
+            c: CameraSettings(c, backend=config.camera_backend, backend_args=config.camera_args.get(c, {}))
+            for c in CAMERA_NAMES
+        },
+        inputs=(
+            ProcessSpec("webxr", "webxr", WebxrSettings(server=config.webxr), stop_order=0),
+            ProcessSpec("glove", "glove", GloveSettings(source=config.glove_source), stop_order=0),
         ),
-    ]
-    if config.command_source is None:
-        source = "leader"
-        procs += [
-            ProcessSpec("webxr", "webxr", {"server": config.webxr}, stop_order=0),
-            ProcessSpec("glove", "glove", {"source": config.glove_source}, stop_order=0),
-            ProcessSpec(
-                "leader",
-                "leader",
-                {"webxr": "webxr", "glove": "glove", "pedal": "pedal", "mode": "retarget"},
-                stop_order=0,
-            ),
-        ]
-    else:
-        source = config.command_source.name
-        procs.append(command_source_spec(config.command_source, CAMERA_NAMES))
-    for side in joints.SIDES:
-        procs.append(
-            ProcessSpec(
-                f"{side}_arm",
-                "arm",
-                {
-                    "side": side,
-                    "sim": False,
-                    "can_interface": config.can_interface,
-                    "can_channel": config.can_channels[side],
-                    "leader": source,
-                    "pedal": "pedal",
-                    "hand": f"{side}_hand",
-                },
-                on_exit="stop_graph",
-                stop_order=1,
-            )
-        )
-        procs.append(
-            ProcessSpec(
-                f"{side}_hand",
-                "hand",
-                {
-                    "side": side,
-                    "backend": config.hand_backend,
-                    "backend_args": config.hand_args.get(side, {}),
-                    "leader": source,
-                },
-                stop_order=1,
-                nice=2,
-            )
-        )
-    for cam in CAMERA_NAMES:
-        procs.append(
-            ProcessSpec(
-                f"cam_{cam}",
-                "camera",
-                {
-                    "camera": cam,
-                    "backend": config.camera_backend,
-                    "backend_args": config.camera_args.get(cam, {}),
-                },
-                stop_order=1,
-                nice=5,
-            )
-        )
-    sources = {"command": source, **{f"{s}_{k}": f"{s}_{k}" for s in joints.SIDES for k in ("arm", "hand")}}
-    sources.update({f"cam_{c}": f"cam_{c}" for c in CAMERA_NAMES})
-    procs.append(
-        ProcessSpec(
-            "recorder",
-            "recorder",
-            {
-                "root": str(out_dir),
-                "sources": sources,
-                "pedal": "pedal",
-                "auto_start": False,
-                "metadata": {"robot": "yam_pro_sharpa", **config.metadata},
-            },
-            stop_order=2,
-            nice=1,
-        )
+        leader=LeaderSettings(mode="retarget", webxr="webxr", glove="glove", pedal="pedal"),
+        pedal=PedalSettings(backend=config.pedal_backend, backend_args=config.pedal_args),
+        metadata={"robot": "yam_pro_sharpa", **config.metadata},
+        command_source=config.command_source,
+        env={"OMP_NUM_THREADS": "1"},
     )
-    return GraphConfig(run_dir=run_dir, processes=procs, env={"OMP_NUM_THREADS": "1"})
 
 
-def read_stats(run_dir: str | os.PathLike) -> dict[str, dict]:
+def build_robot_graph(config: RobotTeleopConfig, out_dir: str | os.PathLike, run_dir: str) -> GraphConfig:
+    """The hardware graph: `build_graph` on the robot station (`robot_station`)."""
+    return build_graph(robot_station(config), out_dir, run_dir)
+
+
+def read_node_stats(run_dir: str | os.PathLike) -> dict[str, dict]:
+    """process name -> its `<run_dir>/<name>.stats.json` (loop stats, rejects, node counters); unreadable
+    files are skipped (a node may be replacing its file)."""
     out = {}
     for p in Path(run_dir).glob("*.stats.json"):
         try:
@@ -308,7 +295,7 @@ def read_stats(run_dir: str | os.PathLike) -> dict[str, dict]:
 def start_sim_teleop(config: SimTeleopConfig, out_dir: str | os.PathLike) -> Launcher:
     """Build and start the graph (returns the running `Launcher`; supervise with `run()`, end with `stop()`)."""
     if config.record:
-        preflight(out_dir, config.min_free_bytes)  # a clear error before any process starts
+        preflight_episode_root(out_dir, config.min_free_bytes)  # a clear error before any process starts
     run_dir = config.run_dir or tempfile.mkdtemp(prefix="spd-hw-")
     launcher = Launcher(build_sim_graph(config, out_dir, run_dir))
     launcher.start()
@@ -319,13 +306,7 @@ def run_sim_teleop(config: SimTeleopConfig, duration_s: float, out_dir: str | os
     """Run the sim teleop graph for `duration_s` (after start-up), stop it safely, return what happened."""
     launcher = start_sim_teleop(config, out_dir)
     launcher.run(duration_s=duration_s)
-    return report(launcher)
-
-
-def report(launcher: Launcher) -> TeleopReport:
-    stats = read_stats(launcher.run_dir)
-    episodes = stats.get("recorder", {}).get("episodes", [])
-    return TeleopReport(str(launcher.run_dir), episodes, stats, launcher.events, launcher.stop_reason)
+    return TeleopReport.from_launcher(launcher)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -350,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     launcher = start_sim_teleop(config, args.out)
     t0 = time.monotonic()
     launcher.run(duration_s=args.duration_s)
-    rep = report(launcher)
+    rep = TeleopReport.from_launcher(launcher)
     print(
         json.dumps(
             {

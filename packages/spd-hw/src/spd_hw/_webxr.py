@@ -30,7 +30,7 @@ from spd_hw._errors import ConfigError
 from spd_hw._launcher import GraphConfig
 from spd_hw._messages import WristPoses
 from spd_hw._node import Node
-from spd_sim.rates import CONTROL_HZ
+from spd_hw._node_settings import WebxrSettings
 
 _log = logging.getLogger(__name__)
 
@@ -184,15 +184,13 @@ class WebXrServer:
             return WristPoses(self._p.copy(), self._q.copy(), valid)
 
 
-def run_webxr_node(name: str, params: dict, graph: GraphConfig) -> int:
-    node = Node(name, graph.run_dir)
-    node.install_signal_handlers()
-    node.bind()
-    server = WebXrServer(WebXrConfig(**params.get("server", {}))).start()
+def run_webxr_node(name: str, settings: WebxrSettings, graph: GraphConfig) -> int:
+    node = Node.for_process(name, graph.run_dir)
+    server = WebXrServer(WebXrConfig(**settings.server)).start()
     _log.info("%s: WebXR page on http://%s:%s/", name, server.config.host, server.port)
     node.stats_hook = lambda: {"ws_messages": server.messages, "ws_rejects": dict(server.rejects)}
     try:
-        node.spin(float(params.get("rate_hz", CONTROL_HZ)), lambda: node.publish_msg(server.poses()))
+        node.spin(settings.rate_hz, lambda: node.publish_msg(server.poses()))
     finally:
         server.stop()
         node.close()
