@@ -11,7 +11,7 @@ from spd_retarget._calibration import (
     load_calibration,
     save_calibration,
 )
-from spd_retarget._keypoints import TIPS
+from spd_retarget._keypoints import FINGERTIP_KEYPOINTS
 from spd_retarget._quaternion import mat_from_wxyz, random_wxyz
 from spd_retarget._reference_poses import robot_reference_fingertips
 from spd_retarget._synthetic_hand import CALIBRATION_POSES, palm_to_world, pose_keypoints_palm
@@ -29,7 +29,7 @@ def _noisy_keypoint_frames(side, A, b, robot_tips, rng, frames_per_pose=30, nois
     for pose in CALIBRATION_POSES:
         k_palm = pose_keypoints_palm(pose, side)
         tips_op = np.array([np.linalg.solve(A[d], robot_tips[pose][d] - b[d]) for d in range(5)])
-        k_palm[list(TIPS)] = tips_op
+        k_palm[list(FINGERTIP_KEYPOINTS)] = tips_op
         frames = []
         for _ in range(frames_per_pose):
             R = mat_from_wxyz(random_wxyz(rng))

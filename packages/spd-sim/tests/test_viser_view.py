@@ -63,3 +63,14 @@ def test_viser_page_renders_the_scene_in_chromium(browser, free_port, tmp_path):
     finally:
         stop.set()
         thread.join(10)
+
+
+def test_without_viser_the_view_raises_the_packages_error_naming_the_extra(monkeypatch):
+    import sys
+
+    from spd_sim._errors import MissingDependencyError, SpdSimError
+
+    monkeypatch.setitem(sys.modules, "viser", None)  # as if the viz extra were not installed
+    with pytest.raises(MissingDependencyError, match=r"spd-sim\[viz\]") as info:
+        serve_scene(tasks.build_scene("jenga", seed=0), duration_s=0.0)
+    assert isinstance(info.value, SpdSimError) and isinstance(info.value, ImportError)

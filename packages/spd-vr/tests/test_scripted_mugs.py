@@ -39,7 +39,7 @@ def test_the_mug_is_lifted_and_handed_over_by_the_rubric_and_records_a_valid_epi
 
 
 def test_fingertip_shapes_reach_their_targets_through_the_nominal_calibration():
-    from spd_retarget import TIPS, nominal_calibration
+    from spd_retarget import FINGERTIP_KEYPOINTS, nominal_calibration
 
     targets = np.array(
         [[0.05, 0.02, 0.095], [0.05, 0.025, 0.16], [0.05, 0.0, 0.17], [0.05, -0.02, 0.16], [0.0, -0.04, 0.17]]
@@ -47,7 +47,7 @@ def test_fingertip_shapes_reach_their_targets_through_the_nominal_calibration():
     for side in ("left", "right"):
         kp = tips_shape(side, targets)
         cal = nominal_calibration(side)
-        got = np.array([cal.A[d] @ kp[row] + cal.b[d] for d, row in enumerate(TIPS)])
+        got = np.array([cal.A[d] @ kp[row] + cal.b[d] for d, row in enumerate(FINGERTIP_KEYPOINTS)])
         np.testing.assert_allclose(got, targets, atol=1e-9)
 
 
@@ -66,8 +66,8 @@ def test_claw_puts_the_fingers_on_the_far_wall_and_tucks_fingers_beside_the_mug(
 
 
 def test_hook_plans_square_the_handle_to_the_hook_and_keep_the_mug_off_the_pole():
-    from spd_sim.assets import mugs as mug_assets
     from spd_sim import tasks
+    from spd_sim.assets import mugs as mug_assets
     from spd_vr._scripted.mugs import _handle_inside_m, _mug_view, hook_plans
     from spd_vr._scripted.operator import Operator
 

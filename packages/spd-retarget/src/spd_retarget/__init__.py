@@ -21,6 +21,7 @@ from spd_retarget._diff_ik import installed_qp_solvers as installed_qp_solvers
 from spd_retarget._errors import CalibrationError as CalibrationError
 from spd_retarget._errors import CalibrationFileError as CalibrationFileError
 from spd_retarget._errors import InvalidInputError as InvalidInputError
+from spd_retarget._errors import MissingDependencyError as MissingDependencyError
 from spd_retarget._errors import SolverError as SolverError
 from spd_retarget._errors import SpdRetargetError as SpdRetargetError
 from spd_retarget._errors import UnknownChoiceError as UnknownChoiceError
@@ -32,9 +33,9 @@ from spd_retarget._hand_model import HandKinematics as HandKinematics
 from spd_retarget._hand_model import MocapHandConfig as MocapHandConfig
 from spd_retarget._hand_model import kinematic_hand_model as kinematic_hand_model
 from spd_retarget._hand_model import mocap_hand_model as mocap_hand_model
-from spd_retarget._keypoints import CONVENTIONS as CONVENTIONS
+from spd_retarget._keypoints import FINGERTIP_KEYPOINTS as FINGERTIP_KEYPOINTS
+from spd_retarget._keypoints import KEYPOINT_CONVENTIONS as KEYPOINT_CONVENTIONS
 from spd_retarget._keypoints import MANUS_KEYPOINTS as MANUS_KEYPOINTS
-from spd_retarget._keypoints import TIPS as TIPS
 from spd_retarget._keypoints import XRHAND_JOINTS as XRHAND_JOINTS
 from spd_retarget._keypoints import KeypointConvention as KeypointConvention
 from spd_retarget._keypoints import fingertips_in_palm as fingertips_in_palm
@@ -71,11 +72,11 @@ __all__ = [
     "CALIBRATION_FORMAT",
     "CALIBRATION_POSES",
     "CALIBRATION_VERSION",
-    "CONVENTIONS",
+    "FINGERTIP_KEYPOINTS",
     "HAND_IK_METHODS",
+    "KEYPOINT_CONVENTIONS",
     "MANUS_KEYPOINTS",
     "R_WORLD_WEBXR",
-    "TIPS",
     "XRHAND_JOINTS",
     "BoxLimits",
     "CalibrationError",
@@ -91,6 +92,7 @@ __all__ = [
     "HandKinematics",
     "InvalidInputError",
     "KeypointConvention",
+    "MissingDependencyError",
     "MocapHandConfig",
     "PoseSmoother",
     "RetargetOutput",

@@ -34,6 +34,15 @@ class CalibrationFileError(SpdRetargetError):
     """A calibration file that cannot be read: wrong format, unsupported version or missing fields."""
 
 
+class MissingDependencyError(SpdRetargetError, ImportError):
+    """An optional dependency (an extra of spd-retarget) is not installed; names the extra to install."""
+
+    def __init__(self, module: str, extra: str, purpose: str):
+        self.module = module
+        self.extra = extra
+        super().__init__(f"{purpose} needs `{module}`: pip install 'spd-retarget[{extra}]'")
+
+
 class SolverError(SpdRetargetError):
     """The QP solver failed, or a requested solver is not installed."""
 

@@ -55,7 +55,7 @@ MANUS_KEYPOINTS: tuple[str, ...] = (
 
 NUM_KEYPOINTS = 25
 WRIST = 0
-TIPS: tuple[int, ...] = (4, 9, 14, 19, 24)
+FINGERTIP_KEYPOINTS: tuple[int, ...] = (4, 9, 14, 19, 24)
 """Fingertip indices, thumb..pinky (`spd_sim.joints.FINGERS` order)."""
 KNUCKLES: dict[str, int] = {"index": 6, "middle": 11, "ring": 16, "pinky": 21}
 """Knuckle (MCP: proximal phalanx base) indices of the four fingers."""
@@ -73,7 +73,7 @@ class KeypointConvention:
     """Documentation only: the palm frame does not depend on the input frame's orientation."""
 
 
-CONVENTIONS: dict[str, KeypointConvention] = {
+KEYPOINT_CONVENTIONS: dict[str, KeypointConvention] = {
     "webxr": KeypointConvention("webxr", XRHAND_JOINTS, right_handed=True, unit_m=1.0, up_axis="+y"),
     "manus": KeypointConvention("manus", MANUS_KEYPOINTS, right_handed=True, unit_m=1.0, up_axis="+z"),
     "manus_unreal": KeypointConvention(
@@ -83,8 +83,12 @@ CONVENTIONS: dict[str, KeypointConvention] = {
 
 
 def convention(name: str) -> KeypointConvention:
-    conv = CONVENTIONS.get(name)
-    return conv if conv is not None else CONVENTIONS[check_choice("keypoint convention", name, CONVENTIONS)]
+    conv = KEYPOINT_CONVENTIONS.get(name)
+    return (
+        conv
+        if conv is not None
+        else KEYPOINT_CONVENTIONS[check_choice("keypoint convention", name, KEYPOINT_CONVENTIONS)]
+    )
 
 
 def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -152,7 +156,7 @@ def fingertips_in_palm(keypoints: np.ndarray, side: str, convention_name: str = 
     """The five fingertips (5, 3) [m] in the palm frame, thumb..pinky."""
     k = to_right_handed_m(keypoints, convention(convention_name))
     origin, R = palm_frame(k, side)
-    return (k[_TIPS] - origin) @ R
+    return (k[_FINGERTIP_KEYPOINTS] - origin) @ R
 
 
-_TIPS = np.array(TIPS)
+_FINGERTIP_KEYPOINTS = np.array(FINGERTIP_KEYPOINTS)

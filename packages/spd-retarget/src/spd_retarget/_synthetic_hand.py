@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from spd_retarget._errors import check_choice
-from spd_retarget._keypoints import NUM_KEYPOINTS, TIPS
+from spd_retarget._keypoints import FINGERTIP_KEYPOINTS, NUM_KEYPOINTS
 from spd_retarget._quaternion import wxyz_from_mat, wxyz_to_xyzw
 from spd_sim import joints
 
@@ -185,4 +185,4 @@ class SyntheticOperator:
 
 def fingertips_of(keypoints: np.ndarray) -> np.ndarray:
     """(5, 3) fingertip rows of a (25, 3) keypoint array."""
-    return np.asarray(keypoints)[list(TIPS)]
+    return np.asarray(keypoints)[list(FINGERTIP_KEYPOINTS)]

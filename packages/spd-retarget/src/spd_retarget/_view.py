@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from spd_retarget._calibration import HandCalibration
+from spd_retarget._errors import MissingDependencyError
 from spd_retarget._keypoints import keypoints_in_palm
 from spd_retarget._retargeter import HandInput, Retargeter, RetargeterConfig
 from spd_retarget._synthetic_hand import SyntheticOperator
@@ -48,7 +49,7 @@ def _import_viser():
     try:
         import viser
     except ImportError as e:
-        raise ImportError("the retarget view needs viser: pip install viser") from e
+        raise MissingDependencyError("viser", "viz", "the retarget view") from e
     return viser
 
 

@@ -36,4 +36,4 @@ class MissingDependencyError(SpdSimError, ImportError):
     def __init__(self, module: str, extra: str, purpose: str):
         self.module = module
         self.extra = extra
-        super().__init__(f"{purpose} needs `{module}`: install spd-sim[{extra}]")
+        super().__init__(f"{purpose} needs `{module}`: pip install 'spd-sim[{extra}]'")

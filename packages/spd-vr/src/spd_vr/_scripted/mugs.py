@@ -50,14 +50,14 @@ def tips_shape(side: str, tips_wrist_m: np.ndarray, base: np.ndarray | None = No
     where the retargeter's nominal calibration (an affine map per digit, operator palm frame -> robot wrist
     frame) sends them onto the targets; the other keypoints stay those of `base` (default a half-closed hand).
     """
-    from spd_retarget import TIPS, nominal_calibration
+    from spd_retarget import FINGERTIP_KEYPOINTS, nominal_calibration
 
     cal = _CALIBRATION.get(side)
     if cal is None:
         cal = _CALIBRATION[side] = nominal_calibration(side)
     out = (hand_shape(side, rest=0.5) if base is None else base).copy()
     targets = np.asarray(tips_wrist_m, float)
-    for d, row in enumerate(TIPS):
+    for d, row in enumerate(FINGERTIP_KEYPOINTS):
         out[row] = np.linalg.solve(cal.A[d], targets[d] - cal.b[d])
     return out
 
