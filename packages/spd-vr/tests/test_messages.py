@@ -94,15 +94,23 @@ def test_nan_in_an_untracked_hand_is_ignored():
 def test_mesh_and_poses_round_trip_with_compact_indices():
     rng = np.random.default_rng(1)
     v = rng.normal(size=(10, 3)).astype(np.float32)
-    c = rng.integers(0, 255, (10, 4), dtype=np.uint8)
     f = rng.integers(0, 10, (7, 3))
-    buf = m.MeshMessage(3, 17, v, c, f).encode()
-    assert len(buf) == m.MESH_HEADER.size + 10 * 16 + 7 * 3 * 2  # uint16 indices
+    parts = (m.MeshPart(4, -1, (10, 20, 30, 255)), m.MeshPart(3, 5, (200, 100, 50, 128)))
+    buf = m.MeshMessage(3, 17, v, f, parts).encode()
+    assert len(buf) == m.MESH_HEADER.size + 10 * 12 + 2 * m.MESH_PART.size + 7 * 3 * 2  # uint16 indices
     back = m.MeshMessage.decode(buf)
-    assert (back.scene_gen, back.body_id) == (3, 17)
+    assert (back.scene_gen, back.body_id, back.parts, back.uv) == (3, 17, parts, None)
     np.testing.assert_array_equal(back.vertices_m, v)
-    np.testing.assert_array_equal(back.colors_rgba, c)
     np.testing.assert_array_equal(back.faces, f)
+    uv = rng.uniform(size=(10, 2)).astype(np.float32)
+    back = m.MeshMessage.decode(m.MeshMessage(3, 17, v, f, parts, uv).encode())
+    np.testing.assert_array_equal(back.uv, uv)
+    with pytest.raises(ValueError, match="parts cover 4 faces of 7"):
+        m.MeshMessage(3, 17, v, f, parts[:1]).encode()
+    img = rng.integers(0, 255, (12, 4, 4), dtype=np.uint8)
+    tex = m.TextureMessage.decode(m.TextureMessage(3, 5, m.TextureKind.CUBE, img).encode())
+    assert (tex.scene_gen, tex.texture_id, tex.kind) == (3, 5, m.TextureKind.CUBE)
+    np.testing.assert_array_equal(tex.rgba, img)
     xpos, xquat = rng.normal(size=(5, 3)), rng.normal(size=(5, 4))
     buf = m.PosesMessage.encode_arrays(2, 99, 7, 1.25, int(m.PoseFlags.PAUSED), xpos, xquat)
     assert len(buf) == m.POSES_HEADER.size + 5 * 28

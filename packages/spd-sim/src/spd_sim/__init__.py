@@ -8,6 +8,7 @@ from spd_sim import assets as assets
 from spd_sim import joints as joints
 from spd_sim import rates as rates
 from spd_sim._body_meshes import body_meshes as body_meshes
+from spd_sim._body_meshes import mesh_textures as mesh_textures
 from spd_sim._body_meshes import render_geom_groups as render_geom_groups
 from spd_sim._closed_loop import ClosedLoop as ClosedLoop
 from spd_sim._closed_loop import ClosedLoopPolicy as ClosedLoopPolicy
@@ -116,6 +117,7 @@ __all__ = [
     "joints",
     "list_tasks",
     "make_rubric",
+    "mesh_textures",
     "rates",
     "reconstruct",
     "register",

@@ -14,7 +14,7 @@ import time
 import mujoco
 import numpy as np
 
-from spd_sim._body_meshes import body_meshes
+from spd_sim._body_meshes import BodyMesh, MeshTexture, body_meshes, mesh_textures
 from spd_sim._errors import MissingDependencyError
 from spd_sim._robot import CAMERA_NAMES, D405
 from spd_sim.rates import CONTROL_DT_S
@@ -37,17 +37,12 @@ class SceneView:
         self.root = root
         self._frames: dict[int, object] = {}
         self._cams: dict[int, object] = {}
-        for mesh in body_meshes(model):
+        meshes = body_meshes(model)
+        textures = mesh_textures(model, meshes)
+        for mesh in meshes:
             path = f"{root}/{mesh.body_name}"
             frame = server.scene.add_frame(path, show_axes=False)
-            color = mesh.mean_color_rgba
-            server.scene.add_mesh_simple(
-                f"{path}/mesh",
-                vertices=mesh.vertices_m,
-                faces=mesh.faces,
-                color=tuple(int(c) for c in color[:3]),
-                opacity=float(color[3]) / 255.0 if color[3] < 255 else None,
-            )
+            _add_body_mesh(server, path, mesh, textures)
             self._frames[mesh.body_id] = frame
         if show_cameras:
             aspect = D405.width_px / D405.height_px
@@ -76,6 +71,45 @@ class SceneView:
                 mujoco.mju_mat2Quat(q, R.flatten())
                 handle.position = data.cam_xpos[c]
                 handle.wxyz = q
+
+
+def _add_body_mesh(server, path: str, mesh: BodyMesh, textures: dict[int, MeshTexture]) -> None:
+    """One Viser mesh per part of `mesh` under `path`: plain parts as simple meshes in their colour,
+    textured ones as glTF meshes whose base colour texture is the MuJoCo texture times the part colour."""
+    import trimesh
+    from PIL import Image
+
+    f0 = 0
+    for i, part in enumerate(mesh.parts):
+        faces = mesh.faces[f0 : f0 + part.n_faces]
+        f0 += part.n_faces
+        used, local = np.unique(faces, return_inverse=True)
+        vertices, faces = mesh.vertices_m[used], local.reshape(-1, 3).astype(np.uint32)
+        rgba = part.rgba
+        opacity = float(rgba[3]) / 255.0 if rgba[3] < 255 else None
+        if part.texture_id < 0 or mesh.uv is None:
+            server.scene.add_mesh_simple(
+                f"{path}/mesh_{i}",
+                vertices=vertices,
+                faces=faces,
+                color=tuple(int(c) for c in rgba[:3]),
+                opacity=opacity,
+                flat_shading=True,
+            )
+            continue
+        uv = mesh.uv[used].astype(np.float64)
+        uv[:, 1] = 1.0 - uv[:, 1]  # trimesh's v points up the image; glTF export flips it back to row 0
+        material = trimesh.visual.material.PBRMaterial(
+            baseColorTexture=Image.fromarray(textures[part.texture_id].rgba),
+            baseColorFactor=[int(c) for c in rgba],
+            metallicFactor=0.0,
+            roughnessFactor=0.8,
+            doubleSided=True,
+        )
+        tm = trimesh.Trimesh(
+            vertices, faces, visual=trimesh.visual.TextureVisuals(uv=uv, material=material), process=False
+        )
+        server.scene.add_mesh_trimesh(f"{path}/mesh_{i}", tm)
 
 
 def serve_scene(

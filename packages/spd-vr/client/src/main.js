@@ -11,7 +11,7 @@ import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import {
   MSG, HEADER, POSE_FLOATS, JOINT_FLOATS, HAND_JOINTS, HAND_SIDES, HANDS_FLOATS, HANDS_BYTES,
-  HAND_FLAGS, POSE_FLAGS, PROTOCOL_VERSION,
+  HAND_FLAGS, POSE_FLAGS, PROTOCOL_VERSION, MESH_FLAGS,
 } from './protocol.generated.js';
 import { TextPanel } from './text_panel.js';
 import { keyToAction } from './keys.js';
@@ -22,7 +22,7 @@ const token = params.get('token') || '';
 // State exposed for tests and debugging (read-only by convention).
 const state = {
   connected: false, connections: 0, canDrive: false, sceneGen: 0, scene: null, bodies: 0,
-  meshesReceived: 0, posesReceived: 0, lastTick: 0, flags: 0, xrSession: false, xrFrames: 0,
+  meshesReceived: 0, textures: 0, texturesReceived: 0, posesReceived: 0, lastTick: 0, flags: 0, xrSession: false, xrFrames: 0,
   handsSent: 0, lastHandFlags: 0, rendered: 0, status: null, cues: [], protocolMismatch: false,
 };
 window.spdVr = { state };
@@ -64,6 +64,7 @@ window.addEventListener('resize', () => {
 const worldRoot = new THREE.Group();
 scene.add(worldRoot);
 let bodyNodes = []; // POSES order
+let textures = new Map(); // MuJoCo texture id -> THREE.DataTexture, for the current scene
 
 function setPoseWxyz(node, f, o) {
   // f: Float32Array of POSE_FLOATS per body: px, py, pz, qw, qx, qy, qz (MuJoCo order)
@@ -113,8 +114,12 @@ function onText(msg) {
     state.scene = msg;
     state.canDrive = msg.can_drive;
     state.meshesReceived = 0;
+    state.texturesReceived = 0;
     state.bodies = msg.bodies.length;
+    state.textures = msg.textures || 0;
     for (const node of bodyNodes) disposeNode(node);
+    for (const t of textures.values()) t.dispose();
+    textures = new Map();
     bodyNodes = msg.bodies.map((b) => {
       const g = new THREE.Group();
       g.name = b.name;
@@ -140,30 +145,61 @@ function onText(msg) {
 function onBinary(buf) {
   const view = new DataView(buf);
   const type = view.getUint8(0);
-  if (type === MSG.MESH) {
+  if (type === MSG.TEXTURE) {
+    const H = HEADER.TEXTURE;
+    if (view.getUint32(H.scene_gen, true) !== state.sceneGen) return;
+    const w = view.getUint32(H.width, true);
+    const h = view.getUint32(H.height, true);
+    // Row 0 is v = 0 (as MuJoCo uploads it), which is what a DataTexture without flipY samples.
+    const tex = new THREE.DataTexture(new Uint8Array(buf.slice(H.bytes, H.bytes + w * h * 4)), w, h, THREE.RGBAFormat);
+    tex.colorSpace = THREE.SRGBColorSpace; // MuJoCo's colours are display values
+    tex.wrapS = tex.wrapT = THREE.RepeatWrapping; // MuJoCo's 2-D textures repeat (texrepeat)
+    tex.magFilter = THREE.LinearFilter;
+    tex.minFilter = THREE.LinearMipmapLinearFilter;
+    tex.generateMipmaps = true;
+    tex.needsUpdate = true;
+    textures.set(view.getUint32(H.texture_id, true), tex);
+    state.texturesReceived += 1;
+  } else if (type === MSG.MESH) {
     const H = HEADER.MESH;
     if (view.getUint32(H.scene_gen, true) !== state.sceneGen) return;
     const bodyId = view.getUint32(H.body_id, true);
     const nv = view.getUint32(H.n_vertices, true);
     const nf = view.getUint32(H.n_faces, true);
+    const nParts = view.getUint32(H.n_parts, true);
+    const hasUv = (view.getUint16(H.flags, true) & MESH_FLAGS.UV) !== 0;
     const indexBytes = view.getUint8(H.index_bytes);
     let o = H.bytes;
     const positions = new Float32Array(buf.slice(o, o + nv * 12)); o += nv * 12;
-    const colors = new Uint8Array(buf.slice(o, o + nv * 4)); o += nv * 4;
-    const faces = indexBytes === 2 ? new Uint16Array(buf.slice(o, o + nf * 6)) : new Uint32Array(buf.slice(o, o + nf * 12));
     const geometry = new THREE.BufferGeometry();
     geometry.setAttribute('position', new THREE.BufferAttribute(positions, 3));
-    geometry.setAttribute('color', new THREE.BufferAttribute(colors, 4, true));
-    geometry.setIndex(new THREE.BufferAttribute(faces, 1));
+    if (hasUv) { geometry.setAttribute('uv', new THREE.BufferAttribute(new Float32Array(buf.slice(o, o + nv * 8)), 2)); o += nv * 8; }
+    // One material per part: its colour (sRGB, as MuJoCo draws it) times its texture, if any.
+    const P = HEADER.MESH_PART;
+    const materials = [];
     let translucent = false;
-    for (let i = 3; i < colors.length; i += 4) if (colors[i] < 255) { translucent = true; break; }
-    const material = new THREE.MeshStandardMaterial({
-      vertexColors: true, flatShading: true, roughness: 0.7, metalness: 0.05,
-      transparent: translucent, depthWrite: !translucent, side: translucent ? THREE.FrontSide : THREE.DoubleSide,
-    });
+    let face0 = 0;
+    for (let i = 0; i < nParts; i++, o += P.bytes) {
+      const n = view.getUint32(o + P.n_faces, true);
+      const texId = view.getInt32(o + P.texture_id, true);
+      const a = view.getUint8(o + P.a) / 255;
+      const color = new THREE.Color().setRGB(
+        view.getUint8(o + P.r) / 255, view.getUint8(o + P.g) / 255, view.getUint8(o + P.b) / 255, THREE.SRGBColorSpace);
+      const partTranslucent = a < 1;
+      translucent = translucent || partTranslucent;
+      materials.push(new THREE.MeshLambertMaterial({
+        color, map: texId >= 0 ? textures.get(texId) || null : null, flatShading: true,
+        transparent: partTranslucent, opacity: a, depthWrite: !partTranslucent,
+        side: partTranslucent ? THREE.FrontSide : THREE.DoubleSide,
+      }));
+      geometry.addGroup(face0 * 3, n * 3, i);
+      face0 += n;
+    }
+    const faces = indexBytes === 2 ? new Uint16Array(buf.slice(o, o + nf * 6)) : new Uint32Array(buf.slice(o, o + nf * 12));
+    geometry.setIndex(new THREE.BufferAttribute(faces, 1));
     const index = state.scene.bodies.findIndex((b) => b.id === bodyId);
     if (index < 0) return;
-    const mesh = new THREE.Mesh(geometry, material);
+    const mesh = new THREE.Mesh(geometry, materials);
     if (translucent) mesh.renderOrder = 1; // draw the translucent robot after the opaque scene
     bodyNodes[index].add(mesh);
     state.meshesReceived += 1;
@@ -180,7 +216,11 @@ function onBinary(buf) {
 }
 
 function disposeNode(node) {
-  node.traverse((o) => { if (o.isMesh) { o.geometry.dispose(); o.material.dispose(); } });
+  node.traverse((o) => {
+    if (!o.isMesh) return;
+    o.geometry.dispose();
+    for (const m of [].concat(o.material)) m.dispose();
+  });
   worldRoot.remove(node);
 }
 
@@ -324,11 +364,26 @@ function sendTracking(frame) {
 }
 
 renderer.setAnimationLoop((time, frame) => {
-  if (frame) { state.xrFrames += 1; sendTracking(frame); } else controls.update();
+  if (frame) { state.xrFrames += 1; sendTracking(frame); } else if (controls.enabled) controls.update();
   if (cuePanel.mesh.visible && performance.now() > cueUntil) cuePanel.mesh.visible = false;
   renderer.render(scene, camera);
   state.rendered += 1;
 });
+
+// Desktop camera at a MuJoCo-world viewpoint: position and target [m] in the world frame (z up), vertical
+// field of view [deg]. Tests use it to look from where a MuJoCo camera looks.
+window.spdVr.setView = (position, target, fovyDeg) => {
+  worldRoot.updateMatrixWorld(true);
+  const p = worldRoot.localToWorld(new THREE.Vector3(...position));
+  const t = worldRoot.localToWorld(new THREE.Vector3(...target));
+  controls.enabled = false;
+  camera.position.copy(p);
+  camera.up.set(0, 1, 0);
+  camera.fov = fovyDeg;
+  camera.updateProjectionMatrix();
+  camera.lookAt(t);
+  camera.updateMatrixWorld(true);
+};
 
 window.spdVr.paused = () => (state.flags & POSE_FLAGS.PAUSED) !== 0;
 connect();

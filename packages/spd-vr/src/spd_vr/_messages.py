@@ -2,11 +2,21 @@
 
 Binary messages (little-endian, one WebSocket binary message each; byte 0 is the `MsgType`):
 
+    TEXTURE  server -> client, once per texture the meshes draw, before the MESH messages (connect, reset)
+        header  `TEXTURE_HEADER` (20 B): type u8, kind u8 (`TextureKind`), reserved u16, scene_gen u32,
+                texture_id u32 (MuJoCo's), width u32, height u32
+        body    uint8 (height, width, 4) RGBA, row 0 at texture coordinate v = 0 (MuJoCo's upload order);
+                a cube texture arrives as its six faces stacked (+x, -x, +y, -y, +z, -z), each width square,
+                and the MESH UVs address that atlas (see `spd_sim.body_meshes`)
+
     MESH   server -> client, once per drawn body on connect and after every scene reset
-        header  `MESH_HEADER` (20 B): type u8, index_bytes u8 (2 or 4), reserved u16, scene_gen u32,
-                body_id u32, n_vertices u32, n_faces u32
+        header  `MESH_HEADER` (24 B): type u8, index_bytes u8 (2 or 4), flags u16 (`MeshFlags`),
+                scene_gen u32, body_id u32, n_vertices u32, n_faces u32, n_parts u32
         body    vertices  float32 (V, 3)  [m] in the BODY frame (MuJoCo, z up)
-                colours   uint8   (V, 4)  RGBA per vertex (robot alpha already applied)
+                uv        float32 (V, 2)  texture coordinates, only with `MeshFlags.UV`
+                parts     (P,) of `MESH_PART` (12 B): n_faces u32, texture_id i32 (-1: none), rgba u8 x 4;
+                          the parts cover the faces in order; texture colour is multiplied by the part's
+                          RGBA, as MuJoCo draws it (robot alpha already applied)
                 faces     uint16 or uint32 (F, 3) vertex indices (uint16 whenever V <= 65535)
 
     POSES  server -> client, every 60 Hz tick
@@ -44,7 +54,7 @@ import numpy as np
 from spd_retarget import XRHAND_JOINTS
 from spd_vr._errors import MessageRejected
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
 
 class MsgType(enum.IntEnum):
@@ -52,6 +62,7 @@ class MsgType(enum.IntEnum):
 
     MESH = 1
     POSES = 2
+    TEXTURE = 3
     HANDS = 16
 
 
@@ -64,6 +75,19 @@ class PoseFlags(enum.IntFlag):
     RIGHT_CONTACT = 8
 
 
+class MeshFlags(enum.IntFlag):
+    """`MESH.flags`."""
+
+    UV = 1
+
+
+class TextureKind(enum.IntEnum):
+    """`TEXTURE.kind`: what the MuJoCo texture was (both arrive as one 2-D image, see module docstring)."""
+
+    TWO_D = 0
+    CUBE = 1
+
+
 class HandFlags(enum.IntFlag):
     """`HANDS.flags`: which parts of the frame hold tracked data (untracked parts are ignored)."""
 
@@ -72,10 +96,14 @@ class HandFlags(enum.IntFlag):
     RIGHT = 4
 
 
-MESH_HEADER = struct.Struct("<BBHIIII")
+MESH_HEADER = struct.Struct("<BBHIIIII")
+MESH_PART = struct.Struct("<IiBBBB")
+TEXTURE_HEADER = struct.Struct("<BBHIIII")
 POSES_HEADER = struct.Struct("<BBHIIId")
 HANDS_HEADER = struct.Struct("<BBHId")
-MESH_FIELDS = ("type", "index_bytes", "reserved", "scene_gen", "body_id", "n_vertices", "n_faces")
+MESH_FIELDS = ("type", "index_bytes", "flags", "scene_gen", "body_id", "n_vertices", "n_faces", "n_parts")
+MESH_PART_FIELDS = ("n_faces", "texture_id", "r", "g", "b", "a")
+TEXTURE_FIELDS = ("type", "kind", "reserved", "scene_gen", "texture_id", "width", "height")
 POSES_FIELDS = ("type", "flags", "n_bodies", "scene_gen", "tick", "hand_seq", "sim_time_s")
 HANDS_FIELDS = ("type", "flags", "reserved", "seq", "client_time_ms")
 
@@ -130,6 +158,17 @@ REJECT_REASONS: tuple[str, ...] = (
 
 
 @dataclasses.dataclass(frozen=True)
+class MeshPart:
+    """A run of `n_faces` consecutive MESH faces drawn in one colour (and texture)."""
+
+    n_faces: int
+    texture_id: int
+    """A TEXTURE message's `texture_id`, or -1: plain colour."""
+    rgba: tuple[int, int, int, int]
+    """0-255; multiplies the texture."""
+
+
+@dataclasses.dataclass(frozen=True)
 class MeshMessage:
     """One body's mesh (see module docstring for the byte layout)."""
 
@@ -137,34 +176,91 @@ class MeshMessage:
     body_id: int
     vertices_m: np.ndarray
     """(V, 3) float32, body frame."""
-    colors_rgba: np.ndarray
-    """(V, 4) uint8."""
     faces: np.ndarray
     """(F, 3) integer vertex indices."""
+    parts: tuple[MeshPart, ...]
+    """Cover the faces in order."""
+    uv: np.ndarray | None = None
+    """(V, 2) float32 texture coordinates, or None."""
 
     def encode(self) -> bytes:
         v = np.ascontiguousarray(self.vertices_m, dtype="<f4").reshape(-1, 3)
-        c = np.ascontiguousarray(self.colors_rgba, dtype=np.uint8).reshape(-1, 4)
         idx_bytes = 2 if len(v) <= 0xFFFF else 4
         f = np.ascontiguousarray(self.faces, dtype="<u2" if idx_bytes == 2 else "<u4").reshape(-1, 3)
-        head = MESH_HEADER.pack(MsgType.MESH, idx_bytes, 0, self.scene_gen, self.body_id, len(v), len(f))
-        return b"".join((head, v.tobytes(), c.tobytes(), f.tobytes()))
+        if sum(p.n_faces for p in self.parts) != len(f):
+            raise ValueError(f"MESH parts cover {sum(p.n_faces for p in self.parts)} faces of {len(f)}")
+        flags = MeshFlags.UV if self.uv is not None else 0
+        head = MESH_HEADER.pack(
+            MsgType.MESH, idx_bytes, flags, self.scene_gen, self.body_id, len(v), len(f), len(self.parts)
+        )
+        chunks = [head, v.tobytes()]
+        if self.uv is not None:
+            chunks.append(np.ascontiguousarray(self.uv, dtype="<f4").reshape(len(v), 2).tobytes())
+        chunks += [MESH_PART.pack(p.n_faces, p.texture_id, *p.rgba) for p in self.parts]
+        chunks.append(f.tobytes())
+        return b"".join(chunks)
 
     @staticmethod
     def decode(buf: bytes) -> MeshMessage:
-        t, idx_bytes, _, gen, body, nv, nf = MESH_HEADER.unpack_from(buf)
+        t, idx_bytes, flags, gen, body, nv, nf, n_parts = MESH_HEADER.unpack_from(buf)
         if t != MsgType.MESH or idx_bytes not in (2, 4):
             raise MessageRejected("type", f"not a MESH message (type {t}, index bytes {idx_bytes})")
-        expect = MESH_HEADER.size + nv * 16 + nf * 3 * idx_bytes
+        has_uv = bool(flags & MeshFlags.UV)
+        expect = MESH_HEADER.size + nv * (12 + 8 * has_uv) + n_parts * MESH_PART.size + nf * 3 * idx_bytes
         if len(buf) != expect:
             raise MessageRejected("size", f"MESH is {len(buf)} bytes, its header says {expect}")
         o = MESH_HEADER.size
         v = np.frombuffer(buf, "<f4", nv * 3, o).reshape(nv, 3)
         o += nv * 12
-        c = np.frombuffer(buf, np.uint8, nv * 4, o).reshape(nv, 4)
-        o += nv * 4
+        uv = None
+        if has_uv:
+            uv = np.frombuffer(buf, "<f4", nv * 2, o).reshape(nv, 2)
+            o += nv * 8
+        parts = []
+        for _ in range(n_parts):
+            n, tex, *rgba = MESH_PART.unpack_from(buf, o)
+            parts.append(MeshPart(n, tex, tuple(rgba)))
+            o += MESH_PART.size
         f = np.frombuffer(buf, "<u2" if idx_bytes == 2 else "<u4", nf * 3, o).reshape(nf, 3)
-        return MeshMessage(gen, body, v, c, f)
+        return MeshMessage(gen, body, v, f, tuple(parts), uv)
+
+    @property
+    def colors_rgba(self) -> np.ndarray:
+        """(V, 4) uint8 per-vertex colour from the parts."""
+        out = np.zeros((len(self.vertices_m), 4), np.uint8)
+        f0 = 0
+        for p in self.parts:
+            out[self.faces[f0 : f0 + p.n_faces].reshape(-1)] = p.rgba
+            f0 += p.n_faces
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class TextureMessage:
+    """One texture image (see module docstring for the byte layout)."""
+
+    scene_gen: int
+    texture_id: int
+    kind: int
+    """`TextureKind`."""
+    rgba: np.ndarray
+    """(height, width, 4) uint8, row 0 at v = 0."""
+
+    def encode(self) -> bytes:
+        img = np.ascontiguousarray(self.rgba, dtype=np.uint8)
+        h, w = img.shape[:2]
+        head = TEXTURE_HEADER.pack(MsgType.TEXTURE, int(self.kind), 0, self.scene_gen, self.texture_id, w, h)
+        return head + img.reshape(h, w, 4).tobytes()
+
+    @staticmethod
+    def decode(buf: bytes) -> TextureMessage:
+        t, kind, _, gen, tex, w, h = TEXTURE_HEADER.unpack_from(buf)
+        if t != MsgType.TEXTURE:
+            raise MessageRejected("type", f"not a TEXTURE message (type {t})")
+        if len(buf) != TEXTURE_HEADER.size + 4 * w * h:
+            raise MessageRejected("size", f"TEXTURE is {len(buf)} bytes for {w} x {h}")
+        img = np.frombuffer(buf, np.uint8, 4 * w * h, TEXTURE_HEADER.size).reshape(h, w, 4)
+        return TextureMessage(gen, tex, kind, img)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -304,7 +400,7 @@ class BodyInfo:
 
 @dataclasses.dataclass(frozen=True)
 class SceneInfo:
-    """Sent on connect and after every reset, before that scene's MESH messages."""
+    """Sent on connect and after every reset, before that scene's TEXTURE and MESH messages."""
 
     scene_gen: int
     scene: str
@@ -319,6 +415,8 @@ class SceneInfo:
     """Rotation WebXR <- MuJoCo world, x-y-z-w (see `spd_vr._frames`)."""
     can_drive: bool
     """False for a view-only connection (LAN mode without the session token)."""
+    textures: int = 0
+    """TEXTURE messages that follow this one (before the MESH messages)."""
     protocol: int = PROTOCOL_VERSION
     type: str = "scene"
 
@@ -401,6 +499,8 @@ def js_constants() -> str:
 
     layouts = {
         "MESH": {"bytes": MESH_HEADER.size, **_offsets(MESH_HEADER, MESH_FIELDS)},
+        "MESH_PART": {"bytes": MESH_PART.size, **_offsets(MESH_PART, MESH_PART_FIELDS)},
+        "TEXTURE": {"bytes": TEXTURE_HEADER.size, **_offsets(TEXTURE_HEADER, TEXTURE_FIELDS)},
         "POSES": {"bytes": POSES_HEADER.size, **_offsets(POSES_HEADER, POSES_FIELDS)},
         "HANDS": {"bytes": HANDS_HEADER.size, **_offsets(HANDS_HEADER, HANDS_FIELDS)},
     }
@@ -411,6 +511,8 @@ def js_constants() -> str:
         f"export const MSG = {js({m.name: int(m) for m in MsgType})};",
         f"export const POSE_FLAGS = {js({f.name: int(f) for f in PoseFlags})};",
         f"export const HAND_FLAGS = {js({f.name: int(f) for f in HandFlags})};",
+        f"export const MESH_FLAGS = {js({f.name: int(f) for f in MeshFlags})};",
+        f"export const TEXTURE_KIND = {js({k.name: int(k) for k in TextureKind})};",
         f"export const HEADER = {js(layouts)};",
         f"export const POSE_FLOATS = {POSE_FLOATS};",
         f"export const JOINT_FLOATS = {JOINT_FLOATS};",

@@ -27,20 +27,23 @@ from collections.abc import Callable
 import numpy as np
 
 from spd_retarget import HandInput, Retargeter
-from spd_sim import body_meshes, joints
+from spd_sim import body_meshes, joints, mesh_textures
 from spd_sim.rates import CONTROL_DT_S
 from spd_vr import _pedal as pedal
-from spd_vr._collection_session import Collection, ActionOutcome, hand_contacts
+from spd_vr._collection_session import ActionOutcome, Collection, hand_contacts
 from spd_vr._frames import WorldPlacement
 from spd_vr._messages import (
     BodyInfo,
     Cue,
     HandsMessage,
     MeshMessage,
+    MeshPart,
     PoseFlags,
     PosesMessage,
     SceneInfo,
     Status,
+    TextureKind,
+    TextureMessage,
 )
 
 
@@ -66,7 +69,7 @@ class SceneAssets:
     info: SceneInfo
     """With `can_drive=True`; the server rewrites it per connection."""
     meshes: tuple[bytes, ...]
-    """Encoded MESH messages, `info.bodies` order."""
+    """Encoded TEXTURE messages (`info.textures` of them), then the MESH messages in `info.bodies` order."""
     body_ids: np.ndarray
     """(n,) body ids in POSES order."""
 
@@ -293,6 +296,7 @@ class SimLoop:
         self._scene_gen += 1
         self._restart_retargeter()
         meshes = body_meshes(scene.model)
+        textures = mesh_textures(scene.model, meshes)
         p = self.config.placement
         info = SceneInfo(
             scene_gen=self._scene_gen,
@@ -304,9 +308,22 @@ class SimLoop:
             world_position_xr_m=tuple(float(x) for x in p.origin_xr_m),
             world_quat_xr_xyzw=p.quat_xr_world_xyzw(),
             can_drive=True,
+            textures=len(textures),
         )
         encoded = tuple(
-            MeshMessage(self._scene_gen, m.body_id, m.vertices_m, m.colors_rgba, m.faces).encode()
+            TextureMessage(
+                self._scene_gen, t.texture_id, TextureKind.CUBE if t.cube else TextureKind.TWO_D, t.rgba
+            ).encode()
+            for t in textures.values()
+        ) + tuple(
+            MeshMessage(
+                self._scene_gen,
+                m.body_id,
+                m.vertices_m,
+                m.faces,
+                tuple(MeshPart(q.n_faces, q.texture_id, tuple(int(c) for c in q.rgba)) for q in m.parts),
+                m.uv,
+            ).encode()
             for m in meshes
         )
         self._assets = SceneAssets(
