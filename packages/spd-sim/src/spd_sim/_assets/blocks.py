@@ -14,6 +14,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from spd_sim._assets.bodies import add_free_body, friction, yaw_quat_wxyz
 from spd_sim._sampling import Sampler
 
 ALPHABET = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
@@ -165,10 +166,7 @@ def add_block(
     texture.data = cube_texture_data(params.letter, params.color_rgb).tobytes()
     material = spec.add_material(name=f"{name}_mat", rgba=[1.0, 1.0, 1.0, 1.0])
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = texture.name
-    body = spec.worldbody.add_body(
-        name=name, pos=list(pos_m), quat=[np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)]
-    )
-    body.add_freejoint(name=f"{name}_free")
+    body = add_free_body(spec, name, pos_m, yaw_quat_wxyz(yaw_rad))
     half = params.edge_m / 2
     body.add_geom(
         name=f"{name}_geom",
@@ -177,7 +175,7 @@ def add_block(
         mass=params.mass_kg,
         material=material.name,
         rgba=[*params.color_rgb, 1.0],
-        friction=[params.friction, 0.005, 0.0001],
+        friction=friction(params.friction),
         condim=4,
     )
     return body

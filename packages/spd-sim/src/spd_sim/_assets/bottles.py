@@ -18,6 +18,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from spd_sim._assets.bodies import add_free_body, add_static_body, friction, yaw_quat_wxyz
 from spd_sim._assets.mass import set_total_mass
 from spd_sim._sampling import Sampler
 
@@ -85,11 +86,8 @@ def add_bottle(
     spec: mujoco.MjSpec, name: str, params: BottleParams, pos_m: np.ndarray, yaw_rad: float
 ) -> mujoco.MjsBody:
     """A free bottle standing at `pos_m` (underside centre, world frame), turned `yaw_rad` about z."""
-    body = spec.worldbody.add_body(
-        name=name, pos=list(pos_m), quat=[np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)]
-    )
-    body.add_freejoint(name=f"{name}_free")
-    style = dict(rgba=list(params.rgba), friction=[params.friction, 0.005, 0.0001], condim=4)
+    body = add_free_body(spec, name, pos_m, yaw_quat_wxyz(yaw_rad))
+    style = dict(rgba=list(params.rgba), friction=friction(params.friction), condim=4)
     r, h = params.radius_m, params.body_height_m
     sh = params.shoulder_height_m
     geom = mujoco.mjtGeom
@@ -198,9 +196,7 @@ def sample_bin(sampler: Sampler) -> BinParams:
 
 
 def add_bin(spec: mujoco.MjSpec, params: BinParams, pos_m: np.ndarray, yaw_rad: float) -> mujoco.MjsBody:
-    body = spec.worldbody.add_body(
-        name=BIN_NAME, pos=list(pos_m), quat=[np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)]
-    )
+    body = add_static_body(spec, BIN_NAME, pos_m, yaw_rad)
     style = dict(type=mujoco.mjtGeom.mjGEOM_BOX, rgba=list(BIN_COLOR), contype=0, conaffinity=1)
     ax, ay, h, w = params.inner_half_x_m, params.inner_half_y_m, params.wall_height_m, BIN_WALL_M
     body.add_geom(name=f"{BIN_NAME}_floor", size=[ax + w, ay + w, w / 2], pos=[0, 0, w / 2], **style)

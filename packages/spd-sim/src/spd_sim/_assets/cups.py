@@ -25,6 +25,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from spd_sim._assets.bodies import add_free_body, friction, yaw_quat_wxyz
 from spd_sim._assets.mass import set_total_mass
 from spd_sim._assets.segments import add_capsule_between, yaw_pitch_quat
 from spd_sim._sampling import Sampler
@@ -126,10 +127,9 @@ def add_cup(
     spec: mujoco.MjSpec, name: str, params: CupParams, pos_m: np.ndarray, quat_wxyz: np.ndarray
 ) -> mujoco.MjsBody:
     """A free cup body with its frame at `pos_m` / `quat_wxyz` (world)."""
-    body = spec.worldbody.add_body(name=name, pos=list(pos_m), quat=list(quat_wxyz))
-    body.add_freejoint(name=f"{name}_free")
+    body = add_free_body(spec, name, pos_m, quat_wxyz)
     # condim 3: light plastic cups need no torsional friction, and a pyramid has ~100 contacts.
-    style = dict(rgba=list(params.rgba), friction=[params.friction, 0.005, 0.0001], condim=3)
+    style = dict(rgba=list(params.rgba), friction=friction(params.friction), condim=3)
     h = params.height_m
     geoms = [
         body.add_geom(
@@ -189,7 +189,7 @@ INVERTED_QUAT = np.array([0.0, 1.0, 0.0, 0.0])
 
 def yawed(quat_wxyz: np.ndarray, yaw_rad: float) -> np.ndarray:
     """`quat_wxyz` preceded by a world yaw."""
-    qz = np.array([np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)])
+    qz = np.array(yaw_quat_wxyz(yaw_rad))
     out = np.zeros(4)
     mujoco.mju_mulQuat(out, qz, np.asarray(quat_wxyz, dtype=np.float64))
     return out

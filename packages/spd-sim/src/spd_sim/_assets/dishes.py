@@ -16,6 +16,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from spd_sim._assets.bodies import add_free_body, add_static_body, friction
 from spd_sim._assets.mass import set_total_mass
 from spd_sim._assets.segments import yaw_pitch_quat
 from spd_sim._sampling import Sampler
@@ -80,10 +81,9 @@ def add_plate(
     spec: mujoco.MjSpec, name: str, params: PlateParams, pos_m: np.ndarray, quat_wxyz: np.ndarray
 ) -> mujoco.MjsBody:
     """A free plate body with its frame at `pos_m` / `quat_wxyz` (world)."""
-    body = spec.worldbody.add_body(name=name, pos=list(pos_m), quat=list(quat_wxyz))
-    body.add_freejoint(name=f"{name}_free")
+    body = add_free_body(spec, name, pos_m, quat_wxyz)
     t = params.thickness_m
-    style = dict(rgba=list(params.rgba), friction=[params.friction, 0.005, 0.0001], condim=4)
+    style = dict(rgba=list(params.rgba), friction=friction(params.friction), condim=4)
     geoms = [
         body.add_geom(
             name=f"{name}_well",
@@ -133,10 +133,8 @@ def slot_y_m(rack: RackParams, slot: int) -> float:
 
 def add_rack(spec: mujoco.MjSpec, rack: RackParams, pos_m: np.ndarray, yaw_rad: float) -> mujoco.MjsBody:
     """The static dish rack: two base rails, and a pin between every two slots in each of two rows."""
-    body = spec.worldbody.add_body(
-        name=RACK_NAME, pos=list(pos_m), quat=[np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)]
-    )
-    style = dict(rgba=list(RACK_COLOR), contype=0, conaffinity=1, friction=[0.6, 0.005, 0.0001])
+    body = add_static_body(spec, RACK_NAME, pos_m, yaw_rad)
+    style = dict(rgba=list(RACK_COLOR), contype=0, conaffinity=1, friction=friction(0.6))
     half_len = rack.length_m / 2
     # Floor: a plate between the pin rows on which standing plates rest, and two rails under the pins.
     body.add_geom(

@@ -16,6 +16,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from spd_sim._assets.bodies import add_free_body, add_static_body, friction, yaw_quat_wxyz
 from spd_sim._assets.mass import set_total_mass
 from spd_sim._assets.segments import add_capsule_between
 from spd_sim._sampling import Sampler
@@ -103,11 +104,8 @@ def add_mug(
     spec: mujoco.MjSpec, name: str, params: MugParams, pos_m: np.ndarray, yaw_rad: float
 ) -> mujoco.MjsBody:
     """A free mug body standing at `pos_m` (underside centre, world), its handle towards world yaw `yaw_rad`."""
-    body = spec.worldbody.add_body(
-        name=name, pos=list(pos_m), quat=[np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)]
-    )
-    body.add_freejoint(name=f"{name}_free")
-    style = dict(rgba=list(params.rgba), friction=[params.friction, 0.005, 0.0001], condim=4)
+    body = add_free_body(spec, name, pos_m, yaw_quat_wxyz(yaw_rad))
+    style = dict(rgba=list(params.rgba), friction=friction(params.friction), condim=4)
     bottom_m = 0.006
     geoms = [
         body.add_geom(
@@ -157,10 +155,8 @@ def hook_segment_m(yaw_rad: float, root_height_m: float) -> tuple[np.ndarray, np
 
 def add_mug_tree(spec: mujoco.MjSpec, pos_m: np.ndarray, yaw_rad: float) -> mujoco.MjsBody:
     """The static mug tree: a weighted base disc, a pole and the `HOOKS`, named `mug_tree_hook_<i>`."""
-    body = spec.worldbody.add_body(
-        name=TREE_NAME, pos=list(pos_m), quat=[np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)]
-    )
-    style = dict(rgba=list(TREE_COLOR), contype=0, conaffinity=1, friction=[0.5, 0.005, 0.0001])
+    body = add_static_body(spec, TREE_NAME, pos_m, yaw_rad)
+    style = dict(rgba=list(TREE_COLOR), contype=0, conaffinity=1, friction=friction(0.5))
     body.add_geom(
         name=f"{TREE_NAME}_base",
         type=mujoco.mjtGeom.mjGEOM_CYLINDER,
