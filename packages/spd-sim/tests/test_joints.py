@@ -4,6 +4,7 @@ import pytest
 
 from spd_sim import _robot as robot
 from spd_sim import joints
+from spd_sim._errors import InvalidInputError, SpdSimError
 
 
 @pytest.fixture(scope="module")
@@ -70,10 +71,25 @@ def test_mirrored_pose_puts_the_hands_at_mirrored_positions(model):
 
 
 def test_mirror_rejects_wrong_width():
-    with pytest.raises(ValueError, match="56"):
+    with pytest.raises(InvalidInputError, match="56"):  # spd-sim's error, a ValueError
         joints.mirror_joints(np.zeros(55))
+    joints.mirror_joints(np.zeros(56))
 
 
 def test_unknown_side_names_the_valid_sides():
-    with pytest.raises(ValueError, match="left"):
+    with pytest.raises(InvalidInputError, match="left"):
         joints.arm_slice("middle")
+
+
+def test_a_scene_step_refuses_a_command_of_the_wrong_shape_or_not_finite():
+    from spd_sim._tasks import build_scene
+
+    scene = build_scene("cups", seed=0)
+    q = robot.home_qpos()
+    scene.step(q)
+    with pytest.raises(InvalidInputError, match=r"shape \(56,\)"):
+        scene.step(q[:55])
+    q[3] = np.nan
+    with pytest.raises(InvalidInputError, match="NaN"):
+        scene.step(q)
+    assert issubclass(InvalidInputError, SpdSimError) and issubclass(InvalidInputError, ValueError)

@@ -19,6 +19,7 @@ from spd_sim._contacts import hand_object_contacts as hand_object_contacts
 from spd_sim._contacts import hands_touching as hands_touching
 from spd_sim._contacts import touching_bodies as touching_bodies
 from spd_sim._contacts import touching_geoms as touching_geoms
+from spd_sim._errors import InvalidInputError as InvalidInputError
 from spd_sim._errors import InvalidTaskSample as InvalidTaskSample
 from spd_sim._errors import MenagerieModelError as MenagerieModelError
 from spd_sim._errors import MissingDependencyError as MissingDependencyError
@@ -84,6 +85,7 @@ __all__ = [
     "ClosedLoopPolicy",
     "CommandFilter",
     "ContactIndex",
+    "InvalidInputError",
     "InvalidTaskSample",
     "MenagerieModelError",
     "MissingDependencyError",

@@ -22,6 +22,11 @@ class UnknownNameError(SpdSimError, KeyError):
         return self.args[0]
 
 
+class InvalidInputError(SpdSimError, ValueError):
+    """A value of the wrong shape, range or kind (a joint array, a command, a side, a scene that a rubric
+    does not fit); the message names it and what is valid."""
+
+
 class InvalidTaskSample(SpdSimError, ValueError):
     """A task sample that does not match the registry (wrong task, scene, version or fields)."""
 

@@ -25,7 +25,7 @@ import numpy as np
 from spd_sim import joints
 from spd_sim._assets import bottles, cups, dishes, jenga, mugs
 from spd_sim._contacts import hand_object_contacts
-from spd_sim._errors import UnknownNameError
+from spd_sim._errors import InvalidInputError, UnknownNameError
 from spd_sim._scene import Scene
 
 LIFT_HEIGHT_M = 0.05
@@ -56,7 +56,9 @@ def _drawn_word(scene: Scene, rubric: str) -> str:
     """The word the task drew (`spelling/word` in the task sample); ValueError when it drew none."""
     word = scene.sample.values.get("spelling/word") if scene.sample is not None else None
     if word is None:
-        raise ValueError(f"the {rubric} rubric needs a task that draws a word (spelling_blocks_spelling)")
+        raise InvalidInputError(
+            f"the {rubric} rubric needs a task that draws a word (spelling_blocks_spelling)"
+        )
     return str(word)
 
 
@@ -240,7 +242,7 @@ class JengaExtract(Rubric):
         super().__init__(scene)
         self.bricks = _bodies_of_kind(scene, "brick_")
         if len(self.bricks) != jenga.N_BRICKS:
-            raise ValueError(
+            raise InvalidInputError(
                 f"the jenga rubric needs the {jenga.N_BRICKS}-brick tower, got {len(self.bricks)}"
             )
         self.ids = np.array([_body_id(scene, b) for b in self.bricks])

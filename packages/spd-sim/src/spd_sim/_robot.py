@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 
 from spd_sim import joints
-from spd_sim._errors import MenagerieModelError
+from spd_sim._errors import InvalidInputError, MenagerieModelError
 
 YAM_ROBOT = "i2rt_yam"
 YAM_ENTRY = "yam"
@@ -279,7 +279,7 @@ def robot_geom_filter(name: str) -> bool:
 def set_robot_alpha(spec: mujoco.MjSpec, alpha: float) -> None:
     """Make every robot geom translucent (VR view). Changes rgba only, never physics."""
     if not 0.0 <= alpha <= 1.0:
-        raise ValueError(f"alpha must be within [0, 1], got {alpha}")
+        raise InvalidInputError(f"alpha must be within [0, 1], got {alpha}")
     for geom in spec.geoms:
         body = geom.parent
         if body is not None and robot_geom_filter(body.name):

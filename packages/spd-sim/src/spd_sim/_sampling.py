@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from spd_sim._errors import InvalidTaskSample
+from spd_sim._errors import InvalidInputError, InvalidTaskSample
 
 SAMPLE_SCHEMA_VERSION = 1
 
@@ -27,7 +27,7 @@ class Sampler:
 
     def __init__(self, seed: int | None = None, values: dict[str, Any] | None = None):
         if (seed is None) == (values is None):
-            raise ValueError("give exactly one of seed (draw) or values (replay)")
+            raise InvalidInputError("give exactly one of seed (draw) or values (replay)")
         self.replaying = values is not None
         self._rng = None if self.replaying else np.random.default_rng(seed)
         self.values: dict[str, Any] = dict(values) if values is not None else {}

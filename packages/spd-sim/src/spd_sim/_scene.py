@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from spd_sim import joints
+from spd_sim._errors import InvalidInputError
 from spd_sim._physics import DEFAULT_PHYSICS, PhysicsOptions, apply_physics_options
 from spd_sim._robot import RobotConfig, add_robot, home_qpos, joint_dof_adr, joint_qpos_adr
 from spd_sim._sampling import Sampler
@@ -137,9 +138,13 @@ class Scene:
         if command_rad is not None:
             command_rad = np.asarray(command_rad, dtype=np.float64)
             if command_rad.shape != (joints.NUM_JOINTS,):
-                raise ValueError(f"command must have shape ({joints.NUM_JOINTS},), got {command_rad.shape}")
+                raise InvalidInputError(
+                    f"command must have shape ({joints.NUM_JOINTS},), got {command_rad.shape}"
+                )
             if not np.all(np.isfinite(command_rad)):
-                raise ValueError("command contains NaN or inf")
+                raise InvalidInputError(
+                    "command contains NaN or inf: every joint target must be finite [rad]"
+                )
             self.data.ctrl[: joints.NUM_JOINTS] = joints.clip_to_limits(command_rad)
         mujoco.mj_step(self.model, self.data, nstep=substeps)
 

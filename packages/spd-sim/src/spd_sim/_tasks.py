@@ -16,7 +16,7 @@ from typing import Any
 
 import mujoco
 
-from spd_sim._errors import InvalidTaskSample, UnknownNameError
+from spd_sim._errors import InvalidInputError, InvalidTaskSample, UnknownNameError
 from spd_sim._sampling import Sampler, TaskSample
 from spd_sim._scene import Scene, SceneConfig, compile_scene
 from spd_sim._scenes.registry import scene_builder, scene_names
@@ -50,7 +50,7 @@ _TASKS: dict[str, Task] = {}
 def register(task: Task) -> Task:
     """Add a task; its scene must exist and its name must be new."""
     if task.name in _TASKS:
-        raise ValueError(f"task {task.name!r} is already registered")
+        raise InvalidInputError(f"task {task.name!r} is already registered; give the new task another name")
     if task.scene not in scene_names():
         raise UnknownNameError("scene", task.scene, scene_names())
     _TASKS[task.name] = task

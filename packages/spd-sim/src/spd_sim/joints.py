@@ -23,6 +23,8 @@ from typing import Literal
 
 import numpy as np
 
+from spd_sim._errors import InvalidInputError
+
 Side = Literal["left", "right"]
 SIDES: tuple[Side, Side] = ("left", "right")
 
@@ -86,7 +88,7 @@ def hand_slice(side: Side) -> slice:
 
 def _check_side(side: str) -> str:
     if side not in SIDES:
-        raise ValueError(f"unknown side {side!r}; choose one of {SIDES}")
+        raise InvalidInputError(f"unknown side {side!r}; choose one of {SIDES}")
     return side
 
 
@@ -145,7 +147,7 @@ def mirror_joints(q: np.ndarray) -> np.ndarray:
     """
     q = np.asarray(q)
     if q.shape[-1] != NUM_JOINTS:
-        raise ValueError(f"expected a (..., {NUM_JOINTS}) joint array, got shape {q.shape}")
+        raise InvalidInputError(f"expected a (..., {NUM_JOINTS}) joint array, got shape {q.shape}")
     return q[..., MIRROR_PERM] * MIRROR_SIGN.astype(q.dtype, copy=False)
 
 
