@@ -56,6 +56,8 @@ class _Motor:
     cmd: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
     zero_rad: float = 0.0
     tau_nm: float = 0.0
+    rotor_c: float | None = None
+    """Rotor temperature [degC] the motor reports (None: ambient, or 130 in a rotor over-temperature error)."""
 
     @property
     def status(self) -> int:
@@ -105,6 +107,11 @@ class DmMotorEmulator:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
+
+    def heat(self, joint_index: int, rotor_c: float | None) -> None:
+        """Make one motor report a rotor temperature [degC] without an error state (None: back to ambient)."""
+        with self.lock:
+            self.motors[joint_index].rotor_c = rotor_c
 
     def inject_error(self, joint_index: int, status: MotorStatus) -> None:
         """Latch an error state on one motor (torque off until CLEAR_ERROR)."""
@@ -201,6 +208,7 @@ class DmMotorEmulator:
             dq = float(self.data.qvel[self.arm.arm_dof_adr[i]])
             p = dm_motor.wrap_position(self._motor_q(i, q), m.spec.limits.p_max_rad)
             t_rotor = 130.0 if m.error == MotorStatus.ROTOR_OVER_TEMPERATURE else self.config.ambient_c
+            t_rotor = t_rotor if m.rotor_c is None else m.rotor_c
             t_mos = 130.0 if m.error == MotorStatus.MOSFET_OVER_TEMPERATURE else self.config.ambient_c
             reply = dm_motor.pack_reply(
                 m.spec.can_id, m.status, p, m.spec.direction * dq, m.tau_nm, t_mos, t_rotor, m.spec.limits

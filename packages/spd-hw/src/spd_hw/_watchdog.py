@@ -10,6 +10,8 @@ Faults (checked every follower tick, 120 Hz):
     out_of_range    a reading outside the joint limits by more than `range_margin_rad`, a speed above
                     `max_speed_rad_s`, or a temperature above `max_temp_c`
     shutdown        the process is stopping (SIGTERM/SIGINT)
+    internal        the driver's servo loop failed (its own fail-safe sequence is already sending damping, then
+                    disable frames: `spd_hw._dm_driver`), or the arm controller's tick raised
 
 Sequence: on the first fault the arm enters DAMPED (kp = 0, kd = `damping_kd`, gravity feed-forward at
 the last good reading) on that same tick; after `damped_hold_s` it goes OFF (disable frames). Faults are
@@ -43,6 +45,7 @@ FAULT_CODES: dict[str, int] = {
     "motor_error": 3,
     "out_of_range": 4,
     "shutdown": 5,
+    "internal": 6,
 }
 """Fault reason -> code carried in `ArmState.fault` (recorded with the arm stream)."""
 
@@ -89,6 +92,9 @@ class Watchdog:
         c = self.config
         q_rad, dq_rad_s, status = st.q_rad, st.dq_rad_s, st.status
         temps_c = np.maximum(st.temp_mosfet_c, st.temp_rotor_c)
+        if st.fault:
+            self.fault_detail = st.fault
+            return "internal"
         late = np.flatnonzero(st.unanswered > c.feedback_timeout_cycles)
         if len(late):
             self.fault_detail = (
