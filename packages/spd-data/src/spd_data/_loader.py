@@ -26,7 +26,7 @@ generator seeded with (seed, epoch); the result does not depend on the number of
 HDF5 files lazily, after the fork. Batches are pinned when a CUDA device is present (`pin_memory=None`).
 
 spd-policy's trainer: `policy_source(train_config, rank, world_size)` is a `--data MODULE:FUNCTION` source
-(`spd-policy-train --data spd_data._loader:policy_source --dataset DIR`): `PolicyBatches`, an endless stream
+(`spd-policy-train --data spd_data:policy_source --dataset DIR`): `PolicyBatches`, an endless stream
 of these batches epoch after epoch, whose `norm_stats` (the statistics it normalised with) the trainer writes
 into every checkpoint.
 """
@@ -290,7 +290,7 @@ def policy_source(
     dataset = getattr(train_config, "dataset", None)
     if not dataset:
         raise InvalidConfigError(
-            "spd_data._loader:policy_source reads the dataset folder from the training config: give --dataset DIR"
+            "spd_data:policy_source reads the dataset folder from the training config: give --dataset DIR"
         )
     if not 0 <= rank < world_size:
         raise InvalidConfigError(f"rank {rank} is not in 0..{world_size - 1}")
