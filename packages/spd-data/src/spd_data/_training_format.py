@@ -1,5 +1,11 @@
 """The training format: a folder of per-episode chunked HDF5 files on the 30 Hz grid, plus an index.
 
+One concept, the training dataset on disk: writing it from source episodes (`build_training_dataset`:
+validate, resample, contact-cut, write), its image store (`create_image_store`, `write_images`,
+`read_images`: codecs gzip / jpeg / raw) and its index (`rebuild_index`, `read_index`). Filling the sim
+episodes' images is rendering (`render_dataset`, which belongs in `_render.py`); it only writes through
+the image store here.
+
 Layout (`spd.training` v1):
 
     <dataset>/index.json        episodes in order: id, file, n_steps, scene, task, source, rendered; the
