@@ -1,4 +1,8 @@
 import numpy as np
+import pytest
+
+pytest.importorskip("torch", reason="the batch augmentations need the torch extra: spd-data[torch]")
+
 import torch
 
 from spd_data._augment import (

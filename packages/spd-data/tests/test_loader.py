@@ -5,6 +5,9 @@ import sys
 import h5py
 import numpy as np
 import pytest
+
+pytest.importorskip("torch", reason="the window loader needs the torch extra: spd-data[torch]")
+
 import torch
 
 from spd_data._loader import LoaderConfig, WindowDataset, WindowSampler, make_loader

@@ -6,6 +6,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+
+pytest.importorskip("torch", reason="policy_source needs the torch extra: spd-data[torch]")
+
 import torch
 
 from spd_data._errors import DatasetError, InvalidConfigError
