@@ -23,13 +23,13 @@ from spd_hw._launcher import GraphConfig
 from spd_hw._messages import ArmState, CameraFrame, HandState
 from spd_hw._node import Node
 from spd_hw._node_settings import CameraSettings
-from spd_sim import joints
+from spd_sim import D405, joints
 from spd_sim.rates import CAMERA_FPS
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 _log = logging.getLogger(__name__)
 
-WIDTH_PX, HEIGHT_PX = 224, 168
+WIDTH_PX, HEIGHT_PX = D405.width_px, D405.height_px  # spd-sim's camera, the one definition (224 x 168)
 JPEG_QUALITY = 90
 
 
