@@ -1,4 +1,5 @@
 import csv
+import importlib.util
 
 import pytest
 import torch
@@ -107,7 +108,10 @@ def test_main_writes_loss_csv_png_and_per_task_steps(tmp_path, capsys):
         ]
     )
     assert summary["steps"] == 4 and summary["task"] == "stack"
-    assert (tmp_path / "loss.png").stat().st_size > 0
+    if importlib.util.find_spec("matplotlib") is not None:  # the PNG needs the plot extra, spd-policy[plot]
+        assert (tmp_path / "loss.png").stat().st_size > 0
+    else:
+        assert not (tmp_path / "loss.png").exists()
     rows = list(csv.DictReader((tmp_path / "loss.csv").open()))
     assert [int(r["step"]) for r in rows] == [2, 4]
     assert "step/s" in capsys.readouterr().err
