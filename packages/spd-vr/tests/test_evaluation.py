@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import pytest
 
 from spd_vr._evaluation import EvalConfig, eval_row, plot_stages, write_table
@@ -42,6 +44,10 @@ def test_stage_fractions_count_trials_reaching_each_stage(tmp_path):
         .startswith("p,jenga_tower_extract,4,0.750,1.000,3,0.750,0.250,0.000")
     )
     assert "| p | jenga_tower_extract | 4 | 75% | 1.00 / 3 | 75% (pushed out) |" in md_path.read_text()
+    if importlib.util.find_spec("matplotlib") is None:  # the stage plot needs the plot extra
+        with pytest.raises(ImportError, match=r"spd-vr\[plot\]"):
+            plot_stages([row], tmp_path / "stages.png")
+        return
     png = plot_stages([row], tmp_path / "stages.png")
     assert png.read_bytes()[:4] == b"\x89PNG"
 
