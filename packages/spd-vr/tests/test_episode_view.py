@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("matplotlib", reason="the episode debugger's joint plot needs the plot extra: spd-vr[plot]")
+pytest.importorskip("matplotlib", reason="the episode debugger's plot needs the plot extra: spd-vr[plot]")
 
 
 def test_scrubbing_restores_the_recorded_state_and_renders_the_cameras(jenga_episode, free_port):
