@@ -27,7 +27,7 @@ import numpy as np
 
 from spd_sim._assets.bodies import add_free_body, friction, yaw_quat_wxyz
 from spd_sim._assets.mass import set_total_mass
-from spd_sim._assets.segments import add_capsule_between, yaw_pitch_quat
+from spd_sim._assets.segments import add_box_ring, add_capsule_between
 from spd_sim._sampling import Sampler
 
 N_CUPS = 6
@@ -145,20 +145,18 @@ def add_cup(
     length = (h - z0) / np.cos(tilt)
     r_c = params.wall_radius_m((z0 + h) / 2)
     width = 2 * params.wall_radius_m(z0) * np.tan(np.pi / WALL_SEGMENTS)
-    for k in range(WALL_SEGMENTS):
-        phi = 2 * np.pi * k / WALL_SEGMENTS
-        geoms.append(
-            body.add_geom(
-                name=f"{name}_wall_{k:02d}",
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[WALL_M / 2, width / 2, length / 2],
-                pos=[r_c * np.cos(phi), r_c * np.sin(phi), (z0 + h) / 2],
-                quat=list(yaw_pitch_quat(phi, tilt)),
-                contype=WALL_CONTYPE,
-                conaffinity=1,
-                **style,
-            )
-        )
+    geoms += add_box_ring(
+        body,
+        f"{name}_wall",
+        WALL_SEGMENTS,
+        r_c,
+        (z0 + h) / 2,
+        [WALL_M / 2, width / 2, length / 2],
+        tilt,
+        contype=WALL_CONTYPE,
+        conaffinity=1,
+        **style,
+    )
     # Lip: capsule k spans the face of wall segment k; its ends are the polygon's corners.
     rho_v = params.lip_ring_radius_m / np.cos(np.pi / WALL_SEGMENTS)
     for k in range(WALL_SEGMENTS):

@@ -18,7 +18,7 @@ import numpy as np
 
 from spd_sim._assets.bodies import add_free_body, add_static_body, friction
 from spd_sim._assets.mass import set_total_mass
-from spd_sim._assets.segments import yaw_pitch_quat
+from spd_sim._assets.segments import add_box_ring
 from spd_sim._sampling import Sampler
 
 RIM_SEGMENTS = 12
@@ -99,18 +99,9 @@ def add_plate(
     r_mid = params.well_radius_m + span / 2
     width = 2 * params.radius_m * np.tan(np.pi / RIM_SEGMENTS)
     z_mid = t / 2 + (span / 2) * np.tan(a)
-    for k in range(RIM_SEGMENTS):
-        phi = 2 * np.pi * k / RIM_SEGMENTS
-        geoms.append(
-            body.add_geom(
-                name=f"{name}_rim_{k:02d}",
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[length / 2, width / 2, t / 2],
-                pos=[r_mid * np.cos(phi), r_mid * np.sin(phi), z_mid],
-                quat=list(yaw_pitch_quat(phi, -a)),
-                **style,
-            )
-        )
+    geoms += add_box_ring(
+        body, f"{name}_rim", RIM_SEGMENTS, r_mid, z_mid, [length / 2, width / 2, t / 2], -a, **style
+    )
     set_total_mass(geoms, params.mass_kg)
     return body
 

@@ -41,3 +41,32 @@ def yaw_pitch_quat(yaw_rad: float, pitch_rad: float) -> np.ndarray:
     out = np.zeros(4)
     mujoco.mju_mulQuat(out, qz, qy)
     return out
+
+
+def add_box_ring(
+    body: mujoco.MjsBody,
+    prefix: str,
+    n: int,
+    radius_m: float,
+    z_m: float,
+    size_m: list[float],
+    pitch_rad: float,
+    **geom_kw,
+) -> list[mujoco.MjsGeom]:
+    """`n` boxes around the body's z axis (a polygonal cup wall, a plate rim): box k, named `<prefix>_<k:02d>`,
+    has half-sizes `size_m` (3,) [m], its centre on the circle of `radius_m` at height `z_m` (body frame) at
+    yaw 2 pi k / n, and is pitched by `pitch_rad` about its own y axis (`yaw_pitch_quat`)."""
+    geoms = []
+    for k in range(n):
+        phi = 2 * np.pi * k / n
+        geoms.append(
+            body.add_geom(
+                name=f"{prefix}_{k:02d}",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=list(size_m),
+                pos=[radius_m * np.cos(phi), radius_m * np.sin(phi), z_m],
+                quat=list(yaw_pitch_quat(phi, pitch_rad)),
+                **geom_kw,
+            )
+        )
+    return geoms
