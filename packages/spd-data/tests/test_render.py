@@ -110,3 +110,115 @@ def test_warp_batch_renderer_agrees_with_the_cpu_renderer_on_masks(object_scene)
     assert rgb_w.shape == rgb_c.shape
     # ray casting and rasterisation differ only on silhouette pixels
     assert (masks_w == masks_c).mean() > 0.99
+
+
+@needs_warp
+def test_pack_frames_kernel_matches_the_unpacking_it_replaced():
+    """All cameras in one launch from the render context's packed buffers equal the per-camera path."""
+    import warp as wp
+
+    from spd_data._render import InstanceMap, geom_ids_to_instances
+    from spd_data._warp_kernels import pack_frames
+
+    rng = np.random.default_rng(1)
+    n, k, h, w, ngeom = 2, 3, 10, 13, 6
+    p = h * w
+    byte = rng.integers(0, 256, (n, k * p, 3))
+    byte[0, :256] = np.arange(256)[:, None]  # every channel value once
+    packed = (byte[..., 0] << 16 | byte[..., 1] << 8 | byte[..., 2] | 0xFF << 24).astype(np.uint32)
+    seg = np.stack([rng.integers(-1, ngeom, (n, k * p)), rng.choice([5, 5, 1], (n, k * p))], -1)
+    seg = seg.astype(np.int32)
+    adr = np.arange(k) * p
+    instances = InstanceMap(rng.integers(1, 4, ngeom).astype(np.int16), (), ())
+    lut = np.concatenate([[0], instances.geom_instance]).astype(np.int16)
+    out_rgb = wp.zeros((n, k, p * 3), dtype=wp.uint8, device="cpu")
+    out_mask = wp.zeros((n, k, p), dtype=wp.int16, device="cpu")
+    wp.launch(
+        pack_frames,
+        dim=(n, k, p),
+        inputs=[
+            wp.array(packed, dtype=wp.uint32, device="cpu"),
+            wp.array(seg, dtype=wp.vec2i, device="cpu"),
+            wp.array(adr, dtype=int, device="cpu"),
+            wp.array(adr, dtype=int, device="cpu"),
+            wp.array(lut, dtype=wp.int16, device="cpu"),
+            5,
+        ],
+        outputs=[out_rgb, out_mask],
+        device="cpu",
+    )
+    # mujoco_warp.get_rgb's float (value / 255) through pack_camera's rounding gives the byte back
+    as_float = (byte.astype(np.float32) * np.float32(1.0 / 255.0)).reshape(n, k, p, 3)
+    want = np.clip(as_float * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    np.testing.assert_array_equal(out_rgb.numpy().reshape(n, k, p, 3), want)
+    geom = np.where(seg[..., 1] == 5, seg[..., 0], -1).reshape(n, k, p)
+    np.testing.assert_array_equal(out_mask.numpy(), geom_ids_to_instances(geom, instances))
+
+
+def _states_of(model, n, seed=0):
+    import spd_sim
+
+    rng = np.random.default_rng(seed)
+    return np.stack(
+        [
+            _state(model, spd_sim.joints.clip_to_limits(spd_sim.home_qpos() + rng.normal(0, 0.2, 56)))
+            for _ in range(n)
+        ]
+    )
+
+
+def _fast_and_reference_agree(model, device):
+    from spd_data._render import WarpBatchRenderer
+
+    states = _states_of(model, 3)
+    r = WarpBatchRenderer(model, nworld=4, device=device, reference=True)
+    rgb_ref, masks_ref = r.render_batch(states)
+    r.reference = False  # the same worlds and buffers, the default path
+    rgb, masks = r.render_batch(states)
+    np.testing.assert_array_equal(rgb, rgb_ref)
+    np.testing.assert_array_equal(masks, masks_ref)
+    assert rgb.max() > 0 and len(np.unique(masks)) > 2
+    # queued batches of other sizes come back in order from their own host buffers
+    first, second = r.render_async(states[:2]), r.render_async(states[1:])
+    (rgb1, masks1), (rgb2, masks2) = first.wait(), second.wait()
+    np.testing.assert_array_equal(rgb1, rgb_ref[:2])
+    np.testing.assert_array_equal(masks1, masks_ref[:2])
+    np.testing.assert_array_equal(masks2, masks_ref[1:])
+    assert rgb2.shape == (2, 3, 168, 224, 3)
+
+
+@needs_warp
+@pytest.mark.slow
+def test_warp_renderer_default_path_equals_the_reference_path_on_warp_cpu(object_scene):
+    _fast_and_reference_agree(object_scene, "cpu")
+
+
+def _warp_cuda() -> bool:
+    if importlib.util.find_spec("mujoco_warp") is None:
+        return False
+    import warp as wp
+
+    wp.config.quiet = True
+    return wp.get_cuda_device_count() > 0
+
+
+@pytest.mark.gpu
+@needs_warp
+@pytest.mark.skipif(not _warp_cuda(), reason="needs a CUDA device visible to Warp")
+def test_warp_renderer_default_path_equals_the_reference_path_on_the_gpu(object_scene):
+    _fast_and_reference_agree(object_scene, "cuda:0")
+
+
+def test_state_rows_give_the_qpos_and_mocap_that_mj_setstate_gives(object_scene):
+    from spd_data._render import _qpos_mocap_of
+
+    model = object_scene
+    states = _states_of(model, 4, seed=3)
+    qpos, mocap_pos, mocap_quat = _qpos_mocap_of(model, states)
+    d = mujoco.MjData(model)
+    for i, s in enumerate(states):
+        mujoco.mj_setState(model, d, s, mujoco.mjtState.mjSTATE_INTEGRATION)
+        np.testing.assert_array_equal(qpos[i], d.qpos)
+        if model.nmocap:
+            np.testing.assert_array_equal(mocap_pos[i], d.mocap_pos)
+            np.testing.assert_array_equal(mocap_quat[i], d.mocap_quat)

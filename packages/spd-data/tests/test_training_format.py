@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 
 from spd_data._errors import DatasetError
+from spd_data._render import render_dataset
 from spd_data._training_format import (
     TrainingFormatConfig,
     build_training_dataset,
     read_index,
     rebuild_index,
-    render_dataset,
 )
 
 

@@ -43,6 +43,8 @@ from spd_data._render import InstanceMap as InstanceMap
 from spd_data._render import RenderConfig as RenderConfig
 from spd_data._render import WarpBatchRenderer as WarpBatchRenderer
 from spd_data._render import instance_map as instance_map
+from spd_data._render import render_dataset as render_dataset
+from spd_data._render import render_dataset_sharded as render_dataset_sharded
 from spd_data._render import render_model as render_model
 from spd_data._resample import GridEpisode as GridEpisode
 from spd_data._resample import grid_real_episode as grid_real_episode
@@ -73,8 +75,6 @@ from spd_data._training_format import TrainingFormatConfig as TrainingFormatConf
 from spd_data._training_format import build_training_dataset as build_training_dataset
 from spd_data._training_format import read_index as read_index
 from spd_data._training_format import rebuild_index as rebuild_index
-from spd_data._training_format import render_dataset as render_dataset
-from spd_data._training_format import render_dataset_sharded as render_dataset_sharded
 from spd_data._training_format import task_scene_model as task_scene_model
 from spd_data._validate import EpisodeSummary as EpisodeSummary
 from spd_data._validate import InvalidEpisode as InvalidEpisode

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import platform
 import sys
@@ -132,6 +133,152 @@ def bench_render_warp(
     return res, (rgb[:n], masks[:n])
 
 
+def bench_render_parts(
+    model, states: np.ndarray, nworlds: list[int], device: str | None, reps: int, quiet: bool
+) -> dict[str, Any]:
+    """Where a Warp batch goes, per `nworld`: each raw MuJoCo Warp call timed alone (device synchronized
+    around it; median of `reps`), the host and copy steps, then `WarpBatchRenderer` as a whole: the
+    reference path (per-state `mj_setState`, per-camera `get_rgb`/`get_segmentation` + `pack_camera`, two
+    synchronous copies per camera), the default path (`render_batch`: state rows sliced, `pack_frames`,
+    one copy each for RGB and masks) and `render_async` back to back (the next batch queued before the
+    previous one is collected). `fused_equals_reference` compares the two paths' frames on the device."""
+    import gc
+
+    import mujoco
+    import warp as wp
+
+    from spd_data._render import STATE_SPEC, WarpBatchRenderer, render_model
+
+    wp.config.quiet = True
+    dev = wp.get_device(device)
+    rm = render_model(model)
+    shown = np.isin(rm.geom_group, (0, 1, 2))
+    mesh = shown & (rm.geom_type == mujoco.mjtGeom.mjGEOM_MESH)
+    out: dict[str, Any] = {
+        "device": f"{dev} {dev.name or ''}",
+        "geometry": {
+            "geoms_rendered": int(shown.sum()),
+            "mesh_geoms": int(mesh.sum()),
+            "mesh_triangles": int(sum(rm.mesh_facenum[rm.geom_dataid[g]] for g in np.flatnonzero(mesh))),
+            "by_type": {
+                mujoco.mjtGeom(int(t)).name: int(((rm.geom_type == t) & shown).sum())
+                for t in np.unique(rm.geom_type[shown])
+            },
+        },
+    }
+
+    def timed(fn, n=reps):
+        fn()
+        wp.synchronize_device(dev)
+        ts = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            fn()
+            wp.synchronize_device(dev)
+            ts.append((time.perf_counter() - t0) * 1e3)
+        return float(np.median(ts))
+
+    def one(nw: int) -> dict[str, Any]:
+        res: dict[str, Any] = {}
+        t0 = time.perf_counter()
+        r = WarpBatchRenderer(model, nworld=nw, device=device, reference=True)
+        batch = states[np.arange(nw) % len(states)]
+        r.render_batch(batch)
+        res["setup_s"] = time.perf_counter() - t0
+        mjw, k = r._mjw, len(r._cam_ids)
+        h, w = r.config.height_px, r.config.width_px
+        frames = nw * k
+        p: dict[str, float] = {}
+        with wp.ScopedDevice(dev):
+            qpos = np.zeros((nw, model.nq), np.float32)
+            p["upload_qpos"] = timed(lambda: r._d.qpos.assign(qpos))
+            p["kinematics"] = timed(lambda: mjw.kinematics(r._m, r._d))
+            p["camlight"] = timed(lambda: mjw.camlight(r._m, r._d))
+            p["refit_bvh"] = timed(lambda: mjw.refit_bvh(r._m, r._d, r._rc))
+            p["render"] = timed(lambda: mjw.render(r._m, r._d, r._rc))
+
+            def unpack_reference():
+                for i in range(k):
+                    mjw.get_rgb(r._rc, i, r._rgb_out)
+                    mjw.get_segmentation(r._rc, i, r._seg_out)
+                    wp.launch(
+                        r._pack_camera,
+                        dim=(nw, h, w),
+                        inputs=[r._rgb_out, r._seg_out, r._lut, int(mujoco.mjtObj.mjOBJ_GEOM)],
+                        outputs=[r._rgb_u8[i], r._mask16[i]],
+                    )
+
+            def pack_fused():
+                wp.launch(
+                    r._pack_frames,
+                    dim=(nw, k, h * w),
+                    inputs=[
+                        r._rc.rgb_data,
+                        r._rc.seg_data,
+                        r._rc.rgb_adr,
+                        r._rc.seg_adr,
+                        r._lut,
+                        int(mujoco.mjtObj.mjOBJ_GEOM),
+                    ],
+                    outputs=[r._rgb_dev, r._mask_dev],
+                )
+
+            p["get_rgb_get_segmentation_pack_camera"] = timed(unpack_reference)
+            p["pack_frames"] = timed(pack_fused)
+            n_copy = max(2, reps // 3)
+            p["copy_back_pageable"] = timed(lambda: (r._rgb_dev.numpy(), r._mask_dev.numpy()), n_copy)
+            hr = wp.empty(r._rgb_dev.shape, dtype=wp.uint8, device="cpu", pinned=dev.is_cuda)
+            hm = wp.empty(r._mask_dev.shape, dtype=wp.int16, device="cpu", pinned=dev.is_cuda)
+            p["copy_back_pinned"] = timed(lambda: (wp.copy(hr, r._rgb_dev), wp.copy(hm, r._mask_dev)), n_copy)
+        host = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            for i, s in enumerate(batch):
+                mujoco.mj_setState(r.model, r._host, s, STATE_SPEC)
+                r._qpos[i] = r._host.qpos
+            host.append((time.perf_counter() - t0) * 1e3)
+        p["host_mj_setState_loop"] = float(np.median(host))
+        res["parts_ms"] = p
+        res["per_frame_us"] = {n: v * 1e3 / frames for n, v in p.items()}
+        back = (r._rgb_dev.capacity + r._mask_dev.capacity) / 1e9
+        res["copy_back_GB_per_s"] = {
+            "pinned": back / p["copy_back_pinned"] * 1e3,
+            "pageable": back / p["copy_back_pageable"] * 1e3,
+        }
+        raw = p["kinematics"] + p["camlight"] + p["refit_bvh"] + p["render"]
+        res["raw_ms"] = raw
+        res["raw_frames_per_s"] = frames / raw * 1e3
+        n_batch = max(3, reps // 2)
+        ms = timed(lambda: r.render_batch(batch), n_batch)
+        res["render_batch_reference"] = {"ms": ms, "frames_per_s": frames / ms * 1e3}
+        rgb_ref, masks_ref = r.render_batch(batch)
+        r.reference = False
+        rgb, masks = r.render_batch(batch)
+        res["fused_equals_reference"] = bool(
+            np.array_equal(rgb, rgb_ref) and np.array_equal(masks, masks_ref)
+        )
+        del rgb_ref, masks_ref, rgb, masks
+        ms = timed(lambda: r.render_batch(batch), n_batch)
+        res["render_batch"] = {"ms": ms, "frames_per_s": frames / ms * 1e3}
+        r.render_async(batch).wait()
+        t0, prev = time.perf_counter(), None
+        for _ in range(reps):
+            cur = r.render_async(batch)
+            if prev is not None:
+                prev.wait()
+            prev = cur
+        prev.wait()
+        res["render_async"] = {"frames_per_s": reps * frames / (time.perf_counter() - t0)}
+        res["raw_over_wrapper"] = res["raw_frames_per_s"] / res["render_async"]["frames_per_s"]
+        _log(quiet, f"render parts nworld {nw}: {json.dumps(res)}")
+        return res
+
+    for nw in nworlds:
+        out[f"nworld_{nw}"] = one(nw)
+        gc.collect()
+    return out
+
+
 def build_bench_dataset(
     root: Path, scene, sample, seconds: float, frames: tuple[np.ndarray, np.ndarray], codec: str, quiet: bool
 ) -> Path:
@@ -188,20 +335,24 @@ def bench_render_dataset(
     episodes: int,
     seconds: float,
     backend: str,
-    nworld: int,
+    nworlds: list[int],
     device_sets: list[list[str]],
     quiet: bool,
+    image_stride: int = 8,
+    workers: list[int] | None = None,
 ) -> dict[str, Any]:
-    """`render_dataset_sharded` end to end (model rebuild from the task sample, batches across episodes,
-    HDF5 writes, one process per device) on `episodes` recorded episodes of `seconds` each, images every
-    8th step; once per device set, each on a fresh copy of the unrendered dataset."""
-    import json
+    """`render_dataset` end to end (model rebuild from the task sample, batches across episodes, device
+    render, compression, HDF5 writes) on `episodes` recorded episodes of `seconds` each, images every
+    `image_stride`-th step; each run on a fresh copy of the unrendered dataset. One device: in this process,
+    once per `nworlds` x `workers` (compression threads); several: `render_dataset_sharded` (one process
+    per device), on the first device alone and then on all (scaling efficiency)."""
     import shutil
 
     import mujoco
 
+    from spd_data._render import render_dataset, render_dataset_sharded
     from spd_data._sim_episode import SimEpisodeWriter
-    from spd_data._training_format import TrainingFormatConfig, build_training_dataset, render_dataset_sharded
+    from spd_data._training_format import TrainingFormatConfig, build_training_dataset
     from spd_sim import home_qpos
 
     model, data = scene.model, scene.data
@@ -222,30 +373,58 @@ def bench_render_dataset(
                 data.time += 1 / 60
                 mujoco.mj_kinematics(model, data)
     clean = root / "ds_clean"
-    build_training_dataset(src, clean, TrainingFormatConfig(image_stride=8))
-    out: dict[str, Any] = {"episodes": episodes, "seconds_per_episode": seconds, "backend": backend}
-    for devices in device_sets:
-        ds = root / f"ds_{len(devices)}"
+    build_training_dataset(src, clean, TrainingFormatConfig(image_stride=image_stride))
+    out: dict[str, Any] = {
+        "episodes": episodes,
+        "seconds_per_episode": seconds,
+        "image_stride": image_stride,
+        "backend": backend,
+        "runs": [],
+        "includes": "scene rebuild, renderer setup (kernels cached), render, compression, HDF5 writes",
+    }
+
+    def one(label: str, fn) -> dict[str, Any]:
+        ds = root / "ds"
+        if ds.exists():
+            shutil.rmtree(ds)
         shutil.copytree(clean, ds)
         t0 = time.perf_counter()
-        frames = render_dataset_sharded(ds, devices, backend=backend, nworld=nworld) * 3
+        frames = fn(ds) * 3
         wall = time.perf_counter() - t0
-        out[f"devices_{len(devices)}"] = {
-            "devices": devices,
+        on_disk = sum(f.stat().st_size for f in (ds / "episodes").glob("*.h5"))
+        row = {
             "frames": frames,
             "wall_s": wall,
             "frames_per_s": frames / wall,
-            "includes": "process start, scene rebuild, Warp setup (kernels cached), render, HDF5 writes",
+            "bytes_per_frame": on_disk / frames,
         }
-        _log(
-            quiet,
-            f"render_dataset on {devices}: {frames / wall:.1f} frames/s ({frames} frames, {wall:.1f} s)",
+        _log(quiet, f"render_dataset {label}: {frames / wall:.1f} frames/s ({frames} frames, {wall:.1f} s)")
+        return row
+
+    if len(device_sets) == 1 and len(device_sets[0]) == 1:
+        device = device_sets[0][0]
+        for nw in nworlds:
+            for wk in workers or [os.cpu_count() or 1]:
+                row = one(
+                    f"{device} nworld {nw} workers {wk}",
+                    lambda ds, nw=nw, wk=wk: render_dataset(
+                        ds, backend=backend, nworld=nw, device=device, progress=False, workers=wk
+                    ),
+                )
+                out["runs"].append({"device": device, "nworld": nw, "workers": wk, **row})
+        return out
+    for devices in device_sets:
+        row = one(
+            f"on {devices}",
+            lambda ds, devices=devices: render_dataset_sharded(
+                ds, devices, backend=backend, nworld=nworlds[0]
+            ),
         )
-        shutil.rmtree(ds)
+        out["runs"].append({"devices": devices, "nworld": nworlds[0], **row})
     if len(device_sets) > 1:
-        one, many = out[f"devices_{len(device_sets[0])}"], out[f"devices_{len(device_sets[-1])}"]
+        one_dev, many = out["runs"][0], out["runs"][-1]
         n = len(device_sets[-1]) / len(device_sets[0])
-        out["scaling_efficiency"] = many["frames_per_s"] / (n * one["frames_per_s"])
+        out["scaling_efficiency"] = many["frames_per_s"] / (n * one_dev["frames_per_s"])
     return out
 
 
@@ -384,6 +563,21 @@ def _run(argv: list[str]) -> dict[str, Any]:
         help="render_dataset end to end on this many episodes (0: skip)",
     )
     p.add_argument("--dataset-seconds", type=float, default=30.0, help="length of each of those episodes [s]")
+    p.add_argument("--dataset-stride", type=int, default=8, help="image every this many training steps")
+    p.add_argument(
+        "--dataset-nworld", default=None, help="comma-separated worlds per batch (default: --nworld)"
+    )
+    p.add_argument(
+        "--dataset-workers", default=None, help="comma-separated compression thread counts (default: cores)"
+    )
+    p.add_argument(
+        "--render-parts",
+        default=None,
+        metavar="NWORLDS",
+        help="comma-separated nworld values: time each raw MuJoCo Warp call and the renderer's paths",
+    )
+    p.add_argument("--parts-reps", type=int, default=8, help="repetitions of each timed part (median)")
+    p.add_argument("--out", default=None, help="also write the JSON object here, rewritten after every part")
     p.add_argument(
         "--dataset-devices",
         default=None,
@@ -400,6 +594,11 @@ def _run(argv: list[str]) -> dict[str, Any]:
         },
         "scene_task": a.scene_task,
     }
+
+    def save() -> None:
+        if a.out:
+            Path(a.out).write_text(json.dumps(result, indent=2))
+
     scene, sample = _scene(a.scene_task)
     result["scene"] = {"nq": scene.model.nq, "ngeom": scene.model.ngeom, "nbody": scene.model.nbody}
     states = _states(scene.model, scene.data, a.render_states)
@@ -418,10 +617,19 @@ def _run(argv: list[str]) -> dict[str, Any]:
                 )
         except ImportError as e:
             result["render_warp"] = {"skipped": str(e)}
+        save()
+    if a.render_parts:
+        nworlds = [int(x) for x in a.render_parts.split(",")]
+        result["render_parts"] = bench_render_parts(
+            scene.model, states, nworlds, a.warp_device, a.parts_reps, a.quiet
+        )
+        save()
     if a.dataset_episodes > 0:
         backend = "cpu" if a.render_backend == "cpu" else "warp"
         devices = (a.dataset_devices or a.warp_device or "cpu").split(",")
         sets = [devices[:1], devices] if len(devices) > 1 else [devices]
+        nworlds = [int(x) for x in (a.dataset_nworld or str(a.nworld)).split(",")]
+        workers = [int(x) for x in a.dataset_workers.split(",")] if a.dataset_workers else None
         with tempfile.TemporaryDirectory(dir=a.workdir) as tmp:
             result["render_dataset"] = bench_render_dataset(
                 Path(tmp),
@@ -430,10 +638,13 @@ def _run(argv: list[str]) -> dict[str, Any]:
                 a.dataset_episodes,
                 a.dataset_seconds,
                 backend,
-                a.nworld,
+                nworlds,
                 sets,
                 a.quiet,
+                image_stride=a.dataset_stride,
+                workers=workers,
             )
+        save()
     if not a.skip_loader:
         for codec in a.codecs.split(","):
             with tempfile.TemporaryDirectory(dir=a.workdir) as tmp:
@@ -441,6 +652,7 @@ def _run(argv: list[str]) -> dict[str, Any]:
                 result[f"storage_{codec}"] = bench_storage(ds)
                 workers = [int(w) for w in a.workers.split(",")]
                 result[f"loader_{codec}"] = bench_loader(ds, a.batches, a.train_batch, workers, a.quiet)
+                save()
     return result
 
 
