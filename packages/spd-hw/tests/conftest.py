@@ -1,6 +1,7 @@
 import os
 import time
 
+import numpy as np
 import pytest
 
 # MuJoCo reads MUJOCO_GL at its first import: set the headless default before any test imports it.
@@ -20,3 +21,20 @@ def wait_until():
         return False
 
     return wait
+
+
+@pytest.fixture
+def safe_transition():
+    """`safe_transition(arm, fault)`: (index of the first DAMPED, of the first OFF sample) of a recorded arm
+    stream (dict of arrays); asserts both happened and that the first DAMPED sample carries `fault`."""
+    from spd_hw._messages import Safety
+    from spd_hw._watchdog import FAULT_CODES
+
+    def first(arm: dict, fault: str) -> tuple[int, int]:
+        damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
+        off = np.flatnonzero(arm["safety"] == Safety.OFF)
+        assert len(damped) and len(off), "the arm never went damped, then off"
+        assert arm["fault"][damped[0]] == FAULT_CODES[fault]
+        return int(damped[0]), int(off[0])
+
+    return first

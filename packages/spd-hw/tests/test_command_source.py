@@ -19,8 +19,16 @@ import pytest
 from spd_hw._command_source import CommandSource, resolve_entry
 from spd_hw._errors import ConfigError
 from spd_hw._messages import Safety
-from spd_hw._teleop import SIM_WATCHDOG, SimTeleopConfig, build_sim_graph, read_node_stats, start_sim_teleop
-from spd_hw._watchdog import FAULT_CODES, WatchdogConfig
+from spd_hw._teleop import (
+    SIM_WATCHDOG,
+    RobotTeleopConfig,
+    SimTeleopConfig,
+    build_robot_graph,
+    build_sim_graph,
+    read_node_stats,
+    start_sim_teleop,
+)
+from spd_hw._watchdog import WatchdogConfig
 from spd_sim import joints
 
 MARGIN_S = 0.5
@@ -37,11 +45,19 @@ def test_a_command_source_entry_must_be_module_colon_function_or_a_kind():
         resolve_entry("spd_hw._leader:nope")
 
 
-def test_the_command_source_replaces_operator_and_leader_and_sees_every_observation(tmp_path):
-    cfg = SimTeleopConfig(command_source=CommandSource(ENTRY, {"amplitude_rad": 0.2}, name="policy"))
-    graph = build_sim_graph(cfg, tmp_path / "eps", str(tmp_path))
-    names = [p.name for p in graph.processes]
-    assert "leader" not in names and "operator" not in names
+@pytest.mark.parametrize(
+    "config, build",
+    [(SimTeleopConfig, build_sim_graph), (RobotTeleopConfig, build_robot_graph)],
+    ids=["sim", "robot"],
+)
+def test_the_command_source_replaces_the_operator_inputs_and_leader_and_sees_every_observation(
+    config, build, tmp_path
+):
+    source = CommandSource(ENTRY, {"amplitude_rad": 0.2}, name="policy")
+    graph = build(config(command_source=source), tmp_path / "eps", str(tmp_path))
+    names = {p.name for p in graph.processes}
+    assert not names & {"operator", "webxr", "glove", "leader"}
+    assert ("pedal" in names) == (config is RobotTeleopConfig)  # the pedal still records and resets
     src = graph.process("policy")
     assert src.kind == ENTRY and src.stop_order == 0 and src.params["amplitude_rad"] == 0.2
     assert set(src.params["inputs"]) == {
@@ -52,8 +68,9 @@ def test_the_command_source_replaces_operator_and_leader_and_sees_every_observat
         assert graph.process(f"{side}_hand").params.leader == ("policy",)
     assert graph.process("recorder").params.sources["command"] == "policy"
     # The default is still the leader.
-    default = build_sim_graph(SimTeleopConfig(), tmp_path / "eps", str(tmp_path))
+    default = build(config(), tmp_path / "eps", str(tmp_path))
     assert default.process("left_arm").params.leader == ("leader",)
+    assert "leader" in {p.name for p in default.processes}
 
 
 @pytest.fixture(scope="module")
@@ -113,34 +130,15 @@ def test_the_arms_tracked_the_command_source(stalled_run):
     assert np.ptp(cmd["command"][:, joints.LEFT_ARM.start]) > 0.2
 
 
-def test_a_stalled_command_source_makes_the_arms_safe_within_the_bound(stalled_run):
+def test_a_stalled_command_source_makes_the_arms_safe_within_the_bound(stalled_run, safe_transition):
     wd = WatchdogConfig(**SIM_WATCHDOG)
     for side in joints.SIDES:
         arm = _stream(stalled_run["episode"], f"{side}_arm")
-        damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
-        off = np.flatnonzero(arm["safety"] == Safety.OFF)
-        assert len(damped) and len(off), side
-        assert arm["fault"][damped[0]] == FAULT_CODES["stale_command"]
-        last_cmd = arm["command_t_ns"][damped[0]]
+        i_damped, i_off = safe_transition(arm, "stale_command")
+        last_cmd = arm["command_t_ns"][i_damped]
         assert 0 < last_cmd <= stalled_run["marks"]["stall"] + 1e8
-        t_damped, t_off = arm["t_ns"][damped[0]], arm["t_ns"][off[0]]
+        t_damped, t_off = arm["t_ns"][i_damped], arm["t_ns"][i_off]
         assert (t_damped - last_cmd) / 1e9 <= wd.command_timeout_s + 1 / 120 + MARGIN_S
         assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
         # Latched: the source resumed publishing after SIGCONT, the arm stayed off.
-        assert np.all(arm["safety"][off[0] :] == Safety.OFF)
-
-
-def test_the_robot_graph_takes_a_command_source_in_place_of_webxr_glove_and_leader(tmp_path):
-    from spd_hw._teleop import RobotTeleopConfig, build_robot_graph
-
-    cfg = RobotTeleopConfig(command_source=CommandSource(ENTRY, name="policy"))
-    graph = build_robot_graph(cfg, tmp_path / "eps", str(tmp_path))
-    names = {p.name for p in graph.processes}
-    assert not names & {"webxr", "glove", "leader"} and {"policy", "pedal"} <= names
-    for side in joints.SIDES:
-        assert graph.process(f"{side}_arm").params.leader == ("policy",)
-        assert graph.process(f"{side}_hand").params.leader == ("policy",)
-    assert graph.process("recorder").params.sources["command"] == "policy"
-    default = build_robot_graph(RobotTeleopConfig(), tmp_path / "eps", str(tmp_path))
-    assert default.process("left_hand").params.leader == ("leader",)
-    assert {"webxr", "glove", "leader"} <= {p.name for p in default.processes}
+        assert np.all(arm["safety"][i_off:] == Safety.OFF)

@@ -24,7 +24,7 @@ from spd_hw import _wire as wire
 from spd_hw._messages import Safety, SimFault
 from spd_hw._node import Node
 from spd_hw._teleop import SIM_WATCHDOG, SimTeleopConfig, read_node_stats, start_sim_teleop
-from spd_hw._watchdog import FAULT_CODES, WatchdogConfig
+from spd_hw._watchdog import WatchdogConfig
 from spd_sim import joints
 
 MARGIN_S = 1.0
@@ -202,33 +202,27 @@ def test_malformed_messages_and_garbage_frames_were_counted_and_the_arm_kept_tra
     assert window.sum() > 20 and np.all(arm["safety"][window] == Safety.ACTIVE)
 
 
-def test_lost_can_feedback_makes_the_arm_safe_within_the_bound(run):
+def test_lost_can_feedback_makes_the_arm_safe_within_the_bound(run, safe_transition):
     wd = WatchdogConfig(**SIM_WATCHDOG)
     arm = _stream(run["episodes"][0], "right_arm")
-    damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
-    off = np.flatnonzero(arm["safety"] == Safety.OFF)
-    assert len(damped) and len(off)
-    assert arm["fault"][damped[0]] == FAULT_CODES["lost_feedback"]
-    t_damped, t_off = arm["t_ns"][damped[0]], arm["t_ns"][off[0]]
+    i_damped, i_off = safe_transition(arm, "lost_feedback")
+    t_damped, t_off = arm["t_ns"][i_damped], arm["t_ns"][i_off]
     assert t_damped > run["marks"]["drop"]
     assert (t_damped - run["marks"]["drop"]) / 1e9 <= wd.feedback_timeout_cycles / 250 + 1 / 120 + MARGIN_S
     assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
 
 
-def test_stopping_the_leader_makes_the_arm_safe_within_the_bound(run):
+def test_stopping_the_leader_makes_the_arm_safe_within_the_bound(run, safe_transition):
     wd = WatchdogConfig(**SIM_WATCHDOG)
     arm = _stream(run["episodes"][0], "left_arm")
-    damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
-    off = np.flatnonzero(arm["safety"] == Safety.OFF)
-    assert len(damped) and len(off)
-    assert arm["fault"][damped[0]] == FAULT_CODES["stale_command"]
-    last_cmd = arm["command_t_ns"][damped[0]]
+    i_damped, i_off = safe_transition(arm, "stale_command")
+    last_cmd = arm["command_t_ns"][i_damped]
     assert last_cmd <= run["marks"]["leader_kill"] + 1e8
-    t_damped, t_off = arm["t_ns"][damped[0]], arm["t_ns"][off[0]]
+    t_damped, t_off = arm["t_ns"][i_damped], arm["t_ns"][i_off]
     assert (t_damped - last_cmd) / 1e9 <= wd.command_timeout_s + 1 / 120 + MARGIN_S
     assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
     # Safe states are latched: once off, the arm stays off in the rest of the recording.
-    assert np.all(arm["safety"][off[0] :] == Safety.OFF)
+    assert np.all(arm["safety"][i_off:] == Safety.OFF)
 
 
 def test_killed_processes_were_restarted_and_nothing_else_crashed(run):
