@@ -6,8 +6,8 @@ File layout (same conventions as the recorder's streams): attrs `schema="spd.ope
 `clutch (N,) bool`, optional `q_target_rad (N, 56)`: joint targets the leader may publish directly.
 
 `synthetic_operator_stream` makes a stream for sim teleop and tests: the wrists trace slow circles with the
-clutch held, and `q_target_rad` moves every arm joint and finger smoothly about the home pose, inside the
-joint limits.
+clutch held, and `q_target_rad` moves every arm joint and finger smoothly about the home pose (inside the
+joint limits at the default `amplitude_rad`; it is not clipped: the followers own the limits).
 """
 
 from __future__ import annotations
@@ -73,7 +73,6 @@ def synthetic_operator_stream(
         hs = joints.hand_slice(side)
         lo, hi = joints.JOINT_LIMITS_RAD[hs, 0], joints.JOINT_LIMITS_RAD[hs, 1]
         q[:, hs] = lo + (hi - lo) * (0.3 + 0.2 * np.sin(phase)[:, None])
-    q = joints.clip_to_limits(q)
     wrist = np.zeros((n, 2, 3))
     for k, y in enumerate((-0.2, 0.2)):  # left hand to the operator's left (-x in WebXR is left)
         wrist[:, k] = np.stack([y + 0.05 * np.cos(phase), 1.1 + 0.05 * np.sin(phase), -0.3 + 0 * t_s], axis=1)
