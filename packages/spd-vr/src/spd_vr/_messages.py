@@ -150,8 +150,10 @@ REJECT_REASONS: tuple[str, ...] = (
     "bad_action",
     "unauthorized",
     "too_long",
+    "internal",
 )
-"""Why a client message was rejected; the server counts each (`SimServer.rejected`)."""
+"""Why a client message was rejected; the server counts each (`SimServer.rejected`). `internal`: handling
+the message raised something other than `MessageRejected` (a bug; the connection keeps serving)."""
 
 
 # --------------------------------------------------------------------------------------------- binary
@@ -466,8 +468,10 @@ def decode_client_text(text: str) -> PedalPress:
         raise MessageRejected("too_long", f"text message of {len(text)} characters (max {MAX_TEXT_BYTES})")
     try:
         obj: Any = json.loads(text)
-    except ValueError as e:
-        raise MessageRejected("json", f"not JSON: {e}") from None
+    except ValueError as e:  # also integers longer than Python parses
+        raise MessageRejected("json", f"not JSON: {str(e)[:200]}") from None
+    except RecursionError:
+        raise MessageRejected("json", "JSON nested deeper than the parser's recursion limit") from None
     if not isinstance(obj, dict) or obj.get("type") != "pedal":
         kind = obj.get("type") if isinstance(obj, dict) else type(obj).__name__
         raise MessageRejected("unknown_message", f"unknown client message {kind!r}; valid: 'pedal'")

@@ -20,6 +20,7 @@ import contextlib
 import dataclasses
 import hmac
 import json
+import logging
 import secrets
 import ssl
 import struct
@@ -42,6 +43,7 @@ from spd_vr._messages import (
 )
 from spd_vr._sim_loop import SimLoop, TickOutput
 
+_log = logging.getLogger(__name__)
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 _CONTENT_TYPES = {
     ".html": "text/html; charset=utf-8",
@@ -257,6 +259,9 @@ class SimServer:
                 self.sim.submit_hands(hands)
         except MessageRejected as e:
             self.rejected[e.reason] += 1
+        except Exception:  # a bug must not close the connection or stop the server: count and log it
+            self.rejected["internal"] += 1
+            _log.exception("client message raised; counted as rejected (internal)")
 
     async def _sender(self, client: _Client) -> None:
         ws = client.ws
