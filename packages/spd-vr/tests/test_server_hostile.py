@@ -67,3 +67,23 @@ def test_a_server_rejects_and_counts_hostile_text_and_keeps_serving_the_connecti
     h.pump_until(lambda: len(h.poses) >= 5)  # the same connection is still served
     assert sum(server.rejected.values()) == len(hostile)
     assert server.counters()["clients"] == 1
+
+
+@pytest.mark.parametrize("host", ["0.0.0.0", "192.168.1.20", "::", ""])
+def test_the_viser_debug_view_refuses_any_host_but_localhost(host):
+    """Its gizmos drive the robot and Viser checks no token: LAN access is refused (spd collect binds it
+    to 127.0.0.1 whatever --host says)."""
+    from spd_vr._debug_view import ViserDebugView
+    from spd_vr._errors import InvalidConfigError
+
+    with pytest.raises(InvalidConfigError, match="binds only to 127.0.0.1"):
+        ViserDebugView(None, host=host)
+
+
+def test_spd_collect_keeps_the_debug_view_on_localhost_when_the_server_is_on_the_lan():
+    import inspect
+
+    from spd_vr import _collect_command
+
+    src = inspect.getsource(_collect_command.run)
+    assert 'ViserDebugView(sim, host="127.0.0.1"' in src and "host=args.host, port=args.viser_port" not in src

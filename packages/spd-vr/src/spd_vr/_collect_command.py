@@ -77,7 +77,9 @@ def run(args: argparse.Namespace) -> int:
         from spd_vr._hand_stream import RecordedHandStream
 
         hands = RecordedHandStream.load(args.hands_file) if args.hands_file else None
-        view = ViserDebugView(sim, host=args.host, port=args.viser_port, hands=hands)
+        # Viser checks no session token and its gizmos drive the robot: the view never leaves localhost
+        # (from another machine: ssh -L 8080:localhost:8080 this-host).
+        view = ViserDebugView(sim, host="127.0.0.1", port=args.viser_port, hands=hands)
     server.start()
     if view is not None:
         view.start()
@@ -85,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"spd collect: open {server.url}", flush=True)
     if view is not None:
         print(f"spd collect: Viser debug view on http://localhost:{args.viser_port}", flush=True)
+    if view is not None and server.lan:
+        print("spd collect: the Viser debug view stays on 127.0.0.1 (it has no token check)", flush=True)
     if server.lan and args.tls_cert is None:
         print("spd collect: warning: LAN mode without TLS; WebXR needs HTTPS there (see README)", flush=True)
     stop = threading.Event()

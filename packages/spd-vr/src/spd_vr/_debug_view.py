@@ -17,11 +17,16 @@ import numpy as np
 from spd_retarget import SyntheticOperator, mat_from_wxyz, wxyz_from_mat
 from spd_sim import WRIST_SITES, SceneView, joints
 from spd_sim.rates import CONTROL_DT_S
+from spd_vr._errors import InvalidConfigError
 from spd_vr._hand_stream import RecordedHandStream, message_from_wrists_world
 from spd_vr._sim_loop import SimLoop
 
 HEADSET_SEQ_BASE = 1 << 30
 """Debug-view HANDS frames count from here, apart from a headset's."""
+
+
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+"""The only addresses the debug view binds (it can move the robot and has no token check)."""
 
 
 class ViserDebugView:
@@ -34,6 +39,11 @@ class ViserDebugView:
         port: int = 8080,
         hands: RecordedHandStream | None = None,
     ):
+        if host not in LOCAL_HOSTS:
+            raise InvalidConfigError(
+                f"the Viser debug view drives the robot and Viser checks no token: it binds only to "
+                f"{', '.join(LOCAL_HOSTS)}, not {host!r} (from another machine: ssh -L {port}:localhost:{port})"
+            )
         import viser  # spd-vr depends on spd-sim[viz]
 
         self.sim = sim
