@@ -116,15 +116,85 @@ def pyramid_poses(scene: Scene, sample) -> list[tuple[np.ndarray, np.ndarray]]:
     return [(p, cups.INVERTED_QUAT) for p in positions]
 
 
-def test_cups_score_row_by_row_up_to_eight():
+def test_cups_score_destacking_and_cups_up_to_eight():
     scene, sample = reset_task("cups_pyramid", seed=4)
     rubric = make_rubric("cup_stacking", scene)
+    assert rubric.max_score == 8 and rubric.nests == [[0, 1, 2], [3, 4, 5]]
     assert rubric.update(scene) == 0  # two mouth-down nests: their bottom cups are covered
-    expected = [1, 2, 3, 4, 5, 8]  # the top cup completes the pyramid and nobody holds it
+    # cup_0 (a nest's innermost) leaves: cup_2 still sits over cup_1, so nest 1 is not apart yet (1 cup);
+    # cup_1 leaves: nest 1 apart (+1) and 2 cups; cup_2: 3 cups; nest 2 likewise.
+    expected = [1, 3, 4, 5, 7, 8]
     for i, ((pos, quat), score) in enumerate(zip(pyramid_poses(scene, sample), expected, strict=True)):
         place(scene, f"cup_{i}", pos, quat)
         assert rubric.update(scene) == score, i
     assert rubric.progress == (8, 8)
+    assert rubric.stage_names()[-1].startswith("8 of 8")
+
+
+def test_destacking_is_latched_and_needs_every_cup_of_the_nest_apart():
+    scene, _ = reset_task("cups_pyramid", seed=4)
+    rubric = make_rubric("cup_stacking", scene)
+    start = {i: body_pose(scene, f"cup_{i}") for i in range(6)}
+    place(scene, "cup_2", start[2][0] + [0.0, 0.0, 0.3])  # lifted far above its nest: no longer nested
+    assert rubric.update(scene) == 0  # cup_1 still over cup_0
+    place(scene, "cup_1", start[1][0] + [0.0, 0.15, 0.3])  # held in the air beside: cup_0 uncovered
+    assert rubric.update(scene) == 2  # nest 1 apart, and cup_0 now counts as a bottom cup
+    assert rubric.destacked.tolist() == [True, False]
+    for i in (1, 2):  # put back: the move was made, the point stays; cup_0 is covered again
+        place(scene, f"cup_{i}", *start[i])
+    assert rubric.update(scene) == 1
+
+
+@pytest.mark.parametrize("factor, nested", [(0.95, True), (1.05, False)])
+def test_a_cup_is_nested_just_within_the_horizontal_bound(factor, nested):
+    scene, _ = reset_task("cups_pyramid", seed=4)
+    rubric = make_rubric("cup_stacking", scene)
+    p0, _ = body_pose(scene, "cup_0")
+    place(scene, "cup_2", p0 + [0.3, 0.0, 0.0])  # the top cup of nest 1 away: only cup_1 over cup_0
+    p1, _ = body_pose(scene, "cup_1")
+    place(scene, "cup_1", p1 + [factor * rubrics.NEST_XY_M, 0.0, 0.0])
+    assert bool(rubric.nested_over(scene)[0, 1]) is nested
+    rubric.update(scene)
+    assert rubric.destacked.tolist() == [not nested, False]
+
+
+@pytest.mark.parametrize("factor, nested", [(0.95, True), (1.05, False)])
+def test_a_cup_is_nested_just_within_the_vertical_bound(factor, nested):
+    scene, _ = reset_task("cups_pyramid", seed=4)
+    rubric = make_rubric("cup_stacking", scene)
+    p0, _ = body_pose(scene, "cup_0")
+    place(scene, "cup_2", p0 + [0.3, 0.0, 0.0])
+    dz = factor * rubrics.NEST_DZ_LEVELS * rubric.level_height_m
+    place(scene, "cup_1", p0 + [0.0, 0.0, dz])
+    assert bool(rubric.nested_over(scene)[0, 1]) is nested
+    rubric.update(scene)
+    assert rubric.destacked.tolist() == [not nested, False]
+
+
+@pytest.mark.parametrize("factor, counted", [(0.95, True), (1.05, False)])
+def test_a_bottom_cup_counts_just_within_the_level_tolerance(factor, counted):
+    scene, sample = reset_task("cups_pyramid", seed=4)
+    rubric = make_rubric("cup_stacking", scene)
+    pos, quat = pyramid_poses(scene, sample)[0]
+    place(scene, "cup_0", pos + [0.0, 0.0, factor * rubrics.LEVEL_Z_TOL_M], quat)
+    assert rubric.placement(scene)[0] == int(counted)
+
+
+@pytest.mark.parametrize("bound, inside", [(0, 1.05), (0, 0.95), (1, 0.95), (1, 1.05)])
+def test_a_middle_cup_counts_just_within_its_support_distances(bound, inside):
+    scene, sample = reset_task("cups_pyramid", seed=4)
+    rubric = make_rubric("cup_stacking", scene)
+    poses = pyramid_poses(scene, sample)
+    # two bottom cups 2 s apart along x, the middle cup on their bisector at distance d from each
+    s_m = 0.5 * rubric.support_dist_m[bound]
+    centre = np.array([0.42, 0.0, poses[0][0][2]])
+    place(scene, "cup_0", centre - [s_m, 0.0, 0.0], poses[0][1])
+    place(scene, "cup_1", centre + [s_m, 0.0, 0.0], poses[1][1])
+    d = inside * rubric.support_dist_m[bound]
+    place(scene, "cup_3", np.array([0.42, np.sqrt(d * d - s_m * s_m), poses[3][0][2]]), poses[3][1])
+    counted = rubric.support_dist_m[0] < d < rubric.support_dist_m[1]
+    assert counted is ((bound, inside) in ((0, 1.05), (1, 0.95)))
+    assert rubric.placement(scene)[:2] == (2, int(counted))
 
 
 def test_upper_cups_need_their_supports():
@@ -133,23 +203,14 @@ def test_upper_cups_need_their_supports():
     poses = pyramid_poses(scene, sample)
     place(scene, "cup_5", *poses[5])  # the top cup, floating with nothing under it
     place(scene, "cup_3", *poses[3])  # a middle cup without bottom cups
-    assert rubric.update(scene) == 0
+    assert rubric.placement(scene) == (0, 0, 0)
     place(scene, "cup_0", *poses[0])
-    assert rubric.update(scene) == 1  # one support is not enough for the middle cup
+    assert rubric.placement(scene) == (1, 0, 0)  # one support is not enough for the middle cup
     place(scene, "cup_1", *poses[1])
-    assert rubric.update(scene) == 3  # two bottom cups carry cup_3; the top still lacks its second support
+    assert rubric.placement(scene) == (2, 1, 0)  # two bottom cups carry cup_3; the top lacks its second
     up = poses[2][0].copy()
     place(scene, "cup_2", up, cups.UPRIGHT_QUAT)  # mouth up in the bottom row: does not count
-    assert rubric.update(scene) == 3
-
-
-def test_a_held_pyramid_misses_the_release_point(monkeypatch):
-    scene, sample = reset_task("cups_pyramid", seed=4)
-    rubric = make_rubric("cup_stacking", scene)
-    for i, pose in enumerate(pyramid_poses(scene, sample)):
-        place(scene, f"cup_{i}", *pose)
-    monkeypatch.setattr(rubrics, "hand_object_contacts", lambda s: {"left": set(), "right": {"cup_5"}})
-    assert rubric.update(scene) == 7
+    assert rubric.placement(scene) == (2, 1, 0)
 
 
 def brick_axis(scene: Scene, k: int) -> np.ndarray:

@@ -155,17 +155,30 @@ class PlateRacking(Rubric):
         return self.score
 
 
-class CupStacking(Rubric):
-    """Six cups into an upside-down 3-2-1 pyramid; max 8.
+NEST_XY_M = 0.02
+"""Cup j is nested over cup k while their axes are closer than this horizontally and j sits above k by less
+than `NEST_DZ_LEVELS` pyramid levels (`CupStacking`)."""
+NEST_DZ_LEVELS = 0.6
+LEVEL_Z_TOL_M = 0.012
+"""A mouth-down cup is on pyramid level i while its origin is within this of level i's height."""
 
-    +1 per bottom-row cup (mouth down on the table, no cup nested over it), at most 3;
-    +1 per middle cup (mouth down, resting on two counted bottom cups), at most 2;
-    +1 for the top cup (mouth down, resting on the two counted middle cups);
-    +1 when all six are in place; +1 when the complete pyramid stands with no hand touching a cup.
+
+class CupStacking(Rubric):
+    """The paper's cup stacking score: the destacking moves plus six correct cups; max 8 (two nests of 3).
+
+    Destacking (latched, one point per starting nest of two or more cups): the nest counts as destacked
+    once no cup of it is nested over another cup of it (`NEST_XY_M`, `NEST_DZ_LEVELS`): all its cups taken
+    apart. Correct cups (now, re-evaluated every tick), one point each:
+      bottom row (at most 3): mouth down on the table (`LEVEL_Z_TOL_M`), no cup nested over it;
+      middle row (at most 2): mouth down one level up, resting on two counted bottom cups;
+      top (1): mouth down two levels up, resting on the two counted middle cups.
+    An upper cup counts only on counted supports, so the rows fill in order; the destacking points and the
+    cup points add (a cup taken off the first nest may be placed before the second nest is touched), so
+    stage i is "score >= i". Departure from the earlier rubric (6 cups + "all six" + "released"): the paper
+    gives the two extra points to the destacking moves, not to completion and release.
     """
 
     name = "cup_stacking"
-    max_score = 8
 
     def __init__(self, scene: Scene):
         super().__init__(scene)
@@ -181,6 +194,42 @@ class CupStacking(Rubric):
         self.support_dist_m = (0.5 * lip_radius, lip_radius + 0.8 * bottom_radius)
         """Horizontal distance from an upper cup to each of its two supports for its lip to rest on their
         bottoms (nominally about one lip radius)."""
+        self.nests = self._starting_nests(scene)
+        """Cup indices of each starting nest of two or more cups (from the state at construction)."""
+        self.destacked = np.zeros(len(self.nests), dtype=bool)
+        self.n_correct_cups = min(6, len(self.cups))
+        self.max_score = self.n_correct_cups + len(self.nests)
+        self.stages = tuple(
+            f"{i} of {self.max_score}" + (" (pyramid, nests apart)" if i == self.max_score else "")
+            for i in range(1, self.max_score + 1)
+        )
+
+    def nested_over(self, scene: Scene) -> np.ndarray:
+        """(n, n) bool: [k, j] is True while cup j is nested over cup k now."""
+        pos = np.array([scene.data.xpos[i] for i in self.ids])
+        dist = np.linalg.norm(pos[:, None, :2] - pos[None, :, :2], axis=2)
+        dz = pos[:, 2][None, :] - pos[:, 2][:, None]  # dz[k, j]: how far cup j is above cup k
+        return (dist < NEST_XY_M) & (dz > 0) & (dz < NEST_DZ_LEVELS * self.level_height_m)
+
+    def _starting_nests(self, scene: Scene) -> list[list[int]]:
+        over = self.nested_over(scene)
+        linked = over | over.T
+        groups: list[list[int]] = []
+        seen: set[int] = set()
+        for k in range(len(self.ids)):
+            if k in seen:
+                continue
+            group, todo = [], [k]
+            while todo:
+                j = todo.pop()
+                if j in seen:
+                    continue
+                seen.add(j)
+                group.append(j)
+                todo.extend(int(x) for x in np.flatnonzero(linked[j]))
+            if len(group) >= 2:
+                groups.append(sorted(group))
+        return groups
 
     def placement(self, scene: Scene) -> tuple[int, int, int]:
         """Counted cups per level (bottom, middle, top) now."""
@@ -192,14 +241,11 @@ class CupStacking(Rubric):
         for k in range(len(self.ids)):
             if inverted[k]:
                 lv = int(np.round(pos[k, 2] / h)) - 1
-                if 0 <= lv <= 2 and abs(pos[k, 2] - (lv + 1) * h) < 0.012:
+                if 0 <= lv <= 2 and abs(pos[k, 2] - (lv + 1) * h) < LEVEL_Z_TOL_M:
                     level[k] = lv
-        xy = pos[:, :2]
-        dist = np.linalg.norm(xy[:, None] - xy[None], axis=2)
-        # Bottom: not covered by a nested cup (one within 2 cm horizontally and less than a level above).
-        dz = pos[:, 2][None, :] - pos[:, 2][:, None]  # dz[k, j]: how far cup j is above cup k
-        nested_over = (dist < 0.02) & (dz > 0) & (dz < 0.6 * h)
-        bottom = [k for k in range(len(self.ids)) if level[k] == 0 and not nested_over[k].any()]
+        dist = np.linalg.norm(pos[:, None, :2] - pos[None, :, :2], axis=2)
+        over = self.nested_over(scene)
+        bottom = [k for k in range(len(self.ids)) if level[k] == 0 and not over[k].any()]
 
         def supported(candidates: list[int], supports: list[int]) -> list[int]:
             lo, hi = self.support_dist_m
@@ -210,14 +256,12 @@ class CupStacking(Rubric):
         return min(3, len(bottom)), len(middle), len(top)
 
     def update(self, scene: Scene) -> int:
+        over = self.nested_over(scene)
+        for n, nest in enumerate(self.nests):
+            self.destacked[n] |= not over[np.ix_(nest, nest)].any()
         b, mid, t = self.placement(scene)
-        score = b + mid + t  # an upper cup counts only on counted supports, so levels fill in order
-        complete = b == 3 and mid == 2 and t == 1
-        if complete:
-            held = set().union(*hand_object_contacts(scene).values())
-            score += 1 + int(not held.intersection(self.cups))
-        self.score = score
-        return score
+        self.score = int(self.destacked.sum()) + min(self.n_correct_cups, b + mid + t)
+        return self.score
 
 
 class JengaExtract(Rubric):
