@@ -189,7 +189,8 @@ def real_dataset(tmp_path_factory):
 @pytest.fixture(scope="session")
 def sim_dataset(tmp_path_factory, robot):
     """A rendered training dataset of one 4 s sim episode with a free box on a table (images every 8th step)."""
-    from spd_data._training_format import TrainingFormatConfig, build_training_dataset, render_dataset
+    from spd_data._render import render_dataset
+    from spd_data._training_format import TrainingFormatConfig, build_training_dataset
 
     src = tmp_path_factory.mktemp("sim_src")
     model = scene_with_objects()

@@ -13,10 +13,20 @@ randomness from a `torch.Generator` so that a seed reproduces them.
   camera sits on the symmetry plane, so its flipped image is the mirrored view; the wrist cameras are
   mounted mirror-symmetrically on mirror-image hands, so left flipped = mirrored right.
   Mirroring twice is the identity (tests/test_augment.py).
+* `augment_batch`: the training-time entry (spd-policy's trainer calls it through `PolicyBatches.augment`
+  on the training device): each sample independently gets each augmentation with its own probability, in
+  the order tint -> background -> mirror, and the counts of samples that got each one come back as device
+  tensors (no host synchronisation). Samples without instance masks (`has_masks` False: real-robot
+  episodes) get only the mirror: tint and background need to know which pixel is what.
+
+Every function runs on the device of the batch's tensors with no copy to the host, in the current CUDA
+stream (the training step's), so the augmentation is one more set of kernels ahead of the forward pass.
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Mapping
 from typing import Any
 
 from spd_data._errors import MissingDependencyError
@@ -31,6 +41,9 @@ from spd_sim.joints import MIRROR_PERM, MIRROR_SIGN
 
 KIND_CODES: dict[str, int] = {"background": 0, "static": 1, "robot": 2, "object": 3}
 """Instance kind -> code in `instance_kinds`."""
+
+AUGMENTATIONS = ("tint", "background", "mirror")
+"""The training augmentations, in the order `augment_batch` applies them (names of its probabilities)."""
 
 JOINT_KEYS = ("proprio", "prev_action", "actions")
 CAMERA_SWAP = [
@@ -49,15 +62,23 @@ def _pixel_kinds(batch: dict[str, Any]) -> torch.Tensor:
 
 
 def tint_instances(
-    batch: dict[str, Any], generator: torch.Generator | None = None, *, strength: float = 0.5
+    batch: dict[str, Any],
+    generator: torch.Generator | None = None,
+    *,
+    strength: float = 0.5,
+    which: torch.Tensor | None = None,
 ) -> dict[str, Any]:
-    """Random per-(sample, instance) RGB gain in [1 - strength, 1 + strength] on object pixels."""
+    """Random per-(sample, instance) RGB gain in [1 - strength, 1 + strength] on object pixels (of the
+    samples where the (B,) bool `which` is True; all samples when None)."""
     images, masks = batch["images"], batch["masks"].long()
     b, n_inst = masks.shape[0], batch["instance_kinds"].shape[1]
     dev = images.device
     gains = 1.0 + strength * (2 * torch.rand((b, n_inst, 3), generator=generator, device=dev) - 1)
     kinds = batch["instance_kinds"].to(dev)
-    gains[kinds != KIND_CODES["object"]] = 1.0
+    keep = kinds != KIND_CODES["object"]
+    if which is not None:
+        keep = keep | ~which.to(dev).view(b, 1)
+    gains = torch.where(keep[..., None], torch.ones_like(gains), gains)
     flat = masks.reshape(b, -1).clamp(0, n_inst - 1)  # (B, P)
     g = torch.gather(gains, 1, flat[..., None].expand(-1, -1, 3))  # (B, P, 3)
     g = g.reshape(*masks.shape, 3).movedim(-1, -3)  # (B, S, K, 3, H, W)
@@ -79,14 +100,21 @@ def _textures(shape: tuple[int, ...], generator: torch.Generator | None, device)
 
 
 def swap_background(
-    batch: dict[str, Any], generator: torch.Generator | None = None, *, table: bool = True
+    batch: dict[str, Any],
+    generator: torch.Generator | None = None,
+    *,
+    table: bool = True,
+    which: torch.Tensor | None = None,
 ) -> dict[str, Any]:
     """Background pixels get a random texture per (sample, camera); with `table`, static pixels get another
-    texture scaled by their original brightness / mean brightness (shading kept)."""
+    texture scaled by their original brightness / mean brightness (shading kept). Only the samples where
+    the (B,) bool `which` is True change (all when None)."""
     images = batch["images"]
     b, _s, k, _, h, w = images.shape
     dev = images.device
     kinds = _pixel_kinds(batch)[:, :, :, None]  # (B, S, K, 1, H, W)
+    if which is not None:  # samples left alone: every pixel reads as "robot" (never swapped)
+        kinds = torch.where(which.to(dev).view(b, 1, 1, 1, 1, 1), kinds, KIND_CODES["robot"])
     img = images.float()
     bg = _textures((b * k, h, w), generator, dev).reshape(b, 1, k, 3, h, w)
     out_img = torch.where(kinds == KIND_CODES["background"], bg.expand_as(img), img)
@@ -104,10 +132,19 @@ def swap_background(
     return out
 
 
+@functools.cache
+def _device_constants(device: torch.device, dtype: torch.dtype) -> tuple[torch.Tensor, ...]:
+    """MIRROR_PERM, MIRROR_SIGN and CAMERA_SWAP as tensors on `device`, copied there once per process."""
+    return (
+        torch.tensor(MIRROR_PERM, device=device),
+        torch.tensor(MIRROR_SIGN, device=device, dtype=dtype),
+        torch.tensor(CAMERA_SWAP, device=device),
+    )
+
+
 def mirror_joint_tensor(x: torch.Tensor) -> torch.Tensor:
     """(..., 56) -> mirrored (..., 56): `x[..., MIRROR_PERM] * MIRROR_SIGN` (torch twin of mirror_joints)."""
-    perm = torch.tensor(MIRROR_PERM, device=x.device)
-    sign = torch.tensor(MIRROR_SIGN, device=x.device, dtype=x.dtype)
+    perm, sign, _ = _device_constants(x.device, x.dtype)
     return x.index_select(-1, perm) * sign
 
 
@@ -121,12 +158,12 @@ def mirror_batch(batch: dict[str, Any], which: torch.Tensor | None = None) -> di
     for key in JOINT_KEYS:
         x = batch[key]
         out[key] = torch.where(which.view(b, *([1] * (x.dim() - 1))), mirror_joint_tensor(x), x)
-    swap = torch.as_tensor(CAMERA_SWAP)
     for key, cam_dim in (("images", 2), ("masks", 2)):
         if key in batch:
             x = batch[key]
+            swap = _device_constants(x.device, torch.float32)[2]
             w = which.to(x.device).view(b, *([1] * (x.dim() - 1)))
-            m = x.index_select(cam_dim, swap.to(x.device)).flip(-1)
+            m = x.index_select(cam_dim, swap).flip(-1)
             out[key] = torch.where(w, m, x)
     return out
 
@@ -138,3 +175,48 @@ def random_mirror(
     b = batch["proprio"].shape[0]
     which = torch.rand(b, generator=generator, device=batch["proprio"].device) < p
     return mirror_batch(batch, which)
+
+
+def augment_batch(
+    batch: dict[str, Any],
+    generator: torch.Generator | None,
+    probabilities: Mapping[str, float],
+    *,
+    tint_strength: float = 0.5,
+) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """The training augmentations on one batch: returns (augmented batch, counts).
+
+    `probabilities`: {"tint": p, "background": p, "mirror": p} (names in `AUGMENTATIONS`, each in
+    [0, 1]); a missing name means 0. Each sample draws each augmentation independently. The batch needs
+    `images`, `masks` and `instance_kinds` when tint or background may apply; `has_masks` (B,) bool, if
+    present, restricts those two to the samples with masks. `counts[name]` is a () int64 tensor on the
+    batch's device: how many samples got that augmentation (read it when you log, not every step).
+    """
+    unknown = sorted(set(probabilities) - set(AUGMENTATIONS))
+    if unknown:
+        raise ValueError(f"unknown augmentation(s) {unknown}; valid: {list(AUGMENTATIONS)}")
+    for name, p in probabilities.items():
+        if not 0.0 <= float(p) <= 1.0:
+            raise ValueError(f"augmentation probability {name}={p} is not in [0, 1]")
+    dev = batch["proprio"].device
+    b = batch["proprio"].shape[0]
+    out = dict(batch)
+    counts: dict[str, torch.Tensor] = {}
+    has_masks = batch.get("has_masks")
+    pixel_ok = torch.ones(b, dtype=torch.bool, device=dev) if has_masks is None else has_masks.to(dev).bool()
+    for name in AUGMENTATIONS:
+        p = float(probabilities.get(name, 0.0))
+        which = torch.rand(b, generator=generator, device=dev) < p
+        if p <= 0.0:
+            counts[name] = torch.zeros((), dtype=torch.int64, device=dev)
+            continue
+        if name == "tint":
+            which = which & pixel_ok
+            out = tint_instances(out, generator, strength=tint_strength, which=which)
+        elif name == "background":
+            which = which & pixel_ok
+            out = swap_background(out, generator, which=which)
+        else:
+            out = mirror_batch(out, which)
+        counts[name] = which.sum()
+    return out, counts

@@ -15,6 +15,7 @@ spd-policy's `PolicyBatch.from_mapping` reads (packages/spd-policy/src/spd_polic
 | `images`           | (B, S, K, 3, 168, 224)    | uint8   | RGB, channels first, K cameras in CAMERA_NAMES order |
 | `masks`            | (B, S, K, 168, 224)       | int16   | instance ids (0 = background), extra key for augmentations |
 | `instance_kinds`   | (B, 256)                  | int8    | kind code of instance id i (see `augment.KIND_CODES`), extra key |
+| `has_masks`        | (B,)                      | bool    | the episode has instance masks (sim: True; real: False), extra key |
 | `episode_index`, `start_step` | (B,)           | int64   | where the window came from (extra keys) |
 
 T = 256, S = T // 8 = 32. Normalisation: (x - mean) / std with `NormStats` from `stats.json`
@@ -28,7 +29,9 @@ HDF5 files lazily, after the fork. Batches are pinned when a CUDA device is pres
 spd-policy's trainer: `policy_source(train_config, rank, world_size)` is a `--data MODULE:FUNCTION` source
 (`spd-policy-train --data spd_data:policy_source --dataset DIR`): `PolicyBatches`, an endless stream
 of these batches epoch after epoch, whose `norm_stats` (the statistics it normalised with) the trainer writes
-into every checkpoint.
+into every checkpoint. When the training config turns augmentations on (`train_config.augment`), the
+source loads masks and instance kinds and offers `augment(batch, generator, probabilities)`
+(`spd_data._augment.augment_batch`), which the trainer calls on the training device after the copy.
 """
 
 from __future__ import annotations
@@ -183,6 +186,7 @@ class WindowDataset(Dataset):
                 for j, k in enumerate(inst["kinds"][:MAX_INSTANCES]):
                     kinds[j] = KIND_CODES[k]
                 out["instance_kinds"] = kinds
+                out["has_masks"] = np.bool_("masks" in f)
         return out
 
 
@@ -247,10 +251,25 @@ class PolicyBatches:
     num_workers: int = 0
     image_every_steps: int = IMAGE_EVERY_STEPS
     load_masks: bool = False
-    """Instance masks for pixel-space augmentations (spd-policy's trainer does not read them)."""
+    """Instance masks and kinds in every batch (needed by the tint and background augmentations)."""
+    augment_probabilities: dict[str, float] | None = None
+    """{"tint": p, "background": p, "mirror": p}, what `policy_source` read from the training config's
+    `augment`; None: the trainer gets no `augment` hook from this source (augmentations off)."""
 
     def __post_init__(self) -> None:
         self._stats = loader_norm_stats(self.dataset)  # fails early on a folder that is not a dataset
+        if self.augment_probabilities is not None:
+            self.load_masks = True
+
+    def augment(
+        self, batch: dict[str, Any], generator: Any, probabilities: dict[str, float] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The training augmentations on a batch already on the training device: `augment_batch` with this
+        source's probabilities (or `probabilities`). Returns (batch, per-augmentation sample counts)."""
+        from spd_data._augment import augment_batch
+
+        probs = self.augment_probabilities if probabilities is None else probabilities
+        return augment_batch(batch, generator, probs or {})
 
     @property
     def norm_stats(self) -> dict[str, Any]:
@@ -284,8 +303,9 @@ def policy_source(
 ) -> PolicyBatches:
     """spd-policy's `--data` hook: windows of `train_config.dataset` as long as the model's `seq_steps`.
 
-    Reads `train_config.dataset`, `.batch_size` (global: each of `world_size` ranks gets its share), `.seed`
-    and `.model.seq_steps` / `.model.image_every_steps` (spd-policy's `TrainConfig`, not imported here).
+    Reads `train_config.dataset`, `.batch_size` (global: each of `world_size` ranks gets its share), `.seed`,
+    `.model.seq_steps` / `.model.image_every_steps` and, if present, `.augment` (`enabled`, `p_tint`,
+    `p_background`, `p_mirror`) (spd-policy's `TrainConfig`, not imported here).
     """
     dataset = getattr(train_config, "dataset", None)
     if not dataset:
@@ -301,4 +321,15 @@ def policy_source(
         seed=train_config.seed + rank * RANK_SEED_STRIDE,
         num_workers=num_workers,
         image_every_steps=train_config.model.image_every_steps,
+        augment_probabilities=augment_probabilities(getattr(train_config, "augment", None)),
     )
+
+
+def augment_probabilities(augment_config: Any) -> dict[str, float] | None:
+    """{"tint": p, "background": p, "mirror": p} of a training config's `augment` (attributes `enabled`,
+    `p_tint`, `p_background`, `p_mirror`); None when it is None or not enabled."""
+    if augment_config is None or not getattr(augment_config, "enabled", False):
+        return None
+    from spd_data._augment import AUGMENTATIONS
+
+    return {name: float(getattr(augment_config, f"p_{name}")) for name in AUGMENTATIONS}

@@ -48,6 +48,7 @@ __version__ = "0.1.0"
 
 
 _LAZY_TRAINING = {
+    "AugmentConfig": "AugmentConfig",
     "TrainConfig": "TrainConfig",
     "Trainer": "Trainer",
     "train_policy": "train",
@@ -74,6 +75,7 @@ __all__ = [
     "IMAGE_HW",
     "JOINT_DIM",
     "NORM_STATS_JSON",
+    "AugmentConfig",
     "CheckpointError",
     "Ema",
     "InferenceEngine",

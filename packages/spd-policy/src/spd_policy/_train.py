@@ -13,6 +13,14 @@ Python callers pass `data=` to :func:`train` directly. A source with a `norm_sta
 :class:`spd_policy._normalization.Normalization` or its JSON mapping) has it written into every checkpoint
 (`norm_stats.json`), so the checkpoint alone runs the policy in joint units.
 
+Augmentations: with `cfg.augment.enabled` (the default; `--no-augment` turns it off) and a data source that
+has an `augment(batch, generator, probabilities)` hook (spd-data's loader does), every batch is copied to the
+training device with its masks and instance kinds and augmented there, in the step's CUDA stream, before the
+forward pass; each sample independently gets instance tint, background swap and left/right mirror with the
+probabilities in `AugmentConfig`. The run's log counts them: `augment.json` in the run folder (samples seen
+and samples that got each augmentation, rewritten at every log step), the progress line, and the summary.
+The synthetic task has no such hook: it trains unaugmented, and the log says so.
+
 Exact resume: every step seeds torch from (seed, step, rank), data come from `batch(step)`, and the
 checkpoint holds the optimiser states and the EMA, so a run resumed from step k repeats the same
 float operations as an uninterrupted one (bit-exact on the same device and software).
@@ -47,6 +55,37 @@ from spd_policy._synthetic import SyntheticTask
 from spd_policy._training_log import TrainingLog
 
 ENCODER_MODES = ("online", "cached")
+AUGMENT_JSON = "augment.json"
+"""Run-folder file counting the augmented samples (see `AugmentConfig`)."""
+
+
+@dataclasses.dataclass
+class AugmentConfig:
+    """Training-time image/joint augmentations, applied by the data source's `augment` hook on the
+    training device (spd-data: `spd_data._augment.augment_batch`). Each probability is per sample.
+
+    The paper trains on randomised appearance for visual robustness (sim renders differ from the real
+    cameras in colour and background) and uses the robot's left/right symmetry to double the data; the
+    defaults give each of these to half the samples, so every batch mixes original and augmented views.
+    """
+
+    enabled: bool = True
+    p_tint: float = 0.5
+    """Colour randomisation: each object instance's RGB multiplied by a random gain in [0.5, 1.5]."""
+    p_background: float = 0.5
+    """Background randomisation: empty background and static geometry (table) get random procedural
+    textures (the table's shading kept)."""
+    p_mirror: float = 0.5
+    """Left/right mirror: joints through spd-sim's mirror map, images flipped, wrist cameras swapped."""
+
+    def probabilities(self) -> dict[str, float]:
+        """{"tint": p, "background": p, "mirror": p}: what the data source's `augment` hook reads."""
+        return {"tint": self.p_tint, "background": self.p_background, "mirror": self.p_mirror}
+
+    def __post_init__(self) -> None:
+        for name, p in self.probabilities().items():
+            if not 0.0 <= float(p) <= 1.0:
+                raise SpdPolicyError(f"augment.p_{name} = {p} is not a probability in [0, 1]")
 
 
 @dataclasses.dataclass
@@ -68,9 +107,11 @@ class TrainConfig:
     # torch.compile each repeated block in place (model.compile_regions): trunk blocks, cross-attentions
     # and, unless compile_encoder, the encoder's blocks; a short cold start, fused forward and backward
     compile_blocks: bool = False
-    # "online": the frozen encoder runs in every step, so pixel-space mask augmentations apply;
-    # "cached": the first `feature_pool_size` batches are encoded once and then cycled
-    # (a fixed pool of augmented variants; 20.6 MB of bf16 features per 256-step sample).
+    # "online": the frozen encoder runs in every step, so every augmentation is drawn afresh each step;
+    # "cached": the first `feature_pool_size` batches are augmented once (tint, background and mirror,
+    # drawn as in online mode), encoded, and then cycled: a fixed pool of augmented variants, no new
+    # draws after that (pixel augmentations cannot act on encoder features, and mirroring features alone
+    # would not match the joints); 20.6 MB of bf16 features per 256-step sample.
     encoder_mode: str = "online"
     feature_pool_size: int = 16
     seed: int = 0
@@ -83,6 +124,7 @@ class TrainConfig:
     quiet: bool = False
     dataset: str | None = None  # dataset folder for the `--data` source (spd_data:policy_source)
     model: PolicyConfig = dataclasses.field(default_factory=PolicyConfig)
+    augment: AugmentConfig = dataclasses.field(default_factory=AugmentConfig)
 
     @property
     def total_steps(self) -> int:
@@ -99,6 +141,7 @@ class TrainConfig:
         if "adam_betas" in optim:
             optim["adam_betas"] = tuple(optim["adam_betas"])
         d["optim"] = OptimConfig(**optim)
+        d["augment"] = AugmentConfig(**d.get("augment", {}))
         return cls(**d)
 
 
@@ -135,24 +178,69 @@ def pick_device(name: str, dist_info: Distributed | None = None) -> torch.device
 
 
 class BatchSource:
-    """Uniform access to data: `get(step) -> PolicyBatch` on the training device."""
+    """Uniform access to data: `get(step) -> PolicyBatch` on the training device, augmented there when
+    `augment` is enabled and the data has an `augment` hook (see the module docstring)."""
 
-    def __init__(self, data: Any, device: torch.device) -> None:
+    def __init__(
+        self,
+        data: Any,
+        device: torch.device,
+        augment: AugmentConfig | None = None,
+        seed: int = 0,
+        rank: int = 0,
+    ) -> None:
         self.device = device
         self._batch_fn: Callable[[int], Any] | None = getattr(data, "batch", None)
         self._iter = None if self._batch_fn is not None else iter(data)
         self._checked = False
+        hook = getattr(data, "augment", None)
+        self.augment = augment if (augment is not None and augment.enabled and hook is not None) else None
+        self._augment_fn = hook if self.augment is not None else None
+        self.seed, self.rank = seed, rank
+        self.samples = 0
+        """Samples delivered (augmented or not) since this source started."""
+        self.counts = torch.zeros(3, dtype=torch.int64, device=device)
+        """Samples that got (tint, background, mirror), accumulated on the device (read when logging)."""
+        self._gen = torch.Generator(device=device) if self._augment_fn is not None else None
 
     def get(self, step: int) -> PolicyBatch:
         raw = self._batch_fn(step) if self._batch_fn is not None else next(self._iter)
-        batch = raw if isinstance(raw, PolicyBatch) else PolicyBatch.from_mapping(raw)
-        return batch.to(self.device, non_blocking=True)
+        if self._augment_fn is None or isinstance(raw, PolicyBatch):
+            batch = raw if isinstance(raw, PolicyBatch) else PolicyBatch.from_mapping(raw)
+            batch = batch.to(self.device, non_blocking=True)
+        else:
+            mapping = {
+                k: torch.as_tensor(v).to(self.device, non_blocking=True)
+                for k, v in raw.items()
+                if isinstance(v, torch.Tensor) or hasattr(v, "__array__")
+            }
+            self._gen.manual_seed(((self.seed * 1_000_003 + step) * 64 + self.rank) ^ 0x5DEECE66D)
+            mapping, counts = self._augment_fn(mapping, self._gen, self.augment.probabilities())
+            self.counts += torch.stack([counts["tint"], counts["background"], counts["mirror"]])
+            batch = PolicyBatch.from_mapping(mapping)
+        self.samples += batch.batch_size
+        return batch
+
+    def augment_report(self) -> dict[str, Any]:
+        """Counts for the run's log (reads the device counters: call at log time)."""
+        if self.augment is None:
+            return {"enabled": False, "samples": self.samples}
+        tint, background, mirror = (int(x) for x in self.counts.tolist())
+        return {
+            "enabled": True,
+            "probabilities": self.augment.probabilities(),
+            "samples": self.samples,
+            "tint": tint,
+            "background": background,
+            "mirror": mirror,
+        }
 
 
 class FeaturePool:
     """encoder_mode="cached": encode the first `size` batches once, then cycle them."""
 
     def __init__(self, source: BatchSource, model: Policy, size: int) -> None:
+        self.source = source
         self.pool: list[PolicyBatch] = []
         for i in range(size):
             b = source.get(i)
@@ -164,6 +252,13 @@ class FeaturePool:
 
     def get(self, step: int) -> PolicyBatch:
         return self.pool[step % len(self.pool)]
+
+    def augment_report(self) -> dict[str, Any]:
+        """The pool's augmentations: drawn once per pooled batch, then repeated (no fresh draws)."""
+        report = self.source.augment_report()
+        report["mode"] = "cached: augmentations drawn once per pooled batch, then repeated"
+        report["pool_batches"] = len(self.pool)
+        return report
 
 
 def _autocast(device: torch.device, enabled: bool):
@@ -218,6 +313,8 @@ class Trainer:
         ckpt = latest_checkpoint(cfg.run_dir) if cfg.resume else None
         if ckpt is not None:
             self._resume(ckpt)
+        self.start_step = self.step
+        """The step this run started from (0 unless resumed): augment.json counts from there."""
         per_rank = max(1, cfg.batch_size // self.dist.world_size)
         if data is None:
             data = SyntheticTask(cfg.model, per_rank, seed=cfg.seed, rank=self.dist.rank, device=self.device)
@@ -226,7 +323,10 @@ class Trainer:
             raise SpdPolicyError(
                 f"the data's normalisation has {self.norm_stats.dim} joints, the model {cfg.model.action_dim}"
             )
-        self.source: BatchSource | FeaturePool = BatchSource(data, self.device)
+        self.source: BatchSource | FeaturePool = BatchSource(
+            data, self.device, cfg.augment, seed=cfg.seed, rank=self.dist.rank
+        )
+        self.augment_note = _augment_note(cfg, data, self.source)
         if cfg.encoder_mode == "cached":
             self.source = FeaturePool(self.source, self.model, cfg.feature_pool_size)
         self.train_model: nn.Module = self.model
@@ -252,6 +352,7 @@ class Trainer:
                 file=sys.stderr,
                 flush=True,
             )
+            print(f"augmentations: {self.augment_note}", file=sys.stderr, flush=True)
 
     def _resume(self, folder: Path) -> None:
         state = load_train_state(folder)
@@ -325,11 +426,13 @@ class Trainer:
                 loss = self._mean_over_ranks(loss)
                 if self.dist.is_main:  # one writer of loss.csv: the global-batch loss
                     self.log.log(self.step, loss, cfg.optim.lr)
+                    self.write_augment_log()
             if self.step % cfg.ckpt_every == 0 and self.step < total:
                 self.save()
                 if self.dist.is_main:
                     self.log.plot_if_installed()
         folder = self.save()
+        augment = self.write_augment_log() if self.dist.is_main else None
         if self.dist.is_main:
             self.log.plot_if_installed()
         wall = time.perf_counter() - t0
@@ -342,7 +445,47 @@ class Trainer:
             "checkpoint": str(folder) if folder else None,
             "loss_csv": str(self.log.csv_path),
             "loss_png": str(self.log.png_path),
+            "augment": augment,
         }
+
+    def write_augment_log(self) -> dict[str, Any]:
+        """Rewrite run_dir/augment.json: samples seen and samples per augmentation (rank 0's share)."""
+        report = {
+            "step": self.step,
+            "from_step": self.start_step,
+            "encoder_mode": self.cfg.encoder_mode,
+            "note": self.augment_note,
+            **self.source.augment_report(),
+        }
+        path = Path(self.cfg.run_dir) / AUGMENT_JSON
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(report, indent=1))
+        os.replace(tmp, path)
+        if not self.cfg.quiet and report.get("enabled"):
+            print(
+                f"augmented samples: tint {report['tint']}, background {report['background']}, "
+                f"mirror {report['mirror']} of {report['samples']}",
+                file=sys.stderr,
+                flush=True,
+            )
+        return report
+
+
+def _augment_note(cfg: TrainConfig, data: Any, source: BatchSource) -> str:
+    """One line for the log: which augmentations run, and what the cached-feature mode can do."""
+    if not cfg.augment.enabled:
+        return "off (--no-augment)"
+    if source.augment is None:
+        return (
+            f"none: the data source ({type(data).__name__}) has no augment hook (the synthetic task has none)"
+        )
+    probs = ", ".join(f"{k} p={v:g}" for k, v in cfg.augment.probabilities().items())
+    if cfg.encoder_mode == "cached":
+        return (
+            f"{probs}; cached-feature mode: drawn once for each of the {cfg.feature_pool_size} pooled "
+            "batches before encoding, then repeated (no fresh draws; use --encoder-mode online for them)"
+        )
+    return f"{probs}; drawn afresh for every batch on {source.device}"
 
 
 def train(cfg: TrainConfig, data: Any = None) -> dict:
@@ -404,6 +547,23 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
     p.add_argument("--device", default="auto")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--print-config", action="store_true", help="print the resolved config as JSON and exit")
+    p.add_argument(
+        "--no-augment",
+        action="store_true",
+        help="turn the training augmentations off (tint, background, mirror)",
+    )
+    for name, what in (
+        ("tint", "object colour tint"),
+        ("background", "background swap"),
+        ("mirror", "mirror"),
+    ):
+        p.add_argument(
+            f"--p-{name}",
+            type=float,
+            default=None,
+            metavar="P",
+            help=f"per-sample probability of the {what} (default {getattr(AugmentConfig, 'p_' + name)})",
+        )
     return p
 
 
@@ -448,6 +608,14 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         quiet=args.quiet,
         dataset=args.dataset,
         model=model,
+        augment=AugmentConfig(
+            enabled=not getattr(args, "no_augment", False),
+            **{
+                f"p_{n}": getattr(args, f"p_{n}")
+                for n in ("tint", "background", "mirror")
+                if getattr(args, f"p_{n}", None) is not None
+            },
+        ),
     )
     if args.steps is not None:
         cfg.steps = args.steps
