@@ -153,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         {"demo-policy": policy},
         [args.task],
         args.trials,
-        1000,
+        None,  # held-out seeds: spd_vr.EVAL_SEED_BASE
         args.trial_s,
         report,
         record=True,

@@ -1,11 +1,16 @@
-"""`spd eval`: N closed-loop sim trials per task from randomized placements, scored by the task rubric.
+"""`spd eval`: the paper's evaluation protocol: N closed-loop sim trials per task and policy from held-out
+randomized placements, each as long as the task's registered duration, scored by the task rubric.
 
-    spd eval runs/demo/policy --task jenga_tower_extract --trials 20 --out runs/eval
+    spd eval runs/demo/policy --task bottles_toss_in_bin --trials 20 --out runs/eval
     spd eval --policy trained=runs/a --policy untrained=runs/b --task jenga_tower_extract --out runs/eval
 
-Writes `eval.csv`, `eval.md` (one row per policy and task: success rate, mean score, fraction of trials
-reaching each stage) and `stages.png` (the fraction of trials reaching each stage, one bar per policy).
-Trial i uses seed `--seed + i` of the task registry, the same for every policy.
+Writes `eval.csv` and `eval.md` (one row per policy and task: success rate with its standard error and
+Wilson 95 % interval, normalized progress = best score / max score with its standard error and 95 %
+interval, the rate of trials reaching each stage with Wilson intervals), `stages.png` (success and
+progress with 95 % error bars, and the stage rates) and `trials.json`. Trial i uses seed `--seed + i` of
+the task registry, the same for every policy; the default first seed (spd-vr's `EVAL_SEED_BASE`, 2**31)
+is above every seed collection uses. A trial lasts the task's `target_duration_s` (e.g. 60 s for
+bottles) unless `--duration-s` sets one length for every task.
 """
 
 from __future__ import annotations
@@ -36,10 +41,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seed",
         type=int,
-        default=1000,
-        help="seed of trial 0 (default 1000: unseen by `spd script`'s defaults)",
+        default=None,
+        help="seed of trial 0 (default 2**31: held out, above every seed collection uses)",
     )
-    parser.add_argument("--duration-s", type=float, default=8.0, help="trial length [s] (default 8)")
+    parser.add_argument(
+        "--duration-s",
+        type=float,
+        default=None,
+        help="one trial length [s] for every task (default: each task's registered duration, e.g. 60 for bottles)",
+    )
     parser.add_argument("--out", default="runs/eval", help="folder for eval.csv, eval.md, stages.png")
     parser.add_argument("--record", action="store_true", help="record every trial under OUT/rollouts/")
     parser.add_argument("--quiet", action="store_true", help="only the table")
@@ -49,15 +59,16 @@ def evaluate(
     policies: dict[str, object],
     tasks: list[str],
     trials: int,
-    seed: int,
-    duration_s: float,
+    seed: int | None,
+    duration_s: float | None,
     out: Path,
     record: bool,
     quiet: bool,
 ):
-    """spd-vr's `evaluate_policies` with the default joint-speed clamp, printing a line per trial unless `quiet`."""
+    """spd-vr's `evaluate_policies` with the default joint-speed clamp, printing a line per trial unless `quiet`.
+    `seed` None: the held-out default; `duration_s` None: each task's registered duration."""
     from spd_hw import JointSpeedClamp
-    from spd_vr import EvalConfig, evaluate_policies
+    from spd_vr import EVAL_SEED_BASE, EvalConfig, evaluate_policies
 
     def progress(done: int, total: int, name: str, r) -> None:
         if not quiet:
@@ -66,7 +77,12 @@ def evaluate(
                 flush=True,
             )
 
-    config = EvalConfig(trials=trials, seed=seed, duration_s=duration_s, record=record)
+    config = EvalConfig(
+        trials=trials,
+        seed=EVAL_SEED_BASE if seed is None else seed,
+        duration_s=duration_s,
+        record=record,
+    )
     report = evaluate_policies(
         policies, tasks, config, clamp=JointSpeedClamp(), out_dir=out, on_trial=progress
     )

@@ -20,8 +20,10 @@ from spd_vr._errors import InvalidConfigError as InvalidConfigError
 from spd_vr._errors import MessageRejected as MessageRejected
 from spd_vr._errors import SpdVrError as SpdVrError
 from spd_vr._errors import UnknownScriptedTask as UnknownScriptedTask
+from spd_vr._evaluation import EVAL_SEED_BASE as EVAL_SEED_BASE
 from spd_vr._evaluation import EvalConfig as EvalConfig
 from spd_vr._evaluation import EvalReport as EvalReport
+from spd_vr._evaluation import EvalRow as EvalRow
 from spd_vr._evaluation import evaluate_policies as evaluate_policies
 from spd_vr._frames import WorldPlacement as WorldPlacement
 from spd_vr._messages import HandsMessage as HandsMessage
@@ -39,11 +41,13 @@ from spd_vr._trial import TrialResult as TrialResult
 from spd_vr._trial import summarize_trials as summarize_trials
 
 __all__ = [
+    "EVAL_SEED_BASE",
     "ActionOutcome",
     "Collection",
     "CollectionConfig",
     "EvalConfig",
     "EvalReport",
+    "EvalRow",
     "HandsMessage",
     "InvalidConfigError",
     "MeshMessage",
