@@ -64,3 +64,28 @@ def test_unknown_scene_names_the_valid_scenes():
     )
     assert r.returncode != 0
     assert "jenga" in r.stderr and "nope" in r.stderr
+
+
+def test_spd_view_prints_the_url_viser_really_serves_when_the_port_is_taken():
+    import re
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        cmd = [sys.executable, "-m", "spd_apps.cli", "view", "--scene", "jenga", "--port", str(port)]
+        proc = subprocess.Popen(
+            cmd + ["--duration", "60"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+        try:
+            line = ""
+            while " at http" not in line:
+                line = proc.stdout.readline()
+                assert line or proc.poll() is None, "spd view exited before printing its URL"
+            url = re.search(r"(http://\S+)", line).group(1)
+            assert not url.endswith(f":{port}"), f"printed the taken port: {line}"
+            assert "<html" in _wait_for_http(url + "/", proc).lower()
+        finally:
+            proc.terminate()
+            proc.wait(20)

@@ -35,8 +35,13 @@ def run(args: argparse.Namespace) -> int:
 
         if args.path is None:
             raise ValueError("spd view episode needs the episode file: spd view episode PATH")
-        print(f"spd view: {args.path} at http://{args.host}:{args.port} (Ctrl-C to stop)", flush=True)
-        serve_episode(args.path, host=args.host, port=args.port, duration_s=args.duration)
+        serve_episode(
+            args.path,
+            host=args.host,
+            port=args.port,
+            duration_s=args.duration,
+            announce=lambda url: print(f"spd view: {args.path} at {url} (Ctrl-C to stop)", flush=True),
+        )
         return 0
     if args.what == "retarget":
         from spd_retarget import serve_retarget_view
@@ -54,6 +59,11 @@ def run(args: argparse.Namespace) -> int:
             return 2
     else:
         scene = tasks.build_scene(args.scene or "jenga", seed=args.seed)
-    print(f"spd view: {scene.name} at http://{args.host}:{args.port} (Ctrl-C to stop)", flush=True)
-    serve_scene(scene, host=args.host, port=args.port, duration_s=args.duration)
+    serve_scene(
+        scene,
+        host=args.host,
+        port=args.port,
+        duration_s=args.duration,
+        announce=lambda url: print(f"spd view: {scene.name} at {url} (Ctrl-C to stop)", flush=True),
+    )
     return 0

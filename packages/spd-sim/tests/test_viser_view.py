@@ -74,3 +74,27 @@ def test_without_viser_the_view_raises_the_packages_error_naming_the_extra(monke
     with pytest.raises(MissingDependencyError, match=r"spd-sim\[viz\]") as info:
         serve_scene(tasks.build_scene("jenga", seed=0), duration_s=0.0)
     assert isinstance(info.value, SpdSimError) and isinstance(info.value, ImportError)
+
+
+def test_viser_url_is_the_port_viser_really_took_and_a_reachable_host():
+    import socket
+
+    import viser
+
+    from spd_sim import served_url, viser_url
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)  # moves to a free port
+        try:
+            assert server.get_port() != port
+            assert viser_url(server) == f"http://127.0.0.1:{server.get_port()}"
+        finally:
+            server.stop()
+    for any_interface in ("0.0.0.0", "::"):
+        url = served_url(any_interface, 8080)
+        assert url.startswith("http://") and url.endswith(":8080")
+        assert "0.0.0.0" not in url and "localhost" not in url and "[::]" not in url
+    assert served_url("::1", 9, "https") == "https://[::1]:9"

@@ -161,3 +161,69 @@ def test_page_reconnects_and_reloads_the_scene_after_a_server_restart(browser, r
     finally:
         page.close()
         server.stop()
+
+
+def _wait(predicate, what: str, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.05)
+
+
+def test_with_a_headset_driving_the_debug_view_gizmos_do_not_until_handed_over(
+    browser, make_server, iwer_script, free_port, tmp_path
+):
+    from spd_vr._debug_view import HAND_OVER_LABELS, HEADSET_SEQ_BASE, ViserDebugView
+
+    server = make_server(record=False)
+    debug = ViserDebugView(server.sim, port=free_port)
+    debug.start()
+    page = browser.new_page(viewport={"width": 480, "height": 270})
+    viser_page = browser.new_page(viewport={"width": 900, "height": 600})
+    try:
+        _wait(lambda: debug.frames_sent > 10, "the debug view never sent gizmo frames")
+        _wait(lambda: server.sim.active_source == "gizmos", "no headset: the gizmos should drive")
+        page.add_init_script(iwer_script)
+        page.goto(server.url)
+        page.wait_for_selector("#enter-vr:not([disabled])", timeout=60_000)
+        page.click("#enter-vr")
+        page.wait_for_function("window.spdVr.state.handsSent > 10", timeout=60_000)
+        _wait(lambda: server.sim.active_source == "headset", "the headset never took control")
+        # Gizmo frames keep coming (60 Hz) but none is applied while the headset drives.
+        sent, dropped = debug.frames_sent, server.sim.frames_dropped["gizmos"]
+        seqs = set()
+        while debug.frames_sent < sent + 30:
+            seqs.add(server.sim.hand_seq_applied)
+            assert server.sim.active_source == "headset"
+            time.sleep(0.01)
+        assert max(seqs) < HEADSET_SEQ_BASE, "a gizmo frame drove the robot while the headset did"
+        assert server.sim.frames_dropped["gizmos"] > dropped
+        # The headset's 12 cm move reaches the wrist undisturbed by the gizmos.
+        scene = server.sim.collection.scene
+        site = scene.model.site(WRIST_SITES["right"]).id
+        p0 = scene.data.site_xpos[site].copy()
+        for i in range(40):
+            page.evaluate(f"window.__iwer.hands.right.position.set(0.25, 1.5 + {i * 0.003}, -0.4)")
+            time.sleep(0.03)
+        _wait(lambda: scene.data.site_xpos[site][2] - p0[2] > 0.08, "the wrist did not follow the headset")
+        # The debug view (in the browser) says who drives; its button hands control to the gizmos.
+        viser_page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load", timeout=60_000)
+        viser_page.get_by_text("Driving: the headset").wait_for(timeout=60_000)
+        viser_page.screenshot(path=str(tmp_path / "debug_view_headset.png"))
+        viser_page.get_by_role("button", name=HAND_OVER_LABELS["gizmos"]).click(force=True, timeout=60_000)
+        _wait(
+            lambda: server.sim.active_source == "gizmos",
+            "the hand-over button did not give the gizmos control",
+        )
+        _wait(
+            lambda: server.sim.hand_seq_applied >= HEADSET_SEQ_BASE, "no gizmo frame applied after hand-over"
+        )
+        viser_page.get_by_text("Driving: the gizmos").wait_for(timeout=30_000)
+        viser_page.screenshot(path=str(tmp_path / "debug_view_gizmos.png"))
+        viser_page.get_by_role("button", name=HAND_OVER_LABELS["headset"]).click(force=True, timeout=60_000)
+        _wait(lambda: server.sim.active_source == "headset", "control did not go back to the headset")
+        page.screenshot(path=str(tmp_path / "headset.png"))
+    finally:
+        page.close()
+        viser_page.close()
+        debug.stop()

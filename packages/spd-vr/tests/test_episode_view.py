@@ -34,3 +34,61 @@ def test_scrubbing_restores_the_recorded_state_and_renders_the_cameras(jenga_epi
         viewer.close()
     finally:
         server.stop()
+
+
+@pytest.mark.browser
+def test_scrubbing_in_the_browser_updates_cameras_info_and_plot_cursor(
+    browser, jenga_episode, free_port, tmp_path
+):
+    """The slider moved from the page (keyboard on Viser's slider), not set on the server: Viser runs the
+    callback on its own thread, where the renderer's GL context must not be used directly."""
+    import threading
+
+    from spd_vr._episode_view import serve_episode
+
+    _, path = jenga_episode
+    ready, stop, box = threading.Event(), threading.Event(), {}
+
+    def serve() -> None:
+        box["viewer"] = serve_episode(path, port=free_port, ready=ready, stop=stop)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    page = browser.new_page(viewport={"width": 1000, "height": 900})
+    try:
+        assert ready.wait(120), "the episode viewer never came up"
+        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load", timeout=60_000)
+        page.get_by_text("tick 0 /").wait_for(timeout=60_000)
+        page.screenshot(path=str(tmp_path / "episode_tick0.png"))
+        page.get_by_role("slider").first.wait_for(timeout=60_000)
+        page.evaluate("document.querySelector('[role=slider]').focus()")
+        page.keyboard.press("End")  # the last tick, chosen in the browser
+        page.get_by_text(f"tick {_n_ticks(path) - 1} /").wait_for(timeout=60_000)
+        page.screenshot(path=str(tmp_path / "episode_last_tick.png"))
+    finally:
+        page.close()
+        stop.set()
+        thread.join(30)
+    viewer = box["viewer"]
+    last = viewer.episode.n_ticks - 1
+    assert viewer.tick == last
+    # The camera images and the plot are those of the last tick, not of tick 0.
+    from spd_data import CpuRenderer
+
+    renderer = CpuRenderer(viewer.scene.model)
+    try:
+        expected, _ = renderer.render_batch(viewer.episode.state[[0, last]])
+    finally:
+        renderer.close()
+    for k, handle in enumerate(viewer.images):
+        np.testing.assert_array_equal(handle.image, expected[1, k])
+    moved = np.abs(expected[1].astype(int) - expected[0]).mean(axis=(1, 2, 3))
+    assert moved.max() > 2.0, moved  # the two ticks look different: the check can tell them apart
+    assert f"tick {last} /" in viewer.info.content
+    assert viewer.plot_tick == last
+
+
+def _n_ticks(path) -> int:
+    from spd_data import read_sim_episode
+
+    return read_sim_episode(path, allow_incomplete=True).n_ticks

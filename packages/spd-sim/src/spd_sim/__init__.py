@@ -67,6 +67,8 @@ from spd_sim._tasks import register as register
 from spd_sim._tasks import reset_task as reset_task
 from spd_sim._viser_view import SceneView as SceneView
 from spd_sim._viser_view import serve_scene as serve_scene
+from spd_sim._viser_view import served_url as served_url
+from spd_sim._viser_view import viser_url as viser_url
 
 __version__ = "0.1.0"
 
@@ -131,8 +133,10 @@ __all__ = [
     "scene_names",
     "scorable_tasks",
     "serve_scene",
+    "served_url",
     "task_scorer",
     "tasks",
     "touching_bodies",
     "touching_geoms",
+    "viser_url",
 ]

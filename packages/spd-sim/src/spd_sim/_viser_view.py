@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -73,6 +74,37 @@ class SceneView:
                 handle.wxyz = q
 
 
+_ANY_INTERFACE = ("0.0.0.0", "::", "")
+
+
+def served_url(host: str, port: int, scheme: str = "http") -> str:
+    """The URL a server bound to `host`:`port` is reached at: this machine's LAN address when bound to every
+    interface (0.0.0.0 or ::), the bound host otherwise."""
+    if host in _ANY_INTERFACE:
+        host = _lan_address()
+    if ":" in host:
+        host = f"[{host}]"
+    return f"{scheme}://{host}:{port}"
+
+
+def viser_url(server) -> str:
+    """The URL of a running `viser.ViserServer`: its real port (Viser moves on when the asked one is taken)
+    and its real host (see `served_url`)."""
+    return served_url(server.get_host(), server.get_port())
+
+
+def _lan_address() -> str:
+    """This machine's address on its default route (no packet is sent)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        try:
+            sock.connect(("192.0.2.1", 9))  # TEST-NET-1: only selects the outgoing interface
+            return sock.getsockname()[0]
+        except OSError:
+            return socket.gethostname()
+
+
 def _add_body_mesh(server, path: str, mesh: BodyMesh, textures: dict[int, MeshTexture]) -> None:
     """One Viser mesh per part of `mesh` under `path`: plain parts as simple meshes in their colour,
     textured ones as glTF meshes whose base colour texture is the MuJoCo texture times the part colour."""
@@ -119,10 +151,12 @@ def serve_scene(
     duration_s: float | None = None,
     ready: threading.Event | None = None,
     stop: threading.Event | None = None,
+    announce: Callable[[str], None] | None = None,
 ) -> None:
     """Serve `scene` (an `spd_sim.Scene`) in Viser and step it in real time, robot holding its home pose.
 
-    GUI: pause/resume and reset. Runs until `duration_s` passes, `stop` is set, or Ctrl-C.
+    GUI: pause/resume and reset. Runs until `duration_s` passes, `stop` is set, or Ctrl-C. `announce` gets
+    the URL the server actually has (`viser_url`) once it serves.
     """
     viser = _import_viser()
     server = viser.ViserServer(host=host, port=port, verbose=False)
@@ -142,6 +176,8 @@ def serve_scene(
         scene.set_state(scene.initial_state)
 
     view.update(scene.data)
+    if announce is not None:
+        announce(viser_url(server))
     if ready is not None:
         ready.set()
     t_start = time.monotonic()

@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"spd collect: {collection.scene.prompt}", flush=True)
     print(f"spd collect: open {server.url}", flush=True)
     if view is not None:
-        print(f"spd collect: Viser debug view on http://localhost:{args.viser_port}", flush=True)
+        print(f"spd collect: Viser debug view on {view.url}", flush=True)
     if view is not None and server.lan:
         print("spd collect: the Viser debug view stays on 127.0.0.1 (it has no token check)", flush=True)
     if server.lan and args.tls_cert is None:

@@ -3,7 +3,11 @@ gizmos that drive the wrists and a synthetic or recorded finger stream, no heads
 
 The gizmos start at the robot's wrist sites (MuJoCo world frame). Each tick of its own thread (60 Hz) the
 view turns the gizmo poses into a HANDS frame in the WebXR frame (`hand_stream.message_from_wrists_world`)
-and submits it like a headset would, so the retargeter's clutch moves each robot wrist with its gizmo.
+and submits it as the "gizmos" input source, so the retargeter's clutch moves each robot wrist with its gizmo.
+
+Only one source drives (`spd_vr._sim_loop`, "Input sources"): with a headset driving, the gizmo frames are
+dropped; the "Hand control to the gizmos" button gives them control (and "Give control back to the headset"
+returns it). The view shows which source drives now.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import types
 import numpy as np
 
 from spd_retarget import SyntheticOperator, mat_from_wxyz, wxyz_from_mat
-from spd_sim import WRIST_SITES, SceneView, joints
+from spd_sim import WRIST_SITES, SceneView, joints, viser_url
 from spd_sim.rates import CONTROL_DT_S
 from spd_vr._errors import InvalidConfigError
 from spd_vr._hand_stream import RecordedHandStream, message_from_wrists_world
@@ -23,6 +27,14 @@ from spd_vr._sim_loop import SimLoop
 
 HEADSET_SEQ_BASE = 1 << 30
 """Debug-view HANDS frames count from here, apart from a headset's."""
+HAND_OVER_LABELS = {"gizmos": "Hand control to the gizmos", "headset": "Give control back to the headset"}
+"""The hand-over button's label, by the source it hands control to."""
+
+
+def _source_text(active: str | None, preferred: str) -> str:
+    now = {"headset": "the headset", "gizmos": "the gizmos", None: "nobody (the robot holds)"}[active]
+    rule = "gizmos (handed over)" if preferred == "gizmos" else "headset first, gizmos when no headset drives"
+    return f"**Driving: {now}** ({rule})"
 
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
@@ -64,10 +76,25 @@ class ViserDebugView:
             "Fingers", ("synthetic", "recorded", "flat") if hands is not None else ("synthetic", "flat")
         )
         self.prompt = self.server.gui.add_markdown("")
+        self.source_md = self.server.gui.add_markdown(_source_text(None, sim.preferred_source))
+        """Which input source drives the robot now (updated by the view's thread)."""
+        self.hand_over_button = self.server.gui.add_button(HAND_OVER_LABELS["gizmos"])
+
+        @self.hand_over_button.on_click
+        def _(_event) -> None:
+            target = "headset" if self.sim.preferred_source == "gizmos" else "gizmos"
+            self.sim.hand_over(target)
+            self.hand_over_button.label = HAND_OVER_LABELS["headset" if target == "gizmos" else "gizmos"]
+
         self.gizmos: dict = {}
         """side -> Viser transform controls, (re)made at each new scene (MuJoCo world frame)."""
         self.frames_sent = 0
         sim.observers.append(self._observe)
+
+    @property
+    def url(self) -> str:
+        """Where the view really is (Viser takes the next free port when the asked one is taken)."""
+        return viser_url(self.server)
 
     def _observe(self, sim: SimLoop) -> None:
         """On the sim thread: copy what the view draws (cheap copies, no rendering here)."""
@@ -122,8 +149,11 @@ class ViserDebugView:
                 self._view.update(snap)
                 if self.drive.value:
                     seq += 1
-                    self.sim.submit_hands(self._hands_message(seq, time.monotonic() - t0))
+                    self.sim.submit_hands(self._hands_message(seq, time.monotonic() - t0), "gizmos")
                     self.frames_sent += 1
+                text = _source_text(self.sim.active_source, self.sim.preferred_source)
+                if text != self.source_md.content:
+                    self.source_md.content = text
             self._stop.wait(CONTROL_DT_S)
 
     def _hands_message(self, seq: int, t_s: float):

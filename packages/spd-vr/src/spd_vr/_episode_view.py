@@ -12,6 +12,10 @@ the timeline scrubber, restores the recorded state (`mj_setState`) and shows:
 * a plot of commands against measured joint positions for a joint group, with a cursor at the tick;
 * the tick, time, per-hand contact flags and operator events.
 
+Threads: Viser runs GUI callbacks (the scrubber, the dropdown) on its own threads, and an OpenGL (EGL) context
+belongs to the thread that made it, so the offscreen renderer lives on one render thread (`RenderThread`) that
+creates it, renders every image and closes it; `show` hands it the state and waits for the images.
+
 Play/pause steps the scrubber at the recording rate. Works the same for a demonstration (spd-vr, `spd script`)
 and a policy rollout (`spd_vr._policy_rollout`, `spd deploy --record`), because both are sim episodes of
 spd-data's schema. The joint plot needs the `plot` extra (matplotlib).
@@ -19,8 +23,11 @@ spd-data's schema. The joint plot needs the `plot` extra (matplotlib).
 
 from __future__ import annotations
 
+import concurrent.futures
+import queue
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +40,48 @@ GROUPS = {
     "left hand (first 8)": slice(joints.LEFT_HAND.start, joints.LEFT_HAND.start + 8),
     "right hand (first 8)": slice(joints.RIGHT_HAND.start, joints.RIGHT_HAND.start + 8),
 }
+
+
+class RenderThread:
+    """One thread that owns an offscreen renderer: `make()` runs on it, every `call(fn)` runs `fn(renderer)`
+    on it (the caller waits for the result), `close()` closes the renderer there and ends the thread."""
+
+    def __init__(self, make: Callable[[], object]):
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        ready: concurrent.futures.Future = concurrent.futures.Future()
+        self.thread = threading.Thread(
+            target=self._run, args=(make, ready), name="spd-episode-render", daemon=True
+        )
+        self.thread.start()
+        ready.result()  # the renderer's construction error, if any, surfaces here
+
+    def _run(self, make: Callable[[], object], ready: concurrent.futures.Future) -> None:
+        try:
+            renderer = make()
+        except BaseException as e:
+            ready.set_exception(e)
+            return
+        ready.set_result(None)
+        while True:
+            fn, future = self._jobs.get()
+            if fn is None:
+                renderer.close()
+                future.set_result(None)
+                return
+            try:
+                future.set_result(fn(renderer))
+            except BaseException as e:
+                future.set_exception(e)
+
+    def call(self, fn: Callable[[object], object]):
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        self._jobs.put((fn, future))
+        return future.result()
+
+    def close(self) -> None:
+        if self.thread.is_alive():
+            self.call(None)  # type: ignore[arg-type]
+            self.thread.join(timeout=10)
 
 
 class EpisodeViewer:
@@ -53,13 +102,17 @@ class EpisodeViewer:
         self.index = contact_index(self.scene)
         self.q = self.episode.robot_q_rad()
         self.t_s = (self.episode.t_ns - self.episode.t_ns[0]) * 1e-9
-        self.renderer = None
+        self.renderer: RenderThread | None = None
+        """Owns spd-data's `CpuRenderer` on its own thread (see module docstring)."""
         if render_cameras:
             from spd_data import CpuRenderer
 
-            self.renderer = CpuRenderer(self.scene.model)
+            model = self.scene.model
+            self.renderer = RenderThread(lambda: CpuRenderer(model))
         self._lock = threading.Lock()
         self.tick = -1
+        self.plot_tick = -1
+        """The tick the plot's cursor marks."""
         self._build_gui()
 
     def _build_gui(self) -> None:
@@ -115,7 +168,7 @@ class EpisodeViewer:
                 "/contacts", pts.astype(np.float32), colors, point_size=0.008, point_shape="circle"
             )
             if self.renderer is not None:
-                rgb, _ = self.renderer.render_batch(state[None])
+                rgb, _ = self.renderer.call(lambda r: r.render_batch(state[None]))
                 for k, handle in enumerate(self.images):
                     handle.image = rgb[0, k]
             left, right = ep.contact[tick]
@@ -147,6 +200,7 @@ class EpisodeViewer:
         img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
         plt.close(fig)
         self.plot.image = img
+        self.plot_tick = tick
 
     def close(self) -> None:
         if self.renderer is not None:
@@ -161,8 +215,10 @@ def serve_episode(
     ready: threading.Event | None = None,
     stop: threading.Event | None = None,
     render_cameras: bool = True,
+    announce: Callable[[str], None] | None = None,
 ) -> EpisodeViewer:
-    """Serve the debugger for the episode at `path` until `duration_s`, `stop`, or Ctrl-C."""
+    """Serve the debugger for the episode at `path` until `duration_s`, `stop`, or Ctrl-C; `announce` gets
+    the URL the server actually has (`spd_sim.viser_url`) once it serves."""
     import viser
 
     from spd_sim.rates import CONTROL_DT_S
@@ -173,6 +229,10 @@ def serve_episode(
     server.initial_camera.look_at = (0.3, 0.0, 0.1)
     viewer = EpisodeViewer(server, path, render_cameras=render_cameras)
     viewer.show(0)
+    if announce is not None:
+        from spd_sim import viser_url
+
+        announce(viser_url(server))
     if ready is not None:
         ready.set()
     t0 = time.monotonic()

@@ -34,6 +34,7 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
+from spd_sim import served_url
 from spd_vr._errors import InvalidConfigError, MessageRejected
 from spd_vr._messages import (
     Cue,
@@ -111,13 +112,8 @@ class SimServer:
     def url(self) -> str:
         """The page URL with the session token (give it to the headset)."""
         scheme = "https" if self.config.tls_cert else "http"
-        if not self.lan:
-            host = "localhost"
-        elif self.config.host in ("0.0.0.0", "::", ""):
-            host = _lan_address()
-        else:
-            host = self.config.host
-        return f"{scheme}://{host}:{self.port}/?token={self.token}"
+        host = "localhost" if not self.lan else self.config.host  # localhost: a secure context for WebXR
+        return f"{served_url(host, self.port, scheme)}/?token={self.token}"
 
     def start(self, start_sim: bool = True) -> None:
         self._thread = threading.Thread(target=self._run_loop, name="spd-vr-io", daemon=True)
@@ -219,6 +215,8 @@ class SimServer:
             "tick_ms_p99": float(np.percentile(times, 99)),
             "hands_received": self.hands_received,
             "hand_seq_applied": self.sim.hand_seq_applied,
+            "input_source": self.sim.active_source,
+            "input_preferred": self.sim.preferred_source,
             "rejected": dict(self.rejected),
             "clients": len(self._clients),
             "connections_total": self.connections_total,
@@ -256,7 +254,7 @@ class SimServer:
             else:
                 hands = HandsMessage.decode(message)
                 self.hands_received += 1
-                self.sim.submit_hands(hands)
+                self.sim.submit_hands(hands, "headset")
         except MessageRejected as e:
             self.rejected[e.reason] += 1
         except Exception:  # a bug must not close the connection or stop the server: count and log it
@@ -300,18 +298,6 @@ class SimServer:
             client.poses = out.poses
             client.texts.extend(texts)
             client.wake.set()
-
-
-def _lan_address() -> str:
-    """This machine's address on its default route (no packet is sent), for the printed LAN URL."""
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        try:
-            sock.connect(("192.0.2.1", 9))  # TEST-NET-1: only selects the outgoing interface
-            return sock.getsockname()[0]
-        except OSError:
-            return socket.gethostname()
 
 
 def _json_response(status: int, obj: dict) -> Response:

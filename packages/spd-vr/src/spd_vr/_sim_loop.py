@@ -2,7 +2,8 @@
 
 Each tick (every 1/60 s on an absolute schedule; a late tick is not caught up):
     1. run queued pedal actions (`spd_vr._pedal`) against the `Collection`
-    2. take the latest `HandsMessage` (older than `hand_timeout_s`: none -> the retargeter holds the robot)
+    2. take the latest `HandsMessage` of the source in control (older than `hand_timeout_s`: none -> the
+       retargeter holds the robot); see "Input sources" below
     3. spd-retarget: wrists (clutch engaged while running) + fingers -> the 56 position targets
     4. record the row (state before the command, hand contacts) through spd-data's writer
     5. `Scene.step`: 8 physics steps (MuJoCo releases the GIL inside mj_step, so the I/O thread runs)
@@ -10,8 +11,14 @@ Each tick (every 1/60 s on an absolute schedule; a late tick is not caught up):
 
 Paused: no stepping and no recording; poses keep streaming and the retargeter's clutch is disengaged, so
 resuming never jumps. No fresh hand frame (client silent or gone): the last targets are applied unchanged,
-the clutch is disengaged, and the sim keeps running. Only this thread touches the scene; other threads talk to it through `submit_hands`
-and `submit_action`, which are thread-safe.
+the clutch is disengaged, and the sim keeps running. Only this thread touches the scene; other threads talk to
+it through `submit_hands` and `submit_action`, which are thread-safe.
+
+Input sources (`INPUT_SOURCES`): one drives the robot at a time. The headset (the WebXR page) is in control while it
+has sent a frame within `source_release_s`, tracked or not: a frame gap or a hand leaving the cameras' view
+for a moment holds the robot rather than handing it to anything else. The debug view's gizmos drive only while no headset does,
+or after `hand_over("gizmos")` (the debug view's button); `hand_over("headset")` gives control back. Frames of
+the source not in control are dropped. A change of source disengages the clutch, so the robot never jumps.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from spd_sim import body_meshes, joints, mesh_textures
 from spd_sim.rates import CONTROL_DT_S
 from spd_vr import _pedal as pedal
 from spd_vr._collection_session import ActionOutcome, Collection, hand_contacts
+from spd_vr._errors import InvalidConfigError
 from spd_vr._frames import WorldPlacement
 from spd_vr._messages import (
     BodyInfo,
@@ -46,11 +54,17 @@ from spd_vr._messages import (
     TextureMessage,
 )
 
+INPUT_SOURCES: tuple[str, ...] = ("headset", "gizmos")
+"""Who may send hand frames, in default priority order (see module docstring)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class SimLoopConfig:
     hand_timeout_s: float = 0.25
     """Hand data older than this is ignored: a silent client freezes the targets (the robot holds)."""
+    source_release_s: float = 2.0
+    """An input source keeps control until it has sent nothing for this long [s]: a headset's short tracking
+    or frame gaps hold the robot instead of handing it to the debug view's gizmos."""
     placement: WorldPlacement = WorldPlacement()
     timing_window: int = 3600
     """Tick durations kept for `tick_times_ms` (one minute at 60 Hz)."""
@@ -99,8 +113,15 @@ class SimLoop:
         self.on_tick = on_tick
         self.observers: list[Callable[[SimLoop], None]] = []
         """Called on the sim thread after every tick (e.g. the Viser debug view copies poses); keep them short."""
-        self._hands: tuple[HandsMessage, float] | None = None
+        self._hands: dict[str, tuple[HandsMessage, float]] = {}
+        """source -> (latest frame, monotonic arrival time [s])."""
         self._hands_lock = threading.Lock()
+        self._preferred_source = INPUT_SOURCES[0]
+        self.active_source: str | None = None
+        """The input source in control at the last tick (its frame drove, or it holds the robot between frames),
+        or None: no source has sent anything within `source_release_s`."""
+        self.frames_dropped: collections.Counter[str] = collections.Counter()
+        """Fresh frames per source not applied because another source was in control."""
         self._actions: queue.SimpleQueue[tuple[str, concurrent.futures.Future]] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -126,10 +147,18 @@ class SimLoop:
 
     # ----------------------------------------------------------------------------- thread-safe API
 
-    def submit_hands(self, message: HandsMessage) -> None:
-        """Latest tracking frame from a client (called from the I/O thread)."""
+    def submit_hands(self, message: HandsMessage, source: str = "headset") -> None:
+        """Latest tracking frame from `source` (one of `INPUT_SOURCES`; any thread)."""
+        _check_source(source)
         with self._hands_lock:
-            self._hands = (message, time.monotonic())
+            self._hands[source] = (message, time.monotonic())
+
+    def hand_over(self, source: str) -> None:
+        """Give `source` control whenever it sends frames (`"gizmos"`: even with a headset driving);
+        `"headset"` restores the default. Thread-safe."""
+        _check_source(source)
+        with self._hands_lock:
+            self._preferred_source = source
 
     def submit_action(self, action: str) -> concurrent.futures.Future[ActionOutcome]:
         """Queue a pedal button or direct action; the future resolves on the sim thread with its `ActionOutcome`.
@@ -139,6 +168,29 @@ class SimLoop:
         future: concurrent.futures.Future[ActionOutcome] = concurrent.futures.Future()
         self._actions.put((action, future))
         return future
+
+    @property
+    def preferred_source(self) -> str:
+        return self._preferred_source
+
+    def _take_hands(self) -> tuple[HandsMessage | None, str | None]:
+        """The frame that drives this tick (None: the robot holds) and the source in control: the first of
+        the preferred order that sent a frame within `source_release_s` (see module docstring)."""
+        now = time.monotonic()
+        with self._hands_lock:
+            recent = {
+                s: (m, now - t)
+                for s, (m, t) in self._hands.items()
+                if now - t <= self.config.source_release_s
+            }
+            order = [self._preferred_source] + [s for s in INPUT_SOURCES if s != self._preferred_source]
+        source = next((s for s in order if s in recent), None)
+        for s, (_, age_s) in recent.items():
+            if s != source and age_s <= self.config.hand_timeout_s:
+                self.frames_dropped[s] += 1
+        if source is None or recent[source][1] > self.config.hand_timeout_s:
+            return None, source
+        return recent[source][0], source
 
     def tick_times_snapshot_ms(self, cpu: bool = False) -> np.ndarray:
         """Durations [ms] of the last `timing_window` ticks: wall time of the work (not the sleep), or the
@@ -214,10 +266,10 @@ class SimLoop:
                 self._restart_retargeter()
 
         scene = col.scene
-        hands = None
-        with self._hands_lock:
-            if self._hands is not None and time.monotonic() - self._hands[1] <= self.config.hand_timeout_s:
-                hands = self._hands[0]
+        hands, source = self._take_hands()
+        if source != self.active_source:
+            self._drop_clutch()  # a new source re-anchors the clutch: no jump
+            self.active_source = source
         contact = hand_contacts(scene)
         if col.paused:
             self._drop_clutch()  # no jump on resume
@@ -329,6 +381,11 @@ class SimLoop:
         self._assets = SceneAssets(
             self._scene_gen, info, encoded, np.array([m.body_id for m in meshes], dtype=np.int64)
         )
+
+
+def _check_source(source: str) -> None:
+    if source not in INPUT_SOURCES:
+        raise InvalidConfigError(f"unknown input source {source!r}; valid: {', '.join(INPUT_SOURCES)}")
 
 
 def _set_realtime(priority: int) -> bool:
