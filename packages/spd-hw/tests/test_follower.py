@@ -214,7 +214,7 @@ def test_lost_feedback_puts_the_arm_in_the_safe_state(left_arm):
         rig.run(0.5, lambda t: home)
         t_damped = _first(rig.states, lambda s: int(s.safety) == Safety.DAMPED)
         assert rig.ctl.watchdog.fault == "lost_feedback"
-        assert (t_damped - t_drop) / 1e9 <= wd.feedback_timeout_cycles / 250 + 1 / 120 + MARGIN_S
+        assert (t_damped - t_drop) / 1e9 <= wd.feedback_timeout_s + 1 / 120 + MARGIN_S
     finally:
         rig.close()
 
@@ -278,13 +278,27 @@ def test_an_out_of_range_reading_trips_the_watchdog():
     assert wd.safety == Safety.OFF
 
 
-def test_lost_feedback_counts_unanswered_commands_not_wall_time():
+def test_lost_feedback_is_a_reply_older_than_the_timeout_with_unanswered_commands():
+    cfg = WatchdogConfig()
+    assert (cfg.feedback_timeout_s, cfg.feedback_min_unanswered) == (0.1, 3)  # documented in the README
     wd = Watchdog(joints.JOINT_LIMITS_RAD[joints.LEFT_ARM])
     now = 10**12
     home = home_arm_q_rad("left")
     # A host stall (nothing sent, so nothing unanswered) is not lost feedback ...
     assert wd.check(now, now, _snapshot(home, now=now - int(0.3e9))) == "none"
-    # ... 26 unanswered commands are, and so is a servo thread that stopped cycling.
-    stalled = _snapshot(home, unanswered=np.array([0, 0, 26, 0, 0, 0]))
-    assert wd.check(now, now, stalled) == "lost_feedback" and "joints [3]" in wd.fault_detail
+
+    def snap(age_ms: float, unanswered: int):
+        s = _snapshot(home, unanswered=np.array([0, 0, unanswered, 0, 0, 0]), now=now)
+        s.last_reply_ns = np.array([now, now, now - int(age_ms * 1e6), now, now, now])
+        s.last_cycle_ns = now
+        return s
+
+    # ... just below / above the timeout and the unanswered minimum (fake clock: no wall time involved),
+    assert wd.check(now, now, snap(99.9, 3)) == "none"
+    assert wd.check(now, now, snap(100.1, 2)) == "none"
+    assert wd.check(now, now, snap(100.1, 3)) == "lost_feedback" and "joints [3]" in wd.fault_detail
+    # and whatever rate the servo loop runs at: 3 commands in 100 ms is a 30 Hz loop.
+    stalled = _snapshot(home, unanswered=np.array([0, 0, 26, 0, 0, 0]), now=now - int(0.2e9))
+    stalled.last_cycle_ns = now
+    assert wd.check(now, now, stalled) == "lost_feedback"
     assert wd.check(now + int(0.6e9), now + int(0.6e9), _snapshot(home)) == "lost_feedback"

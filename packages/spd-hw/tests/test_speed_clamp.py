@@ -39,3 +39,26 @@ def test_safe_command_clips_into_the_joint_limits_before_the_speed_limit():
 def test_a_speed_limit_must_be_positive(bad):
     with pytest.raises(ConfigError, match="arm_rad_s"):
         JointSpeedClamp(arm_rad_s=bad)
+
+
+def test_a_non_finite_joint_holds_its_previous_command_and_counts():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from spd_hw._speed_clamp import JointSpeedClamp
+
+    clamp = JointSpeedClamp()
+    prev = np.zeros(56)
+
+    @settings(max_examples=50, deadline=None)
+    @given(
+        st.lists(st.integers(0, 55), min_size=1, max_size=10, unique=True),
+        st.sampled_from([np.nan, np.inf, -np.inf]),
+    )
+    def check(idx, value):
+        a = np.full(56, 0.01)
+        a[idx] = value
+        safe, n = clamp.safe_command(a, prev, 1 / 30)
+        assert np.all(np.isfinite(safe)) and np.all(safe[idx] == prev[idx]) and n >= len(idx)
+
+    check()

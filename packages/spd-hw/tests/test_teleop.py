@@ -208,7 +208,7 @@ def test_lost_can_feedback_makes_the_arm_safe_within_the_bound(run, safe_transit
     i_damped, i_off = safe_transition(arm, "lost_feedback")
     t_damped, t_off = arm["t_ns"][i_damped], arm["t_ns"][i_off]
     assert t_damped > run["marks"]["drop"]
-    assert (t_damped - run["marks"]["drop"]) / 1e9 <= wd.feedback_timeout_cycles / 250 + 1 / 120 + MARGIN_S
+    assert (t_damped - run["marks"]["drop"]) / 1e9 <= wd.feedback_timeout_s + 1 / 120 + MARGIN_S
     assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
 
 

@@ -55,6 +55,8 @@ class ArmController:
         self.watchdog = watchdog
         self.last_command_ns = 0
         self.q_goal: np.ndarray | None = None
+        self.rejected_commands = 0
+        """Leader commands refused by `command` (non-finite or not (6,)); the last good one holds."""
 
     def start(self) -> None:
         """Enable the motors and hold the measured pose with gravity compensation right away."""
@@ -64,14 +66,38 @@ class ArmController:
         c = self.follower.track(None, st.q_rad, st.dq_rad_s)
         self.driver.set_mit(c.p_rad, c.v_rad_s, c.kp, c.kd, c.tau_nm)
 
-    def command(self, q_arm_rad: np.ndarray, t_ns: int) -> None:
-        """A new leader command (6,) for this arm, with its header time."""
-        self.q_goal = np.asarray(q_arm_rad, float).copy()
+    def command(self, q_arm_rad: np.ndarray, t_ns: int, source: str = "caller") -> bool:
+        """A new leader command (6,) [rad] for this arm, with its header time. A command that is not 6 finite
+        numbers is refused (False, counted in `rejected_commands`, logged with `source`): the last good
+        command holds, and its age still runs, so without a good one for `command_timeout_s` the watchdog
+        takes the arm to its safe state (stale_command)."""
+        try:
+            q = np.asarray(q_arm_rad, float)
+            ok = q.shape == (6,) and bool(np.all(np.isfinite(q)))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            self.rejected_commands += 1
+            if self.rejected_commands == 1 or self.rejected_commands % 100 == 0:
+                _log.error(
+                    "%s arm: refused command #%d from %s (not 6 finite numbers)",
+                    self.side,
+                    self.rejected_commands,
+                    source,
+                )
+            return False
+        self.q_goal = q.copy()
         self.last_command_ns = t_ns
+        return True
 
     def reset(self) -> None:
         """Operator reset: clear errors, re-enable, hold the measured pose, wait for a fresh command."""
         if not self.watchdog.safe_state:
+            return
+        if self.driver.state().fault:  # a failed servo loop latches until the arm process restarts
+            _log.error(
+                "%s arm: reset refused: %s (restart the arm process)", self.side, self.driver.state().fault
+            )
             return
         self.driver.clear_errors()
         self.watchdog.reset(time.monotonic_ns())
@@ -79,6 +105,29 @@ class ArmController:
         self.start()
 
     def tick(self, now_ns: int | None = None) -> ArmState:
+        """One follower tick; an exception in it sends the driver into its fail-safe sequence (damping, then
+        disabled), trips the watchdog (`internal`) and still returns the arm's state."""
+        try:
+            return self._tick(now_ns)
+        except Exception as e:
+            _log.exception("%s arm: controller tick failed: fail-safe", self.side)
+            self.driver.failsafe(f"controller: {type(e).__name__}: {e}")
+            self.watchdog.trip(time.monotonic_ns(), "internal", f"controller: {type(e).__name__}: {e}")
+            st = self.driver.state()
+            return ArmState(
+                q_rad=st.q_rad,
+                dq_rad_s=st.dq_rad_s,
+                tau_nm=st.tau_nm,
+                q_target_rad=st.q_rad,
+                motor_state=st.status,
+                temp_mosfet_c=st.temp_mosfet_c,
+                temp_rotor_c=st.temp_rotor_c,
+                safety=np.uint8(self.watchdog.safety),
+                fault=np.uint8(FAULT_CODES[self.watchdog.fault]),
+                command_t_ns=np.int64(self.last_command_ns),
+            )
+
+    def _tick(self, now_ns: int | None = None) -> ArmState:
         now_ns = time.monotonic_ns() if now_ns is None else now_ns
         st = self.driver.state()
         wd = self.watchdog
@@ -233,7 +282,7 @@ def run_arm_node(name: str, settings: ArmSettings, graph: GraphConfig) -> int:
             if sub.poll():
                 got = sub.get(JointCommand.TOPIC, JointCommand)
                 if got is not None and got[1] > ctl.last_command_ns:
-                    ctl.command(got[0].q_rad[arm_slice], got[1])
+                    ctl.command(got[0].q_rad[arm_slice], got[1], source=sub.rejects.where)
         if hand is not None and hand.poll():
             got = hand.get(HandState.topic(side), HandState)
             if got is not None:
@@ -259,6 +308,9 @@ def run_arm_node(name: str, settings: ArmSettings, graph: GraphConfig) -> int:
             "can_foreign": st.foreign_frames,
             "safety": Safety.NAMES[watchdog.safety],
             "fault": watchdog.fault,
+            "fault_detail": watchdog.fault_detail,
+            "servo_fault": st.fault,
+            "rejected_commands": ctl.rejected_commands + st.rejected_commands,
             "watchdog_events": [dataclasses.asdict(e) for e in watchdog.events],
         }
         if sim_arm is not None:

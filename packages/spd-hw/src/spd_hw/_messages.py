@@ -48,6 +48,8 @@ class Safety:
 class _Base:
     TOPIC: ClassVar[str] = ""
     SCHEMA: ClassVar[dict[str, tuple[str, tuple[int, ...]]]] = {}
+    FINITE: ClassVar[tuple[str, ...]] = ()
+    """Fields that must hold only finite numbers (reason `non_finite` otherwise)."""
 
     def to_fields(self) -> dict[str, np.ndarray]:
         out = {}
@@ -71,6 +73,11 @@ class _Base:
                 raise MalformedMessage("schema", f"{msg.topic}.{name}: dtype {a.dtype}, expected {dt}")
             if len(a.shape) != len(shape) or any(s not in (-1, n) for s, n in zip(shape, a.shape)):
                 raise MalformedMessage("schema", f"{msg.topic}.{name}: shape {a.shape}, expected {shape}")
+            if name in cls.FINITE and not np.all(np.isfinite(a)):
+                raise MalformedMessage(
+                    "non_finite",
+                    f"{msg.topic}.{name}: NaN or inf at {np.flatnonzero(~np.isfinite(a))[:8].tolist()}",
+                )
             kwargs[name] = a
         return cls(**kwargs)
 
@@ -81,6 +88,7 @@ class JointCommand(_Base):
 
     TOPIC: ClassVar[str] = "command"
     SCHEMA: ClassVar = {"q_rad": ("<f8", (56,))}
+    FINITE: ClassVar = ("q_rad",)
     q_rad: np.ndarray
 
 
@@ -103,6 +111,7 @@ class OperatorFrame(_Base):
         "q_target_rad": ("<f8", (56,)),
     }
     OPTIONAL: ClassVar = ("q_target_rad",)
+    FINITE: ClassVar = ("q_target_rad",)
     wrist_pos_m: np.ndarray
     wrist_xyzw: np.ndarray
     keypoints_m: np.ndarray

@@ -20,11 +20,16 @@ Streams (`EPISODE_STREAMS`):
     left_hand, right_hand (120 Hz): q_rad, q_target_rad (N, 22) float64
     command (60 Hz): command (N, 56) float64
 
-Crash safety: datasets are chunked and resizable; rows are buffered in memory and appended to every file
-in one batch at least every `flush_every_s` (0.25 s), followed by `File.flush()`. All datasets of a file
-therefore grow together. A recorder killed with SIGKILL leaves files that open with plain h5py and hold
-every sample up to the last flush (<= 0.25 s + one flush before the kill; the contract is <= 1 s); only
-COMPLETE is missing. Files use HDF5's default (earliest) format: no SWMR flag that a crash could leave set.
+Writing: `StreamRecorder` writes through spd-data's `RealEpisodeWriter`, the one writer of the layout, so
+there is one crash-safety design (see `spd_data._real_episode`): default HDF5 format (plain `h5py.File`
+opens a SIGKILLed recorder's files), rows flushed together at least every `flush_every_s` (0.25 s) before
+`n_rows`, JPEG files reopened after each flush; a SIGKILL loses at most the last second and every row below
+`n_rows` reads back. Each sample is checked against the stream's schema before it is buffered: a bad one is
+counted (`rejected` in episode.json) and dropped; the recording goes on.
+
+The recorder node (`run_recorder_node`) checks every message against its `spd_hw._messages` class first
+(shape, dtype; non-finite commands), counts and drops bad ones (`rejects` in its stats), and never marks an
+episode COMPLETE after an exception: only a clean stop (pedal, SIGTERM) writes COMPLETE.
 
 Before recording starts (`preflight_episode_root`), the root must be a writable directory with at least
 `min_free_bytes` free; otherwise `RecorderError` says which. A write error during recording (disk full)
@@ -37,7 +42,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import importlib.metadata
-import json
 import logging
 import os
 import shutil
@@ -50,7 +54,8 @@ from typing import Any
 import h5py
 import numpy as np
 
-from spd_hw._errors import RecorderError, UnknownNameError
+import spd_data
+from spd_hw._errors import MalformedMessage, RecorderError, UnknownNameError
 from spd_hw._node_settings import RecorderSettings
 
 _log = logging.getLogger(__name__)
@@ -147,77 +152,11 @@ def software_versions() -> dict[str, str]:
     return out
 
 
-class _StreamFile:
-    def __init__(self, path: Path, name: str, spec: StreamSpec, chunk_rows: int):
-        self.f = h5py.File(path, "x")
-        self.f.attrs["schema"] = SCHEMA
-        self.f.attrs["schema_version"] = SCHEMA_VERSION
-        self.f.attrs["stream"] = name
-        self.f.attrs["rate_hz"] = spec.rate_hz
-        self.spec = spec
-        self.ds = {
-            "t_ns": self.f.create_dataset("t_ns", (0,), np.int64, maxshape=(None,), chunks=(chunk_rows,))
-        }
-        for ds_name, (dtype, shape) in spec.datasets.items():
-            self.ds[ds_name] = self.f.create_dataset(
-                ds_name, (0, *shape), dtype, maxshape=(None, *shape), chunks=(chunk_rows, *shape)
-            )
-        self.n_rows_ds = self.f.create_dataset("n_rows", data=np.zeros(1, np.int64))
-        self.complete_ds = self.f.create_dataset("complete", data=np.zeros(1, np.uint8))
-        self.f.flush()
-        self.rows: list[tuple[int, dict]] = []
-        self.n = 0
-        self.last_t_ns = -1
-        self.dropped = 0
-
-    def append(self, t_ns: int, data: dict) -> bool:
-        if t_ns <= self.last_t_ns:
-            self.dropped += 1  # time must strictly increase (a duplicate or a restarted publisher's old data)
-            return False
-        self.last_t_ns = t_ns
-        self.rows.append((t_ns, data))
-        return True
-
-    def flush(self) -> None:
-        if self.rows:
-            k = len(self.rows)
-            n1 = self.n + k
-            for ds in self.ds.values():
-                ds.resize(n1, axis=0)
-            self.ds["t_ns"][self.n : n1] = np.array([t for t, _ in self.rows], np.int64)
-            for name, (dtype, shape) in self.spec.datasets.items():
-                if dtype is VLEN_U8:  # row by row: equal-length rows would broadcast as a 2-D block
-                    for j, (_, d) in enumerate(self.rows):
-                        self.ds[name][self.n + j] = np.asarray(d[name], np.uint8).reshape(-1)
-                else:
-                    col = np.stack([np.asarray(d[name], dtype).reshape(shape) for _, d in self.rows])
-                    self.ds[name][self.n : n1] = col
-            self.rows = []
-            self.f.flush()  # the rows first ...
-            self.n = n1
-            self.n_rows_ds[0] = n1  # ... then the count of whole rows, flushed on its own
-        self.f.flush()
-
-    def close(self, complete: bool) -> None:
-        try:
-            self.flush()
-            if complete:
-                self.complete_ds[0] = 1
-                self.f.flush()
-        finally:
-            self.f.close()
-
-    def abandon(self) -> None:
-        """After a failed write: close without writing anything more (errors ignored)."""
-        with contextlib.suppress(Exception):
-            self.f.close()
-
-
 class StreamRecorder:
-    """Record one real-robot episode as one crash-safe HDF5 file per stream (`spd.real_episode`, layout above).
+    """Record one episode. `append(stream, t_ns, **data)` per sample; `close()` finishes it.
 
-    `append(stream, t_ns, **data)` per sample (`t_ns` monotonic [ns], data shapes per `EPISODE_STREAMS`); `close()`
-    finishes it. The recorder node (`run_recorder_node`) runs one per episode."""
+    A thin layer over `spd_data.RealEpisodeWriter` (the one writer): the root's preflight, the episode id,
+    the recorder's metadata (host, software versions) and every dataset of `EPISODE_STREAMS` per file."""
 
     def __init__(
         self,
@@ -237,118 +176,82 @@ class StreamRecorder:
         self.episode_id = (
             episode_id or time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid()}-{time.monotonic_ns() % 10**6:06d}"
         )
-        self.path = root / self.episode_id
-        try:
-            self.path.mkdir()
-        except FileExistsError:
-            raise RecorderError(f"episode {self.path} exists; refusing to overwrite it") from None
-        self.flush_every_s = flush_every_s
-        self.stop_free_bytes = stop_free_bytes
-        self.start_ns = time.monotonic_ns()
-        self.meta = {
-            "episode_id": self.episode_id,
-            "schema": SCHEMA,
-            "schema_version": SCHEMA_VERSION,
-            "start_ns": self.start_ns,
-            "stop_ns": None,
-            "start_unix_s": time.time(),
+        meta = {
             "host": socket.gethostname(),
             "software_versions": software_versions(),
             "streams": list(streams),
             **(metadata or {}),
         }
-        self._write_meta()
-        self.files = {
-            s: _StreamFile(self.path / f"{s}.h5", s, EPISODE_STREAMS[s], chunk_rows) for s in streams
-        }
-        self._last_flush = time.monotonic()
-        self.error: str | None = None
-        self.failed: set[str] = set()
-        self.closed = False
+        try:
+            self.writer = spd_data.RealEpisodeWriter(
+                root,
+                self.episode_id,
+                meta,
+                streams={s: tuple(EPISODE_STREAMS[s].datasets) for s in streams},
+                flush_every_s=flush_every_s,
+                chunk_rows=chunk_rows,
+                stop_free_bytes=stop_free_bytes,
+            )
+        except spd_data.EpisodeFormatError as e:
+            raise RecorderError(
+                f"episode {root / self.episode_id} exists; refusing to overwrite it ({e})"
+            ) from None
+        self.path = self.writer.path
+        self.meta = self.writer.meta
+        self.rejected = 0
 
-    def _write_meta(self) -> None:
-        tmp = self.path / "episode.json.tmp"
-        tmp.write_text(json.dumps(self.meta, indent=2, sort_keys=True, default=str))
-        os.replace(tmp, self.path / "episode.json")
+    @property
+    def closed(self) -> bool:
+        return self.writer.closed
+
+    @property
+    def error(self) -> str | None:
+        return self.writer.error
 
     def append(self, stream: str, t_ns: int, **data) -> bool:
-        """Queue one sample (flushed within `flush_every_s`). False if dropped (time not increasing)."""
+        """Check and queue one sample (flushed within `flush_every_s`). False if dropped: time not increasing,
+        the recording stopped, or the sample does not fit the stream's schema (counted in `rejected`)."""
         if self.closed:
             return False
-        f = self.files.get(stream)
-        if f is None:
-            raise UnknownNameError("stream", stream, self.files)
-        missing = [k for k in f.spec.datasets if k not in data]
-        if missing:
-            raise RecorderError(f"{stream}: sample lacks {missing}")
-        ok = f.append(int(t_ns), data)
-        self.maybe_flush()
-        return ok
+        if stream not in self.writer.files:
+            raise UnknownNameError("stream", stream, self.writer.files)
+        try:
+            return self.writer.append(stream, t_ns, **data)
+        except spd_data.EpisodeFormatError as e:
+            self.rejected += 1
+            if self.rejected == 1 or self.rejected % 100 == 0:
+                _log.warning("recorder: rejected sample #%d: %s", self.rejected, e)
+            return False
 
     def maybe_flush(self) -> None:
-        if time.monotonic() - self._last_flush >= self.flush_every_s:
-            self.flush()
+        self.writer.maybe_flush()
 
     def flush(self) -> None:
-        self._last_flush = time.monotonic()
-        try:
-            free = shutil.disk_usage(self.path).free
-        except OSError:
-            free = None
-        if free is not None and free < self.stop_free_bytes:
-            self._fail(
-                f"disk nearly full ({free / 2**20:.0f} MiB free < {self.stop_free_bytes / 2**20:.0f} MiB)",
-                clean=True,
-            )
-            return
-        for name, f in self.files.items():
-            try:
-                f.flush()
-            except (OSError, RuntimeError) as e:  # h5py raises RuntimeError for some failed writes
-                self.failed.add(name)
-                self._fail(f"writing {name}.h5 failed (disk full?): {e}", clean=False)
-                return
-
-    def _fail(self, error: str, clean: bool) -> None:
-        _log.error("recorder: %s; stopping the recording, keeping what was written", error)
-        self.error = error
-        self.close(complete=False)
+        self.writer.flush()
 
     def counts(self) -> dict[str, int]:
-        return {s: f.n + len(f.rows) for s, f in self.files.items()}
+        return self.writer.counts()
 
     def close(self, complete: bool = True) -> None:
         """Flush and close every file, rewrite episode.json, then (if `complete`) write COMPLETE last."""
-        if self.closed:
-            return
-        self.closed = True
-        complete = complete and self.error is None
-        for name, f in self.files.items():
-            if name in self.failed:
-                f.abandon()
-                continue
-            try:
-                f.close(complete)
-            except (OSError, RuntimeError) as e:
-                self.error = self.error or f"closing {name}.h5 failed: {e}"
-                complete = False
-                f.abandon()
-        self.meta.update(
-            stop_ns=time.monotonic_ns(),
-            samples={s: f.n for s, f in self.files.items()},
-            dropped={s: f.dropped for s, f in self.files.items()},
-            error=self.error,
-        )
-        try:
-            self._write_meta()
-            if complete and self.error is None:
-                (self.path / "COMPLETE").write_bytes(b"")
-        except OSError as e:
-            _log.error("recorder: cannot finish %s: %s", self.path, e)
+        self.writer.close(complete=complete)
+
+
+_MESSAGE_CLASSES = {"arm": "ArmState", "hand": "HandState", "cam": "CameraFrame", "command": "JointCommand"}
+
+
+def _checked(stream: str, msg):
+    """The message's dataclass (`spd_hw._messages`), checked against its schema, or `MalformedMessage`."""
+    from spd_hw import _messages
+
+    kind = "cam" if stream.startswith("cam_") else stream.rsplit("_", 1)[-1]
+    cls = getattr(_messages, _MESSAGE_CLASSES[kind])
+    return cls.from_message(msg)
 
 
 def _sample(stream: str, msg) -> tuple[int, dict]:
     """(t_ns, data) of a wire message for `stream` (the topic equals the stream name)."""
+    _checked(stream, msg)  # shape, dtype (and finite commands) before anything is buffered
     f = msg.fields
     if stream == "command":
         return msg.t_ns, {"command": f["q_rad"]}
@@ -360,7 +263,6 @@ def _sample(stream: str, msg) -> tuple[int, dict]:
 def run_recorder_node(name: str, settings: RecorderSettings, graph) -> int:
     """The recorder process (`RecorderSettings`): records `sources` from the start (`auto_start`) or from
     each press of the pedal's record button to the next."""
-    from spd_hw._errors import MalformedMessage
     from spd_hw._messages import PedalState
     from spd_hw._node import Node
 
@@ -395,7 +297,7 @@ def run_recorder_node(name: str, settings: RecorderSettings, graph) -> int:
     def stop() -> None:
         rec = state["rec"]
         if rec is not None:
-            rec.close(complete=True)
+            rec.close(complete=state.get("crashed") is None)  # an exception never marks an episode COMPLETE
             _log.info("%s: episode %s closed (%s)", name, rec.path, rec.meta.get("samples"))
         state["rec"] = None
 
@@ -416,17 +318,32 @@ def run_recorder_node(name: str, settings: RecorderSettings, graph) -> int:
                     continue
                 try:
                     t_ns, data = _sample(msg.topic, msg)
-                    rec.append(msg.topic, t_ns, **data)
-                except (MalformedMessage, KeyError, ValueError) as e:
+                    rejected_before = rec.rejected
+                    ok = rec.append(msg.topic, t_ns, **data)
+                except MalformedMessage as e:
+                    node.rejects.reject(e)
+                    continue
+                except (KeyError, ValueError, TypeError) as e:
                     node.rejects.reject(MalformedMessage("schema", f"{msg.topic}: {e}"))
+                    continue
+                if not ok and rec.rejected > rejected_before:
+                    node.rejects.reject(MalformedMessage("schema", f"{msg.topic}: does not fit the stream"))
         if rec is not None and not rec.closed:
             rec.maybe_flush()
+
+    def guarded_tick() -> None:
+        try:
+            tick()
+        except BaseException as e:
+            state["crashed"] = f"{type(e).__name__}: {e}"
+            _log.exception("%s: recorder tick failed; the episode stays incomplete", name)
+            raise
 
     node.stats_hook = lambda: {
         "episodes": state["episodes"],
         "samples": state["rec"].counts() if state["rec"] is not None else {},
     }
     node.on_stop.append(stop)
-    node.spin(settings.rate_hz, tick)
+    node.spin(settings.rate_hz, guarded_tick)
     node.close()
     return 0

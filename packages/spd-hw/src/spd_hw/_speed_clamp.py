@@ -9,7 +9,7 @@ Per policy step of `dt_s` [s], for every joint j of the 56-D command (`spd_sim.j
     out_j = prev_j + clip(a_j - prev_j, -v_j * dt_s, +v_j * dt_s)     v_j = arm or hand limit [rad/s]
 
 so a command never leaves the joint range or moves faster than the limit from the previous command, whatever
-the policy sends. It is the policy-side layer; on the real robot spd-hw's followers (reference speed,
+the policy sends. A non-finite `a_j` (NaN, inf) holds `prev_j` and counts as changed: NaN never leaves here. It is the policy-side layer; on the real robot spd-hw's followers (reference speed,
 torque budget) and watchdogs stay the fail-safe behind it. The policy node (`spd deploy --real`) and the
 sim rollout (`spd_vr._policy_rollout`) both filter through it.
 """
@@ -53,6 +53,9 @@ class JointSpeedClamp:
     def safe_command(self, a_rad: np.ndarray, prev_rad: np.ndarray, dt_s: float) -> tuple[np.ndarray, int]:
         """(command (56,) [rad], joints the speed limit changed): `a_rad` clipped into the joint limits, then
         speed-limited against the previous command `prev_rad` over `dt_s` [s]."""
-        a = joints.clip_to_limits(np.asarray(a_rad, np.float64))
-        safe = self.apply(a, prev_rad, dt_s)
-        return safe, int(np.count_nonzero(np.abs(safe - a) > 1e-9))
+        raw = np.asarray(a_rad, np.float64)
+        prev = np.asarray(prev_rad, np.float64)
+        bad = ~np.isfinite(raw)
+        a = joints.clip_to_limits(np.where(bad, prev, raw))
+        safe = self.apply(a, prev, dt_s)
+        return safe, int(np.count_nonzero((np.abs(safe - a) > 1e-9) | bad))

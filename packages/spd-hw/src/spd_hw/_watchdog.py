@@ -2,10 +2,12 @@
 
 Faults (checked every follower tick, 120 Hz):
     stale_command   no leader command for `command_timeout_s` (after the first one)
-    lost_feedback   a motor left the last `feedback_timeout_cycles` commands unanswered (100 ms at 250 Hz), or
-                    the servo thread has not completed a cycle for `servo_stall_s`. Counting unanswered
-                    commands, not wall time, keeps a host stall (every thread of the process descheduled,
-                    nothing sent) from reading as lost feedback; a stalled host is the firmware timeout's job.
+    lost_feedback   a motor's last reply is older than `feedback_timeout_s` (100 ms) while at least
+                    `feedback_min_unanswered` (3) commands to it went unanswered, or the servo thread has not
+                    completed a cycle for `servo_stall_s`. The bound is in time, whatever rate the servo loop
+                    reaches under load; requiring unanswered commands keeps a host stall (every thread of the
+                    process descheduled, nothing sent) from reading as lost feedback: a stalled host is the
+                    firmware timeout's job.
     motor_error     a motor reports an error state (0x8..0xE) or DISABLED while it should be enabled
     out_of_range    a reading outside the joint limits by more than `range_margin_rad`, a speed above
                     `max_speed_rad_s`, or a temperature above `max_temp_c`
@@ -54,8 +56,10 @@ FAULT_CODES: dict[str, int] = {
 class WatchdogConfig:
     command_timeout_s: float = 0.25
     """15 leader periods at 60 Hz."""
-    feedback_timeout_cycles: int = 25
-    """Unanswered servo cycles per motor: 100 ms at 250 Hz."""
+    feedback_timeout_s: float = 0.1
+    """A motor whose last reply is older than this [s] (with unanswered commands) has lost feedback."""
+    feedback_min_unanswered: int = 3
+    """...provided at least this many commands to it went unanswered (nothing sent is not lost feedback)."""
     servo_stall_s: float = 0.5
     damped_hold_s: float = 0.5
     range_margin_rad: float = 0.15
@@ -95,10 +99,14 @@ class Watchdog:
         if st.fault:
             self.fault_detail = st.fault
             return "internal"
-        late = np.flatnonzero(st.unanswered > c.feedback_timeout_cycles)
+        age_ns = now_ns - st.last_reply_ns
+        late = np.flatnonzero(
+            (st.unanswered >= c.feedback_min_unanswered) & (age_ns > c.feedback_timeout_s * 1e9)
+        )
         if len(late):
             self.fault_detail = (
-                f"joints {[int(i) + 1 for i in late]} left {c.feedback_timeout_cycles}+ commands unanswered"
+                f"joints {[int(i) + 1 for i in late]}: no reply for {np.max(age_ns[late]) / 1e6:.0f} ms "
+                f"({int(np.max(st.unanswered[late]))} commands unanswered)"
             )
             return "lost_feedback"
         if st.last_cycle_ns and now_ns - st.last_cycle_ns > c.servo_stall_s * 1e9:

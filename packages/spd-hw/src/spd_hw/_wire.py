@@ -61,6 +61,7 @@ REJECT_REASONS: tuple[str, ...] = (
     "byte_length",
     "misaligned",
     "schema",
+    "non_finite",
 )
 
 _log = logging.getLogger(__name__)
