@@ -64,11 +64,96 @@ DM4340 = MotorClass(armature_kgm2=0.032, force_limit_nm=28.0, kp_nm_per_rad=40.0
 
 
 @dataclasses.dataclass(frozen=True)
-class CameraIntrinsics:
-    """Pinhole intrinsics of a RealSense D405-like camera at the training resolution.
+class PinholeIntrinsics:
+    """A pinhole camera as RealSense (`rs2_intrinsics`) and OpenCV describe one, lens distortion not modelled.
 
-    The D405 colour stream has about 87 x 58 degrees field of view (16:9). SPD renders 224 x 168 (4:3): we
-    keep the 58 degree vertical field of view, which gives about 74 degrees horizontally.
+    A point (x right, y down, z forward) [m] in the camera's optical frame lands on pixel
+    (u, v) = (fx_px x / z + cx_px, fy_px y / z + cy_px) [px], where (0, 0) is the centre of the top-left pixel
+    and (width_px - 1, height_px - 1) the centre of the bottom-right one (librealsense's pixel convention).
+    """
+
+    width_px: int
+    height_px: int
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+
+    def __post_init__(self) -> None:
+        if self.width_px <= 0 or self.height_px <= 0 or self.fx_px <= 0 or self.fy_px <= 0:
+            raise InvalidInputError(
+                f"pinhole intrinsics need a positive size and focal lengths, got {self.width_px} x "
+                f"{self.height_px} px, fx {self.fx_px}, fy {self.fy_px}"
+            )
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """(3, 3) camera matrix K: homogeneous pixel = K @ p_cam."""
+        return np.array([[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]])
+
+    def project(self, p_cam_m: np.ndarray) -> np.ndarray:
+        """(..., 3) points [m] in the optical frame (z > 0 in front) -> (..., 2) pixel (u, v) [px]."""
+        p = np.asarray(p_cam_m, float)
+        return np.stack(
+            [
+                self.fx_px * p[..., 0] / p[..., 2] + self.cx_px,
+                self.fy_px * p[..., 1] / p[..., 2] + self.cy_px,
+            ],
+            -1,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorCrop:
+    """The window of a sensor's frame that, resized to the sim camera's size, has the sim camera's intrinsics.
+
+    The window is whole sensor pixels, columns [x0_px, x0_px + width_px), rows [y0_px, y0_px + height_px); it
+    may reach past the frame when the sensor sees less than the sim camera (`pad_px` > 0: those pixels are
+    black). Resizing it to `out_width_px` x `out_height_px` maps sensor pixel u to (u - x0_px + 0.5) * sx - 0.5
+    (the pixel-area convention of OpenCV's resize), sx = out_width_px / width_px, and the same for v.
+    """
+
+    x0_px: int
+    y0_px: int
+    width_px: int
+    height_px: int
+    out_width_px: int
+    out_height_px: int
+    sensor_width_px: int
+    sensor_height_px: int
+
+    @property
+    def pad_px(self) -> int:
+        """Most pixels the window reaches past any edge of the sensor's frame (0 when it lies inside)."""
+        return max(
+            0,
+            -self.x0_px,
+            -self.y0_px,
+            self.x0_px + self.width_px - self.sensor_width_px,
+            self.y0_px + self.height_px - self.sensor_height_px,
+        )
+
+    def output_intrinsics(self, sensor: PinholeIntrinsics) -> PinholeIntrinsics:
+        """The intrinsics of `sensor`'s frame after this crop and resize (compare with the sim camera's)."""
+        sx, sy = self.out_width_px / self.width_px, self.out_height_px / self.height_px
+        return PinholeIntrinsics(
+            self.out_width_px,
+            self.out_height_px,
+            sensor.fx_px * sx,
+            sensor.fy_px * sy,
+            (sensor.cx_px - self.x0_px + 0.5) * sx - 0.5,
+            (sensor.cy_px - self.y0_px + 0.5) * sy - 0.5,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraIntrinsics:
+    """The sim (and training) camera: a centred pinhole with square pixels, given by its vertical field of view.
+
+    The D405 colour stream has about 87 x 58 degrees field of view (16:9, 848 x 480). SPD renders 224 x 168
+    (4:3): we keep the 58 degree vertical field of view, which gives 72.9 degrees horizontally. MuJoCo's
+    cameras (`fovy`, `resolution`), the renderers and the real capture (`crop_from` a D405's own intrinsics)
+    all read this one definition, `D405`.
     """
 
     width_px: int = 224
@@ -79,10 +164,56 @@ class CameraIntrinsics:
 
     @property
     def focal_px(self) -> float:
+        """fx = fy [px]: 151.54 px for 58 degrees over 168 px."""
         return 0.5 * self.height_px / np.tan(np.deg2rad(self.fovy_deg) / 2)
+
+    @property
+    def pinhole(self) -> PinholeIntrinsics:
+        """These intrinsics as a `PinholeIntrinsics`: principal point at the image centre, ((W-1)/2, (H-1)/2)."""
+        f = self.focal_px
+        return PinholeIntrinsics(
+            self.width_px, self.height_px, f, f, (self.width_px - 1) / 2, (self.height_px - 1) / 2
+        )
+
+    def crop_from(self, sensor: PinholeIntrinsics) -> SensorCrop:
+        """The crop of `sensor`'s frame that, resized to this camera's size, maps the sensor's principal point
+        and focal lengths onto this camera's: window width fx * W / f and height fy * H / f (rounded to whole
+        pixels), centred on the principal point. Whole pixels leave the two within 0.25 px anywhere in the
+        image (0.16 px for `D405_COLOR`; see `SensorCrop.output_intrinsics`). Lens distortion is not corrected."""
+        x0, w = _crop_axis(sensor.cx_px, sensor.fx_px, self.width_px, self.focal_px)
+        y0, h = _crop_axis(sensor.cy_px, sensor.fy_px, self.height_px, self.focal_px)
+        return SensorCrop(x0, y0, w, h, self.width_px, self.height_px, sensor.width_px, sensor.height_px)
+
+
+def _crop_axis(c_px: float, f_sensor_px: float, n_out_px: int, f_out_px: float) -> tuple[int, int]:
+    """(start, length) [px] of the whole-pixel window along one axis whose resize to `n_out_px` best maps a
+    sensor (principal point `c_px`, focal `f_sensor_px`) onto a centred camera of focal `f_out_px`: of the
+    floor/ceil neighbours of the exact window, the one with the least error at the image's two edges (the
+    error is linear in the pixel, so its largest value is at an edge)."""
+    length = f_sensor_px * n_out_px / f_out_px
+    start = c_px + 0.5 - length / 2
+    best, best_err = (0, 1), np.inf
+    for n in {int(np.floor(length)), int(np.ceil(length))} - {0}:
+        for x0 in {int(np.floor(start)), int(np.ceil(start))}:
+            scale = n_out_px / n
+            errs = []
+            for u_out in (-0.5, n_out_px - 0.5):  # the image's edges, in output pixels
+                u = (u_out + 0.5) / scale - 0.5 + x0  # sensor pixel that lands there
+                errs.append(abs((u - c_px) * f_out_px / f_sensor_px + (n_out_px - 1) / 2 - u_out))
+            if max(errs) < best_err:
+                best, best_err = (x0, n), max(errs)
+    return best
 
 
 D405 = CameraIntrinsics()
+
+D405_COLOR = PinholeIntrinsics(
+    width_px=848, height_px=480, fx_px=426.564, fy_px=426.564, cx_px=434.611, cy_px=239.5
+)
+"""A real D405's colour stream at 848 x 480 (nominal): focal lengths and ppx as one unit's factory calibration
+reports them (89.7 x 58.7 degrees), ppy at the frame centre. The RealSense capture reads each camera's own
+intrinsics from the device; this is the emulated capture's and the tests' camera. `D405.crop_from(D405_COLOR)`
+is the window x 120..749, y 4..475 (630 x 472 px) resized to 224 x 168."""
 
 
 @dataclasses.dataclass(frozen=True)
