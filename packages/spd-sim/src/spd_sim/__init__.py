@@ -35,12 +35,15 @@ from spd_sim._progress_rubrics import SpellingWord as SpellingWord
 from spd_sim._progress_rubrics import make_rubric as make_rubric
 from spd_sim._robot import CAMERA_NAMES as CAMERA_NAMES
 from spd_sim._robot import D405 as D405
+from spd_sim._robot import D405_COLOR as D405_COLOR
 from spd_sim._robot import FINGERTIP_SITES as FINGERTIP_SITES
 from spd_sim._robot import HOME_ARM_Q_RAD as HOME_ARM_Q_RAD
 from spd_sim._robot import PALM_BODIES as PALM_BODIES
 from spd_sim._robot import WRIST_SITES as WRIST_SITES
 from spd_sim._robot import CameraIntrinsics as CameraIntrinsics
+from spd_sim._robot import PinholeIntrinsics as PinholeIntrinsics
 from spd_sim._robot import RobotConfig as RobotConfig
+from spd_sim._robot import SensorCrop as SensorCrop
 from spd_sim._robot import actuator_ids as actuator_ids
 from spd_sim._robot import add_robot as add_robot
 from spd_sim._robot import home_qpos as home_qpos
@@ -75,6 +78,7 @@ __version__ = "0.1.0"
 __all__ = [
     "CAMERA_NAMES",
     "D405",
+    "D405_COLOR",
     "DEFAULT_PHYSICS",
     "FINGERTIP_SITES",
     "HOME_ARM_Q_RAD",
@@ -92,6 +96,7 @@ __all__ = [
     "MenagerieModelError",
     "MissingDependencyError",
     "PhysicsOptions",
+    "PinholeIntrinsics",
     "RobotConfig",
     "Rubric",
     "Sampler",
@@ -99,6 +104,7 @@ __all__ = [
     "SceneConfig",
     "SceneObject",
     "SceneView",
+    "SensorCrop",
     "SpdSimError",
     "SpellingFirstLetter",
     "SpellingWord",
