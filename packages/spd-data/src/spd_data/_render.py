@@ -48,7 +48,7 @@ from spd_data._training_format import (
     task_scene_model,
     write_images,
 )
-from spd_sim import CAMERA_NAMES
+from spd_sim import CAMERA_NAMES, D405
 
 VISUAL_GROUPS = (0, 1, 2)
 COLLISION_GROUP = 3
@@ -58,8 +58,11 @@ STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
 @dataclasses.dataclass(frozen=True)
 class RenderConfig:
-    width_px: int = 224
-    height_px: int = 168
+    """Image size of both renderers: spd-sim's camera (`spd_sim.D405`, 224 x 168). The field of view is the
+    model camera's own (`cam_fovy`, set from `D405.fovy_deg` by spd-sim), read by MuJoCo and MuJoCo Warp."""
+
+    width_px: int = D405.width_px
+    height_px: int = D405.height_px
     cameras: tuple[str, ...] = CAMERA_NAMES
 
 
