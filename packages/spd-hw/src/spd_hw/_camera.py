@@ -4,13 +4,20 @@ Backends (`CAMERA_BACKENDS`), each `read() -> (rgb (H, W, 3) uint8, capture_t_ns
     sim        renders one of spd-sim's cameras (`spd_sim.CAMERA_NAMES`) with `mujoco.Renderer` at 224x168;
                the robot pose comes from the arm and hand state topics (`set_robot_q`). MUJOCO_GL defaults to
                `egl` (headless) when unset.
-    opencv     `cv2.VideoCapture(device)` (a V4L2 index or a path/URL).
+    opencv     `cv2.VideoCapture(device)` (a V4L2 index or a path/URL); with the device's `intrinsics` the same
+               crop as realsense, without them a centre crop to 4:3 (never a squash).
     realsense  pyrealsense2 (optional extra `spd-hw[realsense]`), colour stream of the camera `serial`.
+
+Real frames go through `crop_to_sim`: the window `spd_sim.D405.crop_from(sensor intrinsics)` of the 848x480
+frame (for the nominal `spd_sim.D405_COLOR`: x 120..749, y 4..475), area-resized to 224x168, so that a point
+lands on the pixel where the sim camera (58 degrees vertical, 4:3) sees it. A straight resize of the 16:9
+frame would squash it (up to 20 px off at the image edge).
 The camera process publishes `cam_<camera>` (`CameraFrame`: JPEG bytes + capture time) at 30 fps.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import logging
 import os
@@ -23,7 +30,7 @@ from spd_hw._launcher import GraphConfig
 from spd_hw._messages import ArmState, CameraFrame, HandState
 from spd_hw._node import Node
 from spd_hw._node_settings import CameraSettings
-from spd_sim import D405, joints
+from spd_sim import D405, D405_COLOR, CameraIntrinsics, PinholeIntrinsics, SensorCrop, joints
 from spd_sim.rates import CAMERA_FPS
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -51,6 +58,51 @@ def decode_jpeg(jpeg: np.ndarray) -> np.ndarray:
     if bgr is None:
         raise SpdHwError("not a decodable JPEG")
     return bgr[..., ::-1]
+
+
+def sim_camera_for(width_px: int, height_px: int) -> CameraIntrinsics:
+    """spd-sim's camera (`D405`: 58 degrees vertical) at an output size of `width_px` x `height_px`."""
+    return dataclasses.replace(D405, width_px=width_px, height_px=height_px)
+
+
+def centre_crop(sensor_width_px: int, sensor_height_px: int, sim: CameraIntrinsics = D405) -> SensorCrop:
+    """The largest centred window of a sensor frame with `sim`'s aspect ratio (a source without intrinsics:
+    square pixels kept, field of view unmatched)."""
+    aspect = sim.width_px / sim.height_px
+    w = min(sensor_width_px, round(sensor_height_px * aspect))
+    h = min(sensor_height_px, round(w / aspect))
+    x0, y0 = (sensor_width_px - w) // 2, (sensor_height_px - h) // 2
+    return SensorCrop(x0, y0, w, h, sim.width_px, sim.height_px, sensor_width_px, sensor_height_px)
+
+
+def crop_to_sim(rgb: np.ndarray, crop: SensorCrop) -> np.ndarray:
+    """(H, W, 3) sensor frame -> (crop.out_height_px, crop.out_width_px, 3): `crop`'s window (black where it
+    reaches past the frame), area-resized (OpenCV INTER_AREA: sensor pixel u -> (u - x0 + 0.5) sx - 0.5)."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    if (w, h) != (crop.sensor_width_px, crop.sensor_height_px):
+        raise SpdHwError(
+            f"camera frame is {w}x{h} px but the crop was made for {crop.sensor_width_px}x"
+            f"{crop.sensor_height_px} px (the stream's intrinsics)"
+        )
+    pad = crop.pad_px
+    if pad:
+        rgb = cv2.copyMakeBorder(rgb, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+    x0, y0 = crop.x0_px + pad, crop.y0_px + pad
+    window = rgb[y0 : y0 + crop.height_px, x0 : x0 + crop.width_px]
+    return cv2.resize(window, (crop.out_width_px, crop.out_height_px), interpolation=cv2.INTER_AREA)
+
+
+def _warn_if_padded(camera: str, sensor: PinholeIntrinsics, crop: SensorCrop) -> None:
+    if crop.pad_px:
+        _log.warning(
+            "camera %r sees less than the sim camera (%.1f degrees vertically, sim %.1f): %d px of black border",
+            camera,
+            np.rad2deg(2 * np.arctan(sensor.height_px / 2 / sensor.fy_px)),
+            D405.fovy_deg,
+            crop.pad_px,
+        )
 
 
 def _render_model():
@@ -118,32 +170,47 @@ class SimCamera:
 
 
 class OpenCvCamera:
+    """`cv2.VideoCapture(device)`. With the device's `intrinsics` (a `PinholeIntrinsics`, or its fields as a
+    dict) frames get the sim camera's intrinsics (`crop_to_sim`); without, a centre crop to the sim camera's
+    aspect ratio (4:3), then the resize."""
+
     def __init__(
-        self, camera: str, device: int | str = 0, width_px: int = WIDTH_PX, height_px: int = HEIGHT_PX
+        self,
+        camera: str,
+        device: int | str = 0,
+        width_px: int = WIDTH_PX,
+        height_px: int = HEIGHT_PX,
+        intrinsics: PinholeIntrinsics | dict | None = None,
     ):
         import cv2
 
-        self.cv2 = cv2
         self.cap = cv2.VideoCapture(device)
         if not self.cap.isOpened():
             raise SpdHwError(f"camera {camera!r}: OpenCV cannot open device {device!r}")
-        self.size = (width_px, height_px)
+        self.camera = camera
+        self.sim = sim_camera_for(width_px, height_px)
+        self.sensor = PinholeIntrinsics(**intrinsics) if isinstance(intrinsics, dict) else intrinsics
+        self.crop: SensorCrop | None = None
+        if self.sensor is not None:
+            self.crop = self.sim.crop_from(self.sensor)
+            _warn_if_padded(camera, self.sensor, self.crop)
 
     def read(self) -> tuple[np.ndarray, int]:
         ok, bgr = self.cap.read()
         t_ns = time.monotonic_ns()
         if not ok:
             raise SpdHwError("OpenCV capture returned no frame")
-        if (bgr.shape[1], bgr.shape[0]) != self.size:
-            bgr = self.cv2.resize(bgr, self.size, interpolation=self.cv2.INTER_AREA)
-        return bgr[..., ::-1], t_ns
+        if self.crop is None:
+            self.crop = centre_crop(bgr.shape[1], bgr.shape[0], self.sim)
+        return crop_to_sim(bgr, self.crop)[..., ::-1], t_ns
 
     def close(self) -> None:
         self.cap.release()
 
 
 class RealSenseCamera:
-    """RealSense D405 colour stream (848x480 at 30 fps, resized to 224x168)."""
+    """RealSense D405 colour stream, 848x480 at 30 fps, through `crop_to_sim` with the camera's own factory
+    intrinsics (read from the stream at start) to the sim camera's 224x168, 58 degrees vertical."""
 
     def __init__(
         self, camera: str, serial: str | None = None, width_px: int = WIDTH_PX, height_px: int = HEIGHT_PX
@@ -155,22 +222,24 @@ class RealSenseCamera:
                 "camera backend 'realsense' needs pyrealsense2: install the extra `spd-hw[realsense]`, "
                 "or use backend 'opencv' or 'sim'"
             ) from e
-        import cv2
-
-        self.cv2 = cv2
         self.pipeline = rs.pipeline()
         cfg = rs.config()
         if serial:
             cfg.enable_device(serial)
-        cfg.enable_stream(rs.stream.color, 848, 480, rs.format.rgb8, CAMERA_FPS)
-        self.pipeline.start(cfg)
-        self.size = (width_px, height_px)
+        cfg.enable_stream(
+            rs.stream.color, D405_COLOR.width_px, D405_COLOR.height_px, rs.format.rgb8, CAMERA_FPS
+        )
+        profile = self.pipeline.start(cfg)
+        intr = profile.get_stream(rs.stream.color).as_video_stream_profile().get_intrinsics()
+        self.sensor = PinholeIntrinsics(intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy)
+        self.crop = sim_camera_for(width_px, height_px).crop_from(self.sensor)
+        _warn_if_padded(camera, self.sensor, self.crop)
 
     def read(self) -> tuple[np.ndarray, int]:
         frames = self.pipeline.wait_for_frames()
         t_ns = time.monotonic_ns()
         rgb = np.asanyarray(frames.get_color_frame().get_data())
-        return self.cv2.resize(rgb, self.size, interpolation=self.cv2.INTER_AREA), t_ns
+        return crop_to_sim(rgb, self.crop), t_ns
 
     def close(self) -> None:
         self.pipeline.stop()
