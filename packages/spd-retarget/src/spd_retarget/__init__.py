@@ -12,6 +12,11 @@ from spd_retarget._calibration import calibration_samples_from_keypoints as cali
 from spd_retarget._calibration import fit_calibration as fit_calibration
 from spd_retarget._calibration import load_calibration as load_calibration
 from spd_retarget._calibration import save_calibration as save_calibration
+from spd_retarget._calibration_routine import MAX_FIT_RESIDUAL_MM as MAX_FIT_RESIDUAL_MM
+from spd_retarget._calibration_routine import POSE_PROMPTS as POSE_PROMPTS
+from spd_retarget._calibration_routine import CalibrationResult as CalibrationResult
+from spd_retarget._calibration_routine import CalibrationRoutine as CalibrationRoutine
+from spd_retarget._calibration_routine import CalibrationRoutineConfig as CalibrationRoutineConfig
 from spd_retarget._clutch import R_WORLD_WEBXR as R_WORLD_WEBXR
 from spd_retarget._clutch import ClutchConfig as ClutchConfig
 from spd_retarget._clutch import WristClutch as WristClutch
@@ -42,6 +47,17 @@ from spd_retarget._keypoints import fingertips_in_palm as fingertips_in_palm
 from spd_retarget._keypoints import keypoints_in_palm as keypoints_in_palm
 from spd_retarget._keypoints import keypoints_valid as keypoints_valid
 from spd_retarget._keypoints import palm_frame as palm_frame
+from spd_retarget._operator_calibration import NOMINAL_OPERATOR as NOMINAL_OPERATOR
+from spd_retarget._operator_calibration import OPERATOR_CALIBRATION_FORMAT as OPERATOR_CALIBRATION_FORMAT
+from spd_retarget._operator_calibration import OPERATOR_CALIBRATION_VERSION as OPERATOR_CALIBRATION_VERSION
+from spd_retarget._operator_calibration import OPERATORS_DIR_ENV as OPERATORS_DIR_ENV
+from spd_retarget._operator_calibration import OperatorCalibration as OperatorCalibration
+from spd_retarget._operator_calibration import known_operators as known_operators
+from spd_retarget._operator_calibration import load_operator_calibration as load_operator_calibration
+from spd_retarget._operator_calibration import operator_calibration_path as operator_calibration_path
+from spd_retarget._operator_calibration import operators_dir as operators_dir
+from spd_retarget._operator_calibration import read_operator_calibration as read_operator_calibration
+from spd_retarget._operator_calibration import save_operator_calibration as save_operator_calibration
 from spd_retarget._quaternion import mat_from_wxyz as mat_from_wxyz
 from spd_retarget._quaternion import wxyz_from_mat as wxyz_from_mat
 from spd_retarget._quaternion import wxyz_to_xyzw as wxyz_to_xyzw
@@ -76,12 +92,21 @@ __all__ = [
     "HAND_IK_METHODS",
     "KEYPOINT_CONVENTIONS",
     "MANUS_KEYPOINTS",
+    "MAX_FIT_RESIDUAL_MM",
+    "NOMINAL_OPERATOR",
+    "OPERATORS_DIR_ENV",
+    "OPERATOR_CALIBRATION_FORMAT",
+    "OPERATOR_CALIBRATION_VERSION",
+    "POSE_PROMPTS",
     "R_WORLD_WEBXR",
     "XRHAND_JOINTS",
     "BoxLimits",
     "CalibrationError",
     "CalibrationFileError",
     "CalibrationRecorder",
+    "CalibrationResult",
+    "CalibrationRoutine",
+    "CalibrationRoutineConfig",
     "ClutchConfig",
     "DiffIK",
     "FingertipPositionsTask",
@@ -94,6 +119,7 @@ __all__ = [
     "KeypointConvention",
     "MissingDependencyError",
     "MocapHandConfig",
+    "OperatorCalibration",
     "PoseSmoother",
     "RetargetOutput",
     "RetargetStatus",
@@ -117,16 +143,22 @@ __all__ = [
     "keypoints_in_palm",
     "keypoints_valid",
     "kinematic_hand_model",
+    "known_operators",
     "load_calibration",
+    "load_operator_calibration",
     "mat_from_wxyz",
     "mocap_hand_model",
     "nominal_calibration",
+    "operator_calibration_path",
+    "operators_dir",
     "palm_frame",
     "palm_to_world",
     "pose_keypoints_palm",
+    "read_operator_calibration",
     "robot_reference_fingertips",
     "robot_reference_poses",
     "save_calibration",
+    "save_operator_calibration",
     "serve_retarget_view",
     "wxyz_from_mat",
     "wxyz_to_xyzw",

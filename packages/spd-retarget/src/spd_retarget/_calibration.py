@@ -174,11 +174,16 @@ def load_calibration(path: str | Path) -> HandCalibration:
         raise CalibrationFileError(f"no calibration file at {path}") from e
     except (OSError, json.JSONDecodeError) as e:
         raise CalibrationFileError(f"{path} is not a readable JSON calibration file: {e}") from e
+    return calibration_from_json_dict(data, str(path))
+
+
+def calibration_from_json_dict(data: object, where: str) -> HandCalibration:
+    """A `HandCalibration` from its JSON object (`to_json_dict`); `CalibrationFileError` names `where`."""
     if not isinstance(data, dict) or data.get("format") != CALIBRATION_FORMAT:
-        raise CalibrationFileError(f"{path}: not a {CALIBRATION_FORMAT!r} file")
+        raise CalibrationFileError(f"{where}: not a {CALIBRATION_FORMAT!r} file")
     if data.get("version") != CALIBRATION_VERSION:
         raise CalibrationFileError(
-            f"{path}: calibration format version {data.get('version')!r} is not supported; "
+            f"{where}: calibration format version {data.get('version')!r} is not supported; "
             f"supported versions: {CALIBRATION_VERSION}"
         )
     try:
@@ -200,7 +205,7 @@ def load_calibration(path: str | Path) -> HandCalibration:
             float(data["created_unix_s"]),
         )
     except (KeyError, TypeError, ValueError) as e:
-        raise CalibrationFileError(f"{path}: malformed calibration: {e}") from e
+        raise CalibrationFileError(f"{where}: malformed calibration: {e}") from e
 
 
 class CalibrationRecorder:
