@@ -108,7 +108,7 @@ def write_real_stream(
 
 
 def jpeg_frames(n: int, seed: int = 0, hw=(168, 224)) -> list[np.ndarray]:
-    import cv2
+    cv2 = pytest.importorskip("cv2", reason="real-camera JPEG frames need the jpeg extra: spd-data[jpeg]")
 
     rng = np.random.default_rng(seed)
     frames = []

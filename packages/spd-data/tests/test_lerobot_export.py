@@ -8,6 +8,8 @@ import h5py
 import numpy as np
 import pytest
 
+pytest.importorskip("pyarrow", reason="LeRobot export/import needs the lerobot extra: spd-data[lerobot]")
+
 from spd_data._errors import DatasetError
 from spd_data._lerobot_export import export_lerobot, import_lerobot
 from spd_data._training_format import read_index
