@@ -5,7 +5,18 @@ import sys
 
 def test_bench_sim_prints_one_json_object_with_named_units():
     r = subprocess.run(
-        [sys.executable, "-m", "spd_sim._bench", "--scenes", "jenga", "--seconds", "0.3", "--quiet"],
+        [
+            sys.executable,
+            "-m",
+            "spd_sim._bench",
+            "--scenes",
+            "jenga",
+            "--seconds",
+            "0.3",
+            "--repeats",
+            "1",
+            "--quiet",
+        ],
         capture_output=True,
         text=True,
         check=True,
@@ -16,6 +27,21 @@ def test_bench_sim_prints_one_json_object_with_named_units():
         assert jenga[key] == jenga[key]  # a number, not NaN
     assert jenga["stable"] is True
     assert jenga["hand_object_contact_fraction"] >= 0.0
+    # Every Jenga task layout, every motion, with the box-brick reference and the contact figures.
+    assert set(result["scenes"]) == {
+        "jenga",
+        "jenga_criss_cross",
+        "jenga_dominos",
+        "jenga_handover_l2r",
+        "jenga_hollow_tower",
+    }
+    for entry in result["scenes"].values():
+        assert set(entry["motions"]) == {"rest", "touch", "push", "crush"}
+        for m in entry["motions"].values():
+            assert m["cpu_steps_per_s"] > 0 and m["mean_contacts"] >= 0
+            assert 0.0 <= m["hand_object_contact_fraction"] <= 1.0
+            assert m["reference_box_bricks"]["speedup_cpu"] > 0
+        assert entry["worst_cpu_steps_per_s"] == min(m["cpu_steps_per_s"] for m in entry["motions"].values())
     assert (
         result["jenga_tuning"]["rest"]["speedup_cpu"] > 0
         and result["jenga_tuning"]["touch"]["speedup_cpu"] > 0

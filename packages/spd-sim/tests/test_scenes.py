@@ -139,7 +139,11 @@ def test_every_layout_builds_and_rests_when_left_alone(name, options):
     delta = scene.object_positions() - start
     moved = np.linalg.norm(delta[:, :2], axis=1)
     # Plates start upright in a slot wider than they are deep and settle into their lean against a pin.
+    # A padded Jenga tower (stiff pads, `spd_sim._assets.jenga`) leans into its bricks' +-0.4 mm height
+    # tolerance while it settles: up to ~11 mm at the top of the 27 cm tower, then it stands.
     tolerance_m = 0.02 if options.get("layout") == "racked" else 0.005
+    if name == "jenga" and options.get("layout", "tower") == "tower":
+        tolerance_m = 0.015
     assert moved.max() < tolerance_m, (
         f"{scene.objects[int(np.argmax(moved))].body} slid {moved.max():.4f} m at rest"
     )

@@ -1,12 +1,16 @@
 """`spd bench sim`: physics speed per scene with the robot moving and touching objects, on one core.
 
-For every scene: a scripted 60 Hz command trajectory (`spd_sim._motion`) brings both hands from home onto the
-scene's objects and sweeps through them. The same commands run twice on the same compiled model from the
+For every bench entry (each scene, and each Jenga task layout: tower, loose bricks for the hollow tower and
+the tower, criss-cross, the domino row) and every motion of `MOTIONS` (rest, touch, push, crush: scripted
+60 Hz command trajectories through `spd_sim._motion`): CPU steps/s, mean contact count, and the fraction of
+ticks with a hand on an object; Jenga also on plain box bricks (the model before the contact pads). The
+wrapper-overhead figures use the touch motion, where both hands come from home onto the
+scene's objects and sweep through them. The same commands run twice on the same compiled model from the
 same initial state: through `Scene.step` (the wrapper every tool uses) and through a bare `mujoco.mj_step`
 loop; the ratio is the wrapper's overhead. Jenga additionally runs with MuJoCo's defaults ("naive") against
 SPD's tuned physics options, on the same tower, to show what the tuning buys.
 
-    spd bench sim --json [--seconds 3] [--scenes jenga,mugs]
+    spd bench sim --json [--seconds 3] [--scenes jenga,mugs] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import mujoco
 import numpy as np
 
 from spd_sim import _motion as motion
+from spd_sim import joints
 from spd_sim._physics import DEFAULT_PHYSICS, PhysicsOptions
 from spd_sim._scene import Scene, SceneConfig
 from spd_sim._scenes.registry import scene_names
@@ -77,6 +82,112 @@ def contact_trajectory(scene: Scene, seconds: float) -> np.ndarray:
     )
 
 
+POINTING = ("thumb", "middle", "ring", "pinky")
+"""Curled digits of a pointing hand (index straight)."""
+PUSH_DEPTH_M = 0.035
+"""How far the fingertip goes past the pushed object's near side: a Jenga brick comes ~3 cm out."""
+PUSH_BELOW_CENTRE_M = 0.002
+PUSHER_SIDE = "right"
+
+
+def push_target(scene: Scene) -> tuple[str, np.ndarray, float]:
+    """(body name, unit push direction in the world xy plane, half extent along it [m]) of the object a hand
+    pushes: in a Jenga tower the middle brick of layer 8, pushed along its length away from the robot (the
+    extraction move); otherwise the free object nearest the objects' centroid, pushed away from the robot."""
+    free = [o for o in scene.objects if o.free]
+    if not free:
+        raise ValueError(f"scene {scene.name!r} has no free object to push")
+    names = [o.body for o in free]
+    m, d = scene.model, scene.data
+    tower_brick = "brick_25"  # layer 8 (0-based), middle brick: mid-height, long axis along the tower x
+    if scene.name == "jenga" and len(free) == 54 and tower_brick in names:
+        body = tower_brick
+        axis = d.xmat[m.body(body).id].reshape(3, 3)[:, 0].copy()
+    else:
+        pos = d.xpos[[m.body(n).id for n in names]]
+        body = names[int(np.argmin(np.linalg.norm(pos - pos.mean(axis=0), axis=1)))]
+        axis = np.array([1.0, 0.0, 0.0])
+    axis[2] = 0.0
+    axis /= np.linalg.norm(axis)
+    if axis[0] < 0:
+        axis = -axis
+    geoms = np.flatnonzero(m.geom_bodyid == m.body(body).id)
+    half = _half_extent_along(m, d, geoms, axis)
+    return body, axis, half
+
+
+def _half_extent_along(m: mujoco.MjModel, d: mujoco.MjData, geoms: np.ndarray, axis: np.ndarray) -> float:
+    """Half the extent [m] of the geoms' axis-aligned boxes (in their own frames) projected on `axis`."""
+    body_pos = d.xpos[m.geom_bodyid[geoms[0]]]
+    extent = 0.0
+    for g in geoms:
+        R = d.geom_xmat[g].reshape(3, 3)
+        half = m.geom_aabb[g, 3:]
+        centre = d.geom_xpos[g] + R @ m.geom_aabb[g, :3] - body_pos
+        extent = max(extent, float(abs(centre @ axis) + np.abs(R.T @ axis) @ half))
+    return extent
+
+
+def push_trajectory(scene: Scene, seconds: float) -> np.ndarray:
+    """(n_ticks, 56) commands: the right hand, pointing, brings its index fingertip behind the pushed object
+    (`push_target`) at the object's height and pushes it `PUSH_DEPTH_M` past its near side, slowly (the
+    last 60% of the ticks); the left arm stays home."""
+    body, axis, half = push_target(scene)
+    centre = scene.data.xpos[scene.model.body(body).id].copy()
+    # 2 mm below the centre line (a finger is about as thick as a brick: aim away from the layer above);
+    # low objects: 12 mm above the table, not into it
+    centre[2] = max(centre[2] - PUSH_BELOW_CENTRE_M, 0.012)
+    near = centre - axis * half
+    n_ticks = int(seconds * SIM_HZ / SUBSTEPS_PER_CONTROL)
+    q0 = motion.hand_shape_q(_home(), PUSHER_SIDE, POINTING)
+    tip = {PUSHER_SIDE: f"{PUSHER_SIDE}_index_fingertip"}
+    waypoints = [
+        {PUSHER_SIDE: near - 0.06 * axis + np.array([0.0, 0.0, 0.06])},
+        {PUSHER_SIDE: near - 0.02 * axis},
+        {PUSHER_SIDE: near + PUSH_DEPTH_M * axis},
+    ]
+    counts = [max(1, int(0.25 * n_ticks)), max(1, int(0.15 * n_ticks)), max(1, int(0.55 * n_ticks))]
+    traj = motion.reach_trajectory(scene.model, waypoints, counts, q_start_rad=q0, sites=tip)
+    return _fit(traj, n_ticks)
+
+
+def crush_trajectory(scene: Scene, seconds: float) -> np.ndarray:
+    """(n_ticks, 56) commands: both hands come down onto the objects' centre region from above, press 3 cm
+    into it and close into fists (squeezing what is under them), then hold."""
+    pos = scene.object_positions()
+    free = [i for i, o in enumerate(scene.objects) if o.free]
+    centre = pos[free].mean(axis=0) if free else np.array([0.42, 0.0, 0.05])
+    top = float(pos[free, 2].max()) if free else 0.05
+    n_ticks = int(seconds * SIM_HZ / SUBSTEPS_PER_CONTROL)
+    z_press = max(0.02, min(top, 0.20) - 0.03)
+    waypoints = [
+        {"right": centre + [-0.12, -0.05, 0.12], "left": centre + [-0.12, 0.05, 0.12]},
+        {
+            "right": np.array([centre[0] - 0.08, centre[1] - 0.03, z_press]),
+            "left": np.array([centre[0] - 0.08, centre[1] + 0.03, z_press]),
+        },
+    ]
+    counts = [max(1, int(0.3 * n_ticks)), max(1, int(0.3 * n_ticks))]
+    traj = motion.reach_trajectory(scene.model, waypoints, counts)
+    fist = motion.hand_shape_q(traj[-1], "left", joints.FINGERS)
+    fist = motion.hand_shape_q(fist, "right", joints.FINGERS)
+    close = [(1 - a) * traj[-1] + a * fist for a in np.linspace(0.0, 1.0, max(1, int(0.2 * n_ticks)))]
+    return _fit(np.vstack([traj, close]), n_ticks)
+
+
+def _home() -> np.ndarray:
+    from spd_sim._robot import home_qpos
+
+    return home_qpos()
+
+
+def _fit(traj: np.ndarray, n_ticks: int) -> np.ndarray:
+    """`traj` cut or padded (holding its last command) to `n_ticks` rows."""
+    if len(traj) >= n_ticks:
+        return traj[:n_ticks]
+    return np.vstack([traj, np.repeat(traj[-1:], n_ticks - len(traj), 0)])
+
+
 def rest_trajectory(seconds: float) -> np.ndarray:
     """(n_ticks, 56) commands: both arms sway +-0.15 rad in yaw above the table, touching nothing."""
     from spd_sim._robot import home_qpos
@@ -99,6 +210,8 @@ def _robot_object_contact(scene: Scene) -> bool:
 
 
 def _run_wrapper(scene: Scene, traj: np.ndarray) -> dict:
+    """One timed pass of `traj` through `Scene.step` from the initial state, then an untimed pass that
+    counts the ticks with a robot-object contact."""
     scene.set_state(scene.initial_state)
     ncon, touching = [], 0
     t0, c0 = time.perf_counter(), time.thread_time()
@@ -143,11 +256,12 @@ def bench_scene(
     physics: PhysicsOptions = DEFAULT_PHYSICS,
     motion_kind: str = "touch",
     repeats: int = 3,
+    options: dict | None = None,
 ) -> dict:
-    """Wrapper vs bare loop, alternated `repeats` times; medians. `motion_kind`: "touch" (hands onto the
-    objects) or "rest" (arms sway above an untouched scene)."""
-    scene = build_scene(name, seed=0, config=SceneConfig(physics=physics))
-    traj = contact_trajectory(scene, seconds) if motion_kind == "touch" else rest_trajectory(seconds)
+    """Wrapper vs bare loop, alternated `repeats` times; medians. `motion_kind`: one of MOTIONS. `options`:
+    the scene's layout options (a task's), default the scene's defaults."""
+    scene = build_scene(name, seed=0, options=options, config=SceneConfig(physics=physics))
+    traj = trajectory(scene, motion_kind, seconds)
     _run_bare(scene, traj[: len(traj) // 4])  # warm caches
     # Alternate wrapper and bare runs so background load hits both alike; CPU time (time.thread_time) is
     # what the overhead is computed from, since wall time on a shared machine includes other processes.
@@ -168,14 +282,104 @@ def bench_scene(
     return result
 
 
+MOTIONS = ("rest", "touch", "push", "crush")
+"""rest: arms sway above the untouched objects; touch: both hands descend onto the objects and sweep through
+them; push: a pointing index finger pushes one object (a Jenga tower's middle brick of layer 8 along its
+length, as in the extraction task); crush: both hands press down into the objects and close into fists."""
+
+
+def trajectory(scene: Scene, motion_kind: str, seconds: float) -> np.ndarray:
+    """The (n_ticks, 56) commands of one of MOTIONS for `scene`."""
+    if motion_kind == "rest":
+        return rest_trajectory(seconds)
+    if motion_kind == "touch":
+        return contact_trajectory(scene, seconds)
+    if motion_kind == "push":
+        return push_trajectory(scene, seconds)
+    if motion_kind == "crush":
+        return crush_trajectory(scene, seconds)
+    from spd_sim._errors import UnknownNameError
+
+    raise UnknownNameError("bench motion", motion_kind, MOTIONS)
+
+
+def bench_entries() -> dict[str, tuple[str, dict]]:
+    """Bench entry -> (scene, layout options): every scene with its default layout, and each distinct Jenga
+    task layout under the name of a task that uses it (the tower is the `jenga` entry)."""
+    from spd_sim import _task_library  # noqa: F401  (registers the built-in tasks)
+    from spd_sim._tasks import get, list_tasks
+
+    entries: dict[str, tuple[str, dict]] = {name: (name, {}) for name in scene_names()}
+    seen = [{"layout": "tower"}]
+    for task in list_tasks("jenga"):
+        options = dict(get(task).options)
+        if options not in seen:
+            seen.append(options)
+            entries[task] = ("jenga", options)
+    return entries
+
+
+REFERENCE_OPTIONS = {"brick_contacts": "box"}
+"""Jenga as modelled before the contact pads (plain box bricks): the bench's "before" column."""
+
+
+def _motion_result(name: str, seconds: float, options: dict, kind: str, repeats: int) -> dict:
+    scene = build_scene(name, seed=0, options=options)
+    traj = trajectory(scene, kind, seconds)
+    runs = [_run_wrapper(scene, traj) for _ in range(repeats)]
+    out = {key: float(np.median([r[key] for r in runs])) for key in runs[0] if key != "stable"}
+    out["cpu_realtime_factor"] = out["cpu_steps_per_s"] / SIM_HZ
+    out["stable"] = all(r["stable"] for r in runs)
+    return out
+
+
+def bench_entry(name: str, seconds: float, repeats: int = 3, reference: bool = False) -> dict:
+    """Every motion of MOTIONS on one entry of `bench_entries()`; medians of `repeats` runs each. With
+    `reference` (Jenga only), the same motions on plain box bricks (`REFERENCE_OPTIONS`) and the speed-up."""
+    scene_name, options = bench_entries()[name]
+    result: dict = {"scene": scene_name, "options": options, "motions": {}}
+    for kind in MOTIONS:
+        result["motions"][kind] = _motion_result(scene_name, seconds, options, kind, repeats)
+        if reference:
+            ref = _motion_result(scene_name, seconds, {**options, **REFERENCE_OPTIONS}, kind, repeats)
+            result["motions"][kind]["reference_box_bricks"] = {
+                "cpu_steps_per_s": ref["cpu_steps_per_s"],
+                "mean_contacts": ref["mean_contacts"],
+                "hand_object_contact_fraction": ref["hand_object_contact_fraction"],
+                "speedup_cpu": result["motions"][kind]["cpu_steps_per_s"] / ref["cpu_steps_per_s"],
+            }
+    worst = min(result["motions"], key=lambda k: result["motions"][k]["cpu_steps_per_s"])
+    result["worst_motion"] = worst
+    result["worst_cpu_steps_per_s"] = result["motions"][worst]["cpu_steps_per_s"]
+    result["worst_cpu_realtime_factor"] = result["motions"][worst]["cpu_realtime_factor"]
+    return result
+
+
 def run(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="spd bench sim")
     parser.add_argument("--seconds", type=float, default=3.0, help="sim seconds per measurement")
-    parser.add_argument("--scenes", default=",".join(scene_names()), help="comma-separated scene names")
+    parser.add_argument(
+        "--scenes",
+        default=",".join(scene_names()),
+        help="comma-separated scene names (jenga: every Jenga task layout) or bench entry names",
+    )
+    parser.add_argument("--repeats", type=int, default=3, help="runs per measurement (medians)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv or [])
     pinned = _pin_one_core()
-    names = [n for n in args.scenes.split(",") if n]
+    entries = bench_entries()
+    names: list[str] = []
+    for item in (n for n in args.scenes.split(",") if n):
+        expanded = (
+            [e for e, (scene, _) in entries.items() if scene == item] if item in scene_names() else [item]
+        )
+        for e in expanded:
+            if e not in entries:
+                from spd_sim._errors import UnknownNameError
+
+                raise UnknownNameError("bench entry", e, entries)
+            if e not in names:
+                names.append(e)
     result: dict = {
         "machine": {
             "cpu": platform.processor() or platform.machine(),
@@ -183,13 +387,19 @@ def run(argv: list[str] | None = None) -> dict:
             "affinity": pinned,
             "mujoco": mujoco.__version__,
             "sim_hz": SIM_HZ,
+            "timing": "cpu_* figures are process CPU time on the pinned core; others are wall time",
         },
+        "motions": MOTIONS,
         "scenes": {},
     }
     for name in names:
         if not args.quiet:
             print(f"[bench sim] {name} ...", file=sys.stderr, flush=True)
-        result["scenes"][name] = bench_scene(name, args.seconds)
+        scene_name, options = entries[name]
+        entry = bench_entry(name, args.seconds, args.repeats, reference=scene_name == "jenga")
+        # The wrapper-overhead figures (wrapper vs bare mj_step) on the touch motion.
+        entry.update(bench_scene(scene_name, args.seconds, options=options, repeats=args.repeats))
+        result["scenes"][name] = entry
     if "jenga" in names:
         if not args.quiet:
             print("[bench sim] jenga naive vs tuned ...", file=sys.stderr, flush=True)

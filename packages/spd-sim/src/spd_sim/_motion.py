@@ -19,10 +19,13 @@ def wrist_ik(
     q_init_rad: np.ndarray | None = None,
     iterations: int = 60,
     damping: float = 1e-2,
+    sites: dict[str, str] | None = None,
 ) -> np.ndarray:
     """56-D joint vector whose wrist sites reach `targets_m[side]` (world frame, metres) as well as possible.
 
-    Only arm joints move; hand joints keep `q_init_rad` (default: home). Joint limits hold.
+    Only arm joints move; hand joints keep `q_init_rad` (default: home). Joint limits hold. `sites[side]`
+    names another site of that side's hand to place instead of the wrist (e.g. a fingertip of
+    `FINGERTIP_SITES`; its position depends on the hand joints of `q_init_rad`).
     """
     data = mujoco.MjData(model)
     qadr, dadr = joint_qpos_adr(model), joint_dof_adr(model)
@@ -33,7 +36,8 @@ def wrist_ik(
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         for side, target in targets_m.items():
-            site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, WRIST_SITES[side])
+            name = (sites or {}).get(side, WRIST_SITES[side])
+            site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
             err = np.asarray(target) - data.site_xpos[site]
             mujoco.mj_jacSite(model, data, jac, None, site)
             arm = joints.arm_slice(side)
@@ -45,15 +49,43 @@ def wrist_ik(
 
 
 def reach_trajectory(
-    model: mujoco.MjModel, waypoints_m: list[dict[str, np.ndarray]], ticks_per_segment: int
+    model: mujoco.MjModel,
+    waypoints_m: list[dict[str, np.ndarray]],
+    ticks_per_segment: int | list[int],
+    q_start_rad: np.ndarray | None = None,
+    sites: dict[str, str] | None = None,
 ) -> np.ndarray:
-    """(n_ticks, 56) commands moving from home through IK solutions of each waypoint, linearly in joints."""
-    q_prev = home_qpos()
+    """(n_ticks, 56) commands moving from `q_start_rad` (default home) through IK solutions of each waypoint,
+    linearly in joints; `ticks_per_segment` is one count for all segments or one per waypoint; `sites` as in
+    `wrist_ik`."""
+    q_prev = home_qpos() if q_start_rad is None else np.asarray(q_start_rad, dtype=np.float64)
+    counts = (
+        [ticks_per_segment] * len(waypoints_m) if isinstance(ticks_per_segment, int) else ticks_per_segment
+    )
     out = []
-    for wp in waypoints_m:
-        q_next = wrist_ik(model, wp, q_prev)
-        for a in np.linspace(0.0, 1.0, ticks_per_segment, endpoint=False):
+    for wp, n in zip(waypoints_m, counts, strict=True):
+        q_next = wrist_ik(model, wp, q_prev, sites=sites)
+        for a in np.linspace(0.0, 1.0, n, endpoint=False):
             out.append((1 - a) * q_prev + a * q_next)
         q_prev = q_next
     out.append(q_prev)
     return np.asarray(out)
+
+
+FINGER_CURL_RAD = {"MCP_FE": 1.3, "PIP": 1.5, "DIP": 1.2, "CMC_FE": 1.0, "IP": 1.2}
+"""Flexion of a curled digit, per joint kind (within every Sharpa Wave limit)."""
+
+
+def hand_shape_q(q_rad: np.ndarray, side: str, curled: tuple[str, ...]) -> np.ndarray:
+    """`q_rad` (56,) with the digits in `curled` (names of `joints.FINGERS`) of `side`'s hand flexed.
+
+    ("thumb", "middle", "ring", "pinky") gives a pointing hand; all five a fist."""
+    q = np.asarray(q_rad, dtype=np.float64).copy()
+    for i, name in enumerate(joints.JOINT_NAMES):
+        prefix = f"{side}_"
+        if not name.startswith(prefix):
+            continue
+        digit, _, kind = name[len(prefix) :].partition("_")
+        if digit in curled and kind in FINGER_CURL_RAD:
+            q[i] = FINGER_CURL_RAD[kind]
+    return joints.clip_to_limits(q)

@@ -1,11 +1,22 @@
 """Jenga bricks: a standard 54-brick tower (18 layers of 3) and other layouts of the same bricks.
 
 Brick nominal size 75 x 25 x 15 mm (length x width x height), beech wood about 650 kg/m^3 (~18 g).
+
+Contact pads (`BrickContacts.PADS`, the default): MuJoCo's box-box collider puts 4 contacts at the corners of
+every crossing of two bricks, so a 54-brick tower carries ~600 contacts and the no-slip pass (whose cost grows
+with the square of the contacts per body) dominates the step. A padded brick is its box, shortened by
+`PAD_PROTRUSION_M` at the bottom, plus 6 small spheres under its bottom face: 2 under each of the 3 places where a
+brick of the layer below crosses it (across the width, near the long edges). The pads touch only brick boxes,
+so a tower stands on 2 contacts per crossing (~300 in all) while the brick's envelope, mass and friction are
+unchanged; anything else (the table, a hand, a brick lying at any other angle) meets the box as before. Pads
+are stiff (time constant `PAD_TIMECONST_S`, impedance `PAD_SOLIMP`) so a loaded pad sinks far less than the 0.5 mm protrusion and the
+boxes of stacked bricks stay apart. `BrickContacts.BOX` is the plain box (the reference the tests compare with).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 
 import mujoco
 import numpy as np
@@ -17,6 +28,38 @@ N_LAYERS = 18
 BRICKS_PER_LAYER = 3
 N_BRICKS = N_LAYERS * BRICKS_PER_LAYER  # 54
 WOOD_COLORS = ((0.87, 0.72, 0.53), (0.80, 0.64, 0.45), (0.91, 0.78, 0.60), (0.76, 0.60, 0.42))
+LAYER_GAP_M = 1e-4
+"""Vertical gap between layers at build time, so nothing starts in penetration."""
+ACROSS_GAP_M = 5e-4
+"""Gap between neighbouring bricks of a layer (centres `BRICK_SIZE_M[1] + ACROSS_GAP_M` apart)."""
+PAD_RADIUS_M = 2e-3
+PAD_PROTRUSION_M = 5e-4
+"""How far the pads reach below the (shortened) box: the gap between the boxes of two stacked bricks."""
+PAD_TIMECONST_S = 0.005
+"""Pad contact stiffness (MuJoCo solref time constant; >= 2 timesteps at 480 Hz). MuJoCo's default 0.02 lets a
+loaded pad sink ~0.5 mm, so the boxes would touch again and the tower would carry both contact sets."""
+PAD_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
+"""Pad contact impedance: harder than MuJoCo's default (0.9, 0.95). With half the contacts of a box crossing,
+each pad carries twice the load, and soft friction lets a tower creep along the bricks (~3 mm in 10 s with
+the default impedance; impratio 1 instead of 10: the tower walks 45 mm); with this impedance the awake tower
+moves about as much as the box tower does (~1 mm in 10 s)."""
+PAD_SOLMIX = 1e3
+"""Pads' solref and solimp win when mixed with a brick box's default one (MuJoCo weighs solref by solmix)."""
+PAD_POSITIONS_M = tuple(
+    (x, y)
+    for x in (-(BRICK_SIZE_M[1] + ACROSS_GAP_M), 0.0, BRICK_SIZE_M[1] + ACROSS_GAP_M)
+    for y in (-1.0, 1.0)
+)
+"""Pad (x along the length, sign of y across the width) in the brick frame: under the centre line of each of
+the three bricks a tower layer below crosses; y is scaled to the brick's half width less the pad radius."""
+BRICK_CONTYPE = 1
+"""Collision bits: boxes collide with everything (bit 0) and accept pads (bit 1); pads only touch boxes."""
+PAD_CONTYPE = 2
+
+
+class BrickContacts(enum.Enum):
+    PADS = "pads"
+    BOX = "box"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,24 +84,56 @@ def sample_brick(sampler: Sampler, key: str, shared_friction: float) -> BrickPar
 
 
 def add_brick(
-    spec: mujoco.MjSpec, name: str, params: BrickParams, pos_m: np.ndarray, yaw_rad: float
+    spec: mujoco.MjSpec,
+    name: str,
+    params: BrickParams,
+    pos_m: np.ndarray,
+    yaw_rad: float,
+    contacts: BrickContacts = BrickContacts.PADS,
 ) -> mujoco.MjsBody:
-    """A free brick body lying flat (long axis along its local x), rotated by `yaw_rad` about world z."""
+    """A free brick body lying flat (long axis along its local x), rotated by `yaw_rad` about world z.
+
+    The body frame is the centre of the brick's full envelope `params.size_m` in both contact models."""
     body = spec.worldbody.add_body(
         name=name, pos=list(pos_m), quat=[np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)]
     )
     body.add_freejoint(name=f"{name}_free")
-    half = [s / 2 for s in params.size_m]
+    length, width, height = params.size_m
+    friction = [params.friction, 0.005, 0.0001]
+    pads = contacts is BrickContacts.PADS
+    shorten = PAD_PROTRUSION_M if pads else 0.0
     body.add_geom(
         name=f"{name}_geom",
         type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=half,
+        size=[length / 2, width / 2, (height - shorten) / 2],
+        pos=[0.0, 0.0, shorten / 2],
         mass=params.mass_kg,
         rgba=list(params.rgba),
-        friction=[params.friction, 0.005, 0.0001],
+        friction=friction,
+        contype=BRICK_CONTYPE,
+        conaffinity=BRICK_CONTYPE | PAD_CONTYPE,
         condim=3,  # sliding friction only: torsional friction (condim 4) adds a row per contact (~1.4x slower
-        # on the tower's ~600 contacts) and wooden bricks pivot freely enough without it
+        # on the tower) and wooden bricks pivot freely enough without it
     )
+    if pads:
+        z = -height / 2 + PAD_RADIUS_M
+        for k, (x, sign) in enumerate(PAD_POSITIONS_M):
+            body.add_geom(
+                name=f"{name}_pad{k}",
+                type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                size=[PAD_RADIUS_M, 0.0, 0.0],
+                pos=[x, sign * (width / 2 - PAD_RADIUS_M), z],
+                mass=0.0,
+                friction=friction,
+                contype=PAD_CONTYPE,
+                conaffinity=0,
+                condim=3,
+                solref=[PAD_TIMECONST_S, 1.0],
+                solimp=list(PAD_SOLIMP),
+                solmix=PAD_SOLMIX,
+                group=4,  # not drawn: inside the brick's envelope except a 0.5 mm cap
+                rgba=list(params.rgba),
+            )
     return body
 
 
@@ -67,7 +142,7 @@ def tower_poses(
 ) -> list[tuple[np.ndarray, float]]:
     """Brick centre positions and yaws for a tower, layer by layer (alternating 90 degrees).
 
-    Each layer sits on the tallest brick below it plus a 0.1 mm gap, so nothing starts in penetration.
+    Each layer sits on the tallest brick below it plus `LAYER_GAP_M`, so nothing starts in penetration.
     """
     poses = []
     z = 0.0
@@ -75,17 +150,17 @@ def tower_poses(
     for layer in range(N_LAYERS):
         layer_params = params[layer * BRICKS_PER_LAYER : (layer + 1) * BRICKS_PER_LAYER]
         height = max(p.size_m[2] for p in layer_params)
-        z_center = z + 1e-4 + height / 2
+        z_center = z + LAYER_GAP_M + height / 2
         layer_yaw = yaw_rad + (np.pi / 2 if layer % 2 else 0.0)
         for i, p in enumerate(layer_params):
-            offset = (i - 1) * (BRICK_SIZE_M[1] + 5e-4)  # across the long axis, 0.5 mm apart
+            offset = (i - 1) * (BRICK_SIZE_M[1] + ACROSS_GAP_M)  # across the long axis
             if layer % 2:  # bricks along world y (in tower frame), offset along tower x
                 local = np.array([offset, 0.0])
             else:
                 local = np.array([0.0, offset])
             xy = center_xy_m + np.array([c * local[0] - s * local[1], s * local[0] + c * local[1]])
             poses.append((np.array([xy[0], xy[1], z_center - 0.0 + (p.size_m[2] - height) / 2]), layer_yaw))
-        z = z + 1e-4 + height
+        z = z + LAYER_GAP_M + height
     return poses
 
 
@@ -96,7 +171,7 @@ def domino_poses(
     direction = np.array([np.cos(yaw_rad), np.sin(yaw_rad)])
     return [
         (
-            np.array([*(start_xy_m + i * spacing_m * direction), params[i].size_m[2] / 2 + 1e-4]),
+            np.array([*(start_xy_m + i * spacing_m * direction), params[i].size_m[2] / 2 + LAYER_GAP_M]),
             yaw_rad + np.pi / 2,
         )
         for i in range(n)
@@ -104,11 +179,17 @@ def domino_poses(
 
 
 __all__ = [
+    "ACROSS_GAP_M",
     "BRICKS_PER_LAYER",
     "BRICK_SIZE_M",
+    "LAYER_GAP_M",
     "N_BRICKS",
     "N_LAYERS",
+    "PAD_PROTRUSION_M",
+    "PAD_RADIUS_M",
+    "PAD_TIMECONST_S",
     "WOOD_COLORS",
+    "BrickContacts",
     "BrickParams",
     "add_brick",
     "domino_poses",

@@ -6,17 +6,24 @@ import mujoco
 import numpy as np
 
 from spd_sim._assets import jenga
+from spd_sim._errors import UnknownNameError
 from spd_sim._sampling import Sampler
 from spd_sim._scene import SceneObject
 
 LAYOUTS = ("tower", "loose", "row")
+BRICK_CONTACTS = tuple(c.value for c in jenga.BrickContacts)
 
 
 def build(spec: mujoco.MjSpec, sampler: Sampler, options: dict) -> list[SceneObject]:
-    """options: `layout` in LAYOUTS (default tower), `n_bricks` for loose/row layouts (default 54 / 12)."""
+    """options: `layout` in LAYOUTS (default tower), `n_bricks` for loose/row layouts (default 54 / 12),
+    `brick_contacts` in BRICK_CONTACTS (default "pads"; "box" is the reference model, see `_assets.jenga`)."""
     layout = options.get("layout", "tower")
     if layout not in LAYOUTS:
         raise ValueError(f"unknown jenga layout {layout!r}; valid: {LAYOUTS}")
+    contacts_name = options.get("brick_contacts", jenga.BrickContacts.PADS.value)
+    if contacts_name not in BRICK_CONTACTS:
+        raise UnknownNameError("jenga brick_contacts model", contacts_name, BRICK_CONTACTS)
+    contacts = jenga.BrickContacts(contacts_name)
     n = jenga.N_BRICKS if layout == "tower" else int(options.get("n_bricks", 12))
     friction = sampler.uniform("jenga/friction", 0.35, 0.55)
     params = [jenga.sample_brick(sampler, f"brick_{i:02d}", friction) for i in range(n)]
@@ -42,6 +49,6 @@ def build(spec: mujoco.MjSpec, sampler: Sampler, options: dict) -> list[SceneObj
     objects = []
     for i, (p, (pos, yaw_i)) in enumerate(zip(params, poses, strict=True)):
         name = f"brick_{i:02d}"
-        jenga.add_brick(spec, name, p, pos, yaw_i)
+        jenga.add_brick(spec, name, p, pos, yaw_i, contacts)
         objects.append(SceneObject(body=name, kind="jenga_brick", instance_id=i + 1))
     return objects
