@@ -1,6 +1,11 @@
 """`spd collect`: run a collection session (sim server + WebXR client + pedal + recording).
 
-    spd collect --scene jenga [--task jenga_tower] [--operator ana] [--viser]
+    spd collect --scene jenga --operator ana [--task jenga_tower] [--viser]
+
+`--operator NAME` loads that operator's finger calibration (`spd calibrate --operator NAME` writes it to
+`~/.spd/operators/NAME.json`; `--operators-dir` or $SPD_OPERATORS_DIR override the folder); a missing one
+is an error naming the known operators; `--operator nominal` uses the nominal map. Episodes record the
+calibration's file hash and version.
 
 `main(argv)` is the whole command (apps' `spd collect` calls it); `add_arguments` / `run` let a parent
 parser embed it. Prints the page URL (with the session token) to open in the headset; see README.md for the
@@ -16,6 +21,7 @@ import threading
 import time
 from pathlib import Path
 
+from spd_retarget import CalibrationFileError, load_operator_calibration
 from spd_vr._collection_session import Collection, CollectionConfig
 from spd_vr._pedal import PedalKeys
 from spd_vr._server import ServerConfig, SimServer
@@ -27,7 +33,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--task", default=None, help="one task of the scene; default: a random task per reset"
     )
-    parser.add_argument("--operator", default="anonymous", help="operator name, recorded in episode ids")
+    parser.add_argument(
+        "--operator",
+        required=True,
+        help="operator whose finger calibration to load (`spd calibrate`); 'nominal': the nominal map",
+    )
+    parser.add_argument(
+        "--operators-dir",
+        type=Path,
+        default=None,
+        help="folder of operator calibrations (default $SPD_OPERATORS_DIR or ~/.spd/operators)",
+    )
     parser.add_argument(
         "--out", type=Path, default=Path("episodes"), help="episode folder (default ./episodes)"
     )
@@ -55,11 +71,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if (args.tls_cert is None) != (args.tls_key is None):
         raise ValueError("--tls-cert and --tls-key go together")
+    try:
+        calibration = load_operator_calibration(args.operator, args.operators_dir)
+    except CalibrationFileError as e:
+        print(f"spd collect: error: {e}", file=sys.stderr, flush=True)
+        return 2
     collection = Collection(
         CollectionConfig(
             scene=args.scene,
             task=args.task,
             operator=args.operator,
+            calibration=calibration,
             out_dir=None if args.no_record else args.out,
             seed=args.seed,
         )
@@ -83,6 +105,11 @@ def run(args: argparse.Namespace) -> int:
     server.start()
     if view is not None:
         view.start()
+    print(
+        f"spd collect: operator {calibration.operator}, calibration "
+        f"{calibration.path or 'nominal map'} (sha256 {calibration.sha256[:12]})",
+        flush=True,
+    )
     print(f"spd collect: {collection.scene.prompt}", flush=True)
     print(f"spd collect: open {server.url}", flush=True)
     if view is not None:

@@ -3,7 +3,13 @@ per attempt written through spd-data's `SimEpisodeWriter` as it is collected (on
 `spd_vr._threaded_writer`).
 
 Runs on the sim thread only (`spd_vr._sim_loop.SimLoop` calls it between physics steps), so nothing here
-locks. Files: `<out_dir>/<episode_id>.h5`; a skipped episode is closed incomplete, with a `skip` event, and
+locks. The operator's finger calibration (`CollectionConfig.calibration`, spd-retarget's
+`OperatorCalibration`; the nominal map when none is given) drives the session's retargeter, and every
+episode records which one in its `versions` attribute: `operator_calibration` (operator name),
+`operator_calibration_sha256` (of the operator file; "nominal" for the nominal map),
+`operator_calibration_version` and `operator_calibration_source`.
+
+Files: `<out_dir>/<episode_id>.h5`; a skipped episode is closed incomplete, with a `skip` event, and
 moved to `<out_dir>/skipped/` (never deleted). A killed server leaves the current file readable up to its
 last flush (spd-data flushes at least every 0.5 s).
 """
@@ -18,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from spd_data import SimEpisodeWriterConfig
+from spd_retarget import NOMINAL_OPERATOR, OperatorCalibration, load_operator_calibration
 from spd_sim import RobotConfig, Scene, SceneConfig, hand_object_contacts, tasks
 from spd_vr._errors import InvalidConfigError
 from spd_vr._threaded_writer import ThreadedSimEpisodeWriter
@@ -30,6 +37,8 @@ class CollectionConfig:
     task: str | None = None
     """One task of that scene, or None: each reset draws one of the scene's tasks at random."""
     operator: str = "anonymous"
+    calibration: OperatorCalibration | None = None
+    """The operator's finger calibration (`spd_retarget.load_operator_calibration`); None: the nominal map."""
     out_dir: Path | None = Path("episodes")
     """Where episodes go; None records nothing (view / debug sessions)."""
     seed: int | None = None
@@ -66,6 +75,8 @@ class Collection:
         if not tasks.list_tasks(config.scene):
             raise InvalidConfigError(f"scene {config.scene!r} has no tasks to collect")
         self.config = config
+        self.calibration = config.calibration or load_operator_calibration(NOMINAL_OPERATOR)
+        """The calibration the session's retargeter uses, recorded in every episode."""
         self._rng = random.Random(config.seed)
         self.scene_config = SceneConfig(robot=RobotConfig(translucent_arms=config.robot_alpha))
         self.writer: ThreadedSimEpisodeWriter | None = None
@@ -103,7 +114,7 @@ class Collection:
                 dataclasses.asdict(self.sample),
                 robot_qpos_adr=self.scene.qpos_adr,
                 episode_id=episode_id,
-                versions={"spd_vr": __version__},
+                versions={"spd_vr": __version__, **self.calibration.provenance()},
                 config=self.config.writer,
             )
             self.last_path = path

@@ -109,7 +109,10 @@ class SimLoop:
     ):
         self.collection = collection
         self.config = config
-        self.retargeter = retargeter if retargeter is not None else Retargeter()
+        self.retargeter = (
+            retargeter if retargeter is not None else Retargeter(calibrations=collection.calibration.hands)
+        )
+        """Default: one with the collection's operator calibration (`CollectionConfig.calibration`)."""
         self.on_tick = on_tick
         self.observers: list[Callable[[SimLoop], None]] = []
         """Called on the sim thread after every tick (e.g. the Viser debug view copies poses); keep them short."""
