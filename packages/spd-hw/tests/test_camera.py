@@ -180,3 +180,100 @@ def test_opencv_capture_centre_crops_a_16_by_9_source_to_4_by_3(tmp_path):
     assert rgb[:, 4:-4, 0].max() < 60  # the bars are cropped away, not squashed in
     cam.close()
     assert centre_crop(640, 360) == spd_sim.SensorCrop(80, 0, 480, 360, 224, 168, 640, 360)
+
+
+# --- the emulated D405: MuJoCo renders the real sensor's frame, the real capture path crops it -------------
+
+
+def _marker_renders(sensor, p_cam_m: np.ndarray, camera: str = "top"):
+    """Render 1 cm markers at optical-frame points `p_cam_m` (n, 3) [m] of `camera`, only the markers drawn
+    (white on black): through the sim camera (224x168) and through the camera with `sensor`'s intrinsics
+    (its full frame). Returns (sim rgb, sensor rgb, list of per-marker sensor rgb)."""
+    import mujoco
+
+    from spd_hw._camera import _set_sensor_intrinsics
+
+    def build(with_sensor: bool, only: int | None):
+        spec = spd_sim.robot_spec()
+        if with_sensor:
+            _set_sensor_intrinsics(spec, camera, sensor)
+        m0 = spec.compile()
+        d0 = mujoco.MjData(m0)
+        mujoco.mj_kinematics(m0, d0)
+        cid = m0.camera(camera).id
+        R_world_cam = d0.cam_xmat[cid].reshape(3, 3) * [1.0, -1.0, -1.0]
+        for i, p in enumerate(p_cam_m):
+            if only is None or only == i:
+                spec.worldbody.add_geom(
+                    type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                    size=[0.01, 0, 0],
+                    pos=d0.cam_xpos[cid] + R_world_cam @ p,
+                    rgba=[1, 1, 1, 1],
+                    group=4,
+                    contype=0,
+                    conaffinity=0,
+                )
+        spec.visual.headlight.ambient = [1, 1, 1]
+        spec.visual.headlight.diffuse = [0, 0, 0]
+        spec.visual.quality.offsamples = 0
+        model = spec.compile()
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        option = mujoco.MjvOption()
+        option.geomgroup[:] = [g == 4 for g in range(len(option.geomgroup))]
+        w, h = (sensor.width_px, sensor.height_px) if with_sensor else (224, 168)
+        with mujoco.Renderer(model, h, w) as renderer:
+            renderer.update_scene(data, camera=camera, scene_option=option)
+            return renderer.render()
+
+    return [build(True, i) for i in range(len(p_cam_m))], [build(False, i) for i in range(len(p_cam_m))]
+
+
+_OPTICAL_POINTS_M = np.array([[0.0, 0.0, 0.6], [-0.3, -0.2, 0.5], [0.35, 0.2, 0.6], [-0.25, 0.22, 0.55]])
+
+
+def test_mujoco_renders_the_sensor_camera_with_the_sensors_intrinsics():
+    # An off-centre principal point in both axes, so a sign slip in `principal_pixel` shows.
+    sensor = dataclasses.replace(spd_sim.D405_COLOR, cy_px=228.0)
+    sensor_frames, _ = _marker_renders(sensor, _OPTICAL_POINTS_M)
+    for frame, uv in zip(sensor_frames, sensor.project(_OPTICAL_POINTS_M), strict=True):
+        assert np.hypot(*(_centroid_px(frame) - uv)) < 0.35, (_centroid_px(frame), uv)
+
+
+def test_the_emulated_d405_through_the_real_crop_matches_the_sim_camera_within_1_px():
+    sensor_frames, sim_frames = _marker_renders(spd_sim.D405_COLOR, _OPTICAL_POINTS_M)
+    crop = spd_sim.D405.crop_from(spd_sim.D405_COLOR)
+    for sensor_frame, sim_frame in zip(sensor_frames, sim_frames, strict=True):
+        real_uv, sim_uv = _centroid_px(crop_to_sim(sensor_frame, crop)), _centroid_px(sim_frame)
+        assert np.hypot(*(real_uv - sim_uv)) < 1.0, (real_uv, sim_uv)
+        squashed_uv = _centroid_px(_squashing_resize(sensor_frame))
+        if abs(sim_uv[0] - 111.5) > 30:  # off-centre: the old path misses
+            assert np.hypot(*(squashed_uv - sim_uv)) > 3.0
+
+
+def test_the_sim_backend_emulates_the_d405_through_the_real_capture_path():
+    direct, emulated = SimCamera("top"), SimCamera("top", sensor="d405")
+    assert emulated.renderer.width == 848 and emulated.renderer.height == 480
+    a, _ = direct.read()
+    b, _ = emulated.read()
+    assert b.shape == a.shape == (168, 224, 3)
+    assert np.abs(a.astype(float) - b).mean() < 3.0  # the same view (edges differ by filtering only)
+    with pytest.raises(UnknownNameError, match="d405"):
+        SimCamera("top", sensor="d435")
+    direct.close()
+    emulated.close()
+
+
+def test_spd_teleop_sim_camera_sensor_d405_gives_each_camera_node_the_emulated_sensor():
+    from spd_hw._teleop import SimTeleopConfig, sim_station
+
+    station = sim_station(SimTeleopConfig(cameras=("top",), camera_sensor="d405"))
+    settings = station.cameras["top"]
+    assert settings.backend == "sim" and settings.backend_args == {"sensor": "d405"}
+    cam = make_camera(settings.backend, "top", **settings.backend_args)  # what run_camera_node does
+    assert cam.crop == spd_sim.D405.crop_from(spd_sim.D405_COLOR)
+    rgb, _ = cam.read()
+    assert rgb.shape == (168, 224, 3)
+    cam.close()
+    assert sim_station(SimTeleopConfig(cameras=("top",))).cameras["top"].backend_args == {}

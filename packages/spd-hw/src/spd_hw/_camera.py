@@ -3,7 +3,8 @@
 Backends (`CAMERA_BACKENDS`), each `read() -> (rgb (H, W, 3) uint8, capture_t_ns)`:
     sim        renders one of spd-sim's cameras (`spd_sim.CAMERA_NAMES`) with `mujoco.Renderer` at 224x168;
                the robot pose comes from the arm and hand state topics (`set_robot_q`). MUJOCO_GL defaults to
-               `egl` (headless) when unset.
+               `egl` (headless) when unset. `sensor="d405"` emulates the real camera: the 848x480 frame of a
+               D405 (`spd_sim.D405_COLOR`) rendered, then the real capture's `crop_to_sim`.
     opencv     `cv2.VideoCapture(device)` (a V4L2 index or a path/URL); with the device's `intrinsics` the same
                crop as realsense, without them a centre crop to 4:3 (never a squash).
     realsense  pyrealsense2 (optional extra `spd-hw[realsense]`), colour stream of the camera `serial`.
@@ -60,6 +61,10 @@ def decode_jpeg(jpeg: np.ndarray) -> np.ndarray:
     return bgr[..., ::-1]
 
 
+_NAMED_SENSORS = {"d405": D405_COLOR}
+"""Sensors the sim backend emulates by name (`SimCamera(sensor="d405")`)."""
+
+
 def sim_camera_for(width_px: int, height_px: int) -> CameraIntrinsics:
     """spd-sim's camera (`D405`: 58 degrees vertical) at an output size of `width_px` x `height_px`."""
     return dataclasses.replace(D405, width_px=width_px, height_px=height_px)
@@ -105,14 +110,33 @@ def _warn_if_padded(camera: str, sensor: PinholeIntrinsics, crop: SensorCrop) ->
         )
 
 
-def _render_model():
+def _set_sensor_intrinsics(spec, camera: str, sensor: PinholeIntrinsics) -> None:
+    """Give MuJoCo camera `camera` of `spec` the intrinsics of a real sensor (size, focal lengths, principal
+    point) in place of spd-sim's fovy. MuJoCo's `principal_pixel` is the offset of the image centre from the
+    principal point ((W-1)/2 - cx, (H-1)/2 - cy): checked by rendering in spd-hw's tests/test_camera.py."""
+    cam = spec.camera(camera)
+    cam.resolution = [sensor.width_px, sensor.height_px]
+    cam.sensor_size = [sensor.width_px * 1e-6, sensor.height_px * 1e-6]  # 1 um pixels; only ratios matter
+    cam.focal_pixel = [sensor.fx_px, sensor.fy_px]
+    cam.principal_pixel = [
+        (sensor.width_px - 1) / 2 - sensor.cx_px,
+        (sensor.height_px - 1) / 2 - sensor.cy_px,
+    ]
+    spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, sensor.width_px)
+    spec.visual.global_.offheight = max(spec.visual.global_.offheight, sensor.height_px)
+
+
+def _render_model(sensor_camera: tuple[str, PinholeIntrinsics] | None = None):
     """spd-sim's robot plus what a camera needs and the bare robot lacks: lights and a table-top plane
-    (visual only: no collisions, no physics)."""
+    (visual only: no collisions, no physics). `sensor_camera` (name, intrinsics): that camera gets a real
+    sensor's intrinsics (`_set_sensor_intrinsics`)."""
     import mujoco
 
     import spd_sim
 
     spec = spd_sim.robot_spec()
+    if sensor_camera is not None:
+        _set_sensor_intrinsics(spec, *sensor_camera)
     spec.worldbody.add_light(
         pos=[0.3, 0.0, 1.5], dir=[0.0, 0.0, -1.0], diffuse=[0.7, 0.7, 0.7], castshadow=False
     )
@@ -133,17 +157,36 @@ def _render_model():
 
 
 class SimCamera:
-    """Render spd-sim camera `camera` of the bimanual robot at the pose set by `set_robot_q`."""
+    """Render spd-sim camera `camera` of the bimanual robot at the pose set by `set_robot_q`.
 
-    def __init__(self, camera: str, width_px: int = WIDTH_PX, height_px: int = HEIGHT_PX):
+    `sensor` (a `PinholeIntrinsics`, its fields as a dict, or "d405" for `spd_sim.D405_COLOR`): emulate a
+    real camera instead: render the sensor's full frame (848x480 for a D405) through that camera with the
+    sensor's intrinsics, then take the real capture path (`crop_to_sim`). About 10x the pixels to render.
+    """
+
+    def __init__(
+        self,
+        camera: str,
+        width_px: int = WIDTH_PX,
+        height_px: int = HEIGHT_PX,
+        sensor: PinholeIntrinsics | dict | str | None = None,
+    ):
         import mujoco
 
         import spd_sim
 
         if camera not in spd_sim.CAMERA_NAMES:
             raise UnknownNameError("camera", camera, spd_sim.CAMERA_NAMES)
+        if isinstance(sensor, str):
+            sensor = lookup(_NAMED_SENSORS, "camera sensor", sensor)
+        elif isinstance(sensor, dict):
+            sensor = PinholeIntrinsics(**sensor)
+        self.sensor: PinholeIntrinsics | None = sensor
+        self.crop = None if sensor is None else sim_camera_for(width_px, height_px).crop_from(sensor)
+        if sensor is not None:
+            width_px, height_px = sensor.width_px, sensor.height_px
         self.mujoco = mujoco
-        self.model = _render_model()
+        self.model = _render_model(None if sensor is None else (camera, sensor))
         self.data = mujoco.MjData(self.model)
         self.scene_option = mujoco.MjvOption()
         # Visual groups, plus collision geoms where a body has no visual geom (Menagerie's offline stand-ins).
@@ -163,7 +206,8 @@ class SimCamera:
     def read(self) -> tuple[np.ndarray, int]:
         self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.scene_option)
         t_ns = time.monotonic_ns()
-        return self.renderer.render(), t_ns
+        rgb = self.renderer.render()
+        return (rgb if self.crop is None else crop_to_sim(rgb, self.crop)), t_ns
 
     def close(self) -> None:
         self.renderer.close()

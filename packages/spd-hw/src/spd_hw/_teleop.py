@@ -72,6 +72,9 @@ class SimTeleopConfig:
     cameras: tuple[str, ...] = CAMERA_NAMES
     camera_fps: float = CAMERA_FPS
     """Sim camera rate. 30 fps as on the robot; a software-rendering (no GPU) box may need less."""
+    camera_sensor: str | None = None
+    """Emulate a real camera's sensor in the sim cameras: "d405" renders the D405's 848x480 frame and takes the
+    real capture path (`spd_hw._camera.crop_to_sim`) to 224x168; None renders 224x168 directly."""
     record: bool = True
     metadata: dict = dataclasses.field(default_factory=lambda: {"operator": "sim", "task": "sim_teleop"})
     watchdog: dict = dataclasses.field(default_factory=lambda: dict(SIM_WATCHDOG))
@@ -200,7 +203,15 @@ def sim_station(config: SimTeleopConfig) -> Station:
             for s in joints.SIDES
         },
         hands={s: HandSettings(s, backend="sim") for s in joints.SIDES},
-        cameras={c: CameraSettings(c, backend="sim", fps=config.camera_fps) for c in config.cameras},
+        cameras={
+            c: CameraSettings(
+                c,
+                backend="sim",
+                fps=config.camera_fps,
+                backend_args={} if config.camera_sensor is None else {"sensor": config.camera_sensor},
+            )
+            for c in config.cameras
+        },
         inputs=(ProcessSpec("operator", "operator_replay", {"path": config.operator_stream}, stop_order=0),),
         leader=LeaderSettings(mode=config.leader_mode, operator="operator"),
         pedal=None,
@@ -320,6 +331,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-record", action="store_true")
     parser.add_argument("--operator", default="sim", help="operator name for the episode metadata")
     parser.add_argument("--task", default="sim_teleop", help="task name for the episode metadata")
+    parser.add_argument(
+        "--camera-sensor",
+        default=None,
+        choices=("d405",),
+        help="emulate the real camera: render its 848x480 frame, then the real capture's crop to 224x168",
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     config = SimTeleopConfig(
@@ -327,6 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         leader_mode=args.leader_mode,
         record=not args.no_record,
         metadata={"operator": args.operator, "task": args.task},
+        camera_sensor=args.camera_sensor,
     )
     launcher = start_sim_teleop(config, args.out)
     t0 = time.monotonic()
