@@ -21,4 +21,8 @@ def test_bench_reports_tick_time_frame_size_and_latency_per_scene():
         assert key in jenga and jenga[key] == jenga[key], key  # present and not NaN
     assert jenga["pose_frame_bytes"] == 24 + 28 * jenga["bodies"]
     assert jenga["pose_rate_hz"] > 0 and jenga["rejected"] == {}  # the figure itself is not asserted
-    assert out["worst_tick_ms_p99"] == jenga["tick_ms_p99"]
+    assert jenga["task"] == "jenga_tower_extract" and jenga["hands"] == "push"
+    # One entry per Jenga task layout, each with the fraction of frames with a hand on an object.
+    assert set(out["scenes"]) == {"jenga", *bench.bench_tasks("jenga")[1:]}
+    assert all(0.0 <= e["hand_contact_fraction"] <= 1.0 for e in out["scenes"].values())
+    assert out["worst_tick_ms_p99"] == max(e["tick_ms_p99"] for e in out["scenes"].values())

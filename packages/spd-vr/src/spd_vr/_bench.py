@@ -15,6 +15,10 @@ standing in for the headset: it streams synthetic hand frames at 60 Hz and reads
                              applied (includes waiting for the next tick: up to 16.7 ms by design)
     pose_rate_hz             pose frames received per second;  ticks_late: ticks that overran their slot
                              while the client streamed
+    hand_contact_fraction    pose frames (after the first second) whose contact flags show a hand touching an
+                             object: the stand-in headset's right hand pushes one object (`PushOperator`; a
+                             Jenga tower's middle brick), as `spd bench sim`'s push motion; `--no-push`: the
+                             synthetic operator's hands in the air. Jenga: one entry per task layout
 The sim thread runs under SCHED_FIFO priority 10 as in `spd collect` (`--rt-priority 0`: normal scheduling;
 see `SimLoopConfig.realtime_priority`).
 """
@@ -36,17 +40,93 @@ from spd_retarget import Retargeter, SyntheticOperator
 from spd_sim import scene_names, tasks
 from spd_vr._collection_session import Collection, CollectionConfig
 from spd_vr._hand_stream import synthetic_message
-from spd_vr._messages import MsgType, PosesMessage
+from spd_vr._messages import MsgType, PoseFlags, PosesMessage
 from spd_vr._server import ServerConfig, SimServer
 from spd_vr._sim_loop import SimLoop, SimLoopConfig
 
+PUSH_DEPTH_M = 0.035
+"""The pushing index fingertip goes this far past the pushed object's near side."""
+WARMUP_S = 1.0
+"""Client time left out of the contact figure (the first second: start-up, as for the tick times)."""
 
-def _client(url: str, duration_s: float, result: dict) -> None:
+
+class PushOperator:
+    """A stand-in headset whose right hand pushes one object of the task's scene, as the sim bench's push.
+
+    Builds the server's scene (same task and seed), then streams both wrists at world poses: the first frames
+    at the robot's home wrist poses (so the retargeter's clutch maps them onto the robot as they are), then
+    the right hand, pointing, brings its index fingertip behind the pushed object (a Jenga tower's middle
+    brick of layer 8 along its length; otherwise the free object nearest the objects' centroid, away from
+    the robot) and pushes it `PUSH_DEPTH_M` past its near side; the left hand stays home.
+    """
+
+    def __init__(self, task: str, seed: int):
+        from spd_sim import FINGERTIP_SITES, WRIST_SITES
+        from spd_vr._scripted.operator import hand_shape
+
+        scene, _ = tasks.reset_task(task, seed)
+        m, d = scene.model, scene.data
+        self.home = {}
+        for side in ("left", "right"):
+            site = m.site(WRIST_SITES[side]).id
+            self.home[side] = (d.site_xpos[site].copy(), d.site_xmat[site].reshape(3, 3).copy())
+        tip = d.site_xpos[m.site(FINGERTIP_SITES["right"][1]).id] - self.home["right"][0]
+        free = [o.body for o in scene.objects if o.free]
+        ids = [m.body(b).id for b in free]
+        if len(free) == 54 and "brick_25" in free:  # the Jenga tower
+            body = "brick_25"
+            axis = d.xmat[m.body(body).id].reshape(3, 3)[:, 0].copy()
+        else:
+            pos = d.xpos[ids]
+            body = free[int(np.argmin(np.linalg.norm(pos - pos.mean(axis=0), axis=1)))]
+            axis = np.array([1.0, 0.0, 0.0])
+        axis[2] = 0.0
+        axis /= np.linalg.norm(axis)
+        axis = axis if axis[0] >= 0 else -axis
+        bid = m.body(body).id
+        geoms = np.flatnonzero(m.geom_bodyid == bid)
+        half = max(
+            float(np.abs(d.geom_xpos[g] - d.xpos[bid]) @ np.abs(axis) + m.geom_rbound[g]) for g in geoms
+        )
+        centre = d.xpos[bid].copy()
+        centre[2] = max(centre[2] - 0.002, 0.012)
+        near = centre - axis * min(half, 0.04)
+        # (time [s], right wrist position [m]): the fingertip's waypoints less its offset at home.
+        self.path = [
+            (0.5, self.home["right"][0]),
+            (2.0, near - 0.06 * axis + np.array([0.0, 0.0, 0.06]) - tip),
+            (2.8, near - 0.02 * axis - tip),
+            (5.5, near + PUSH_DEPTH_M * axis - tip),
+        ]
+        self.shapes = {
+            "left": hand_shape("left", rest=0.0),
+            "right": hand_shape("right", rest=1.0, index=0.0, thumb=0.9),
+        }
+
+    def message(self, seq: int, t_s: float):
+        from spd_vr._hand_stream import message_from_wrists_world
+
+        p = self.path[0][1]
+        for (t_a, p_a), (t_b, p_b) in zip(self.path, self.path[1:], strict=False):
+            if t_s >= t_b:
+                p = p_b
+            elif t_s > t_a:
+                a = (t_s - t_a) / (t_b - t_a)
+                a = a**3 * (10 - 15 * a + 6 * a * a)  # minimum jerk
+                p = (1 - a) * p_a + a * p_b
+                break
+        wrists = {"left": self.home["left"], "right": (p, self.home["right"][1])}
+        return message_from_wrists_world(seq, t_s, wrists, self.shapes)
+
+
+def _client(url: str, duration_s: float, result: dict, task: str | None = None, seed: int = 0) -> None:
     from websockets.sync.client import connect
 
     operator = SyntheticOperator()
+    pusher = PushOperator(task, seed) if task else None
     sent: dict[int, float] = {}
     latencies, frames, sizes = [], 0, []
+    contact_frames, counted_frames = 0, 0
     with connect(url, compression=None, max_size=None) as ws:
         t0 = time.monotonic()
         next_send = t0
@@ -56,7 +136,9 @@ def _client(url: str, duration_s: float, result: dict) -> None:
             now = time.monotonic()
             if now >= next_send:
                 seq += 1
-                ws.send(synthetic_message(operator, seq, now - t0).encode())
+                t_s = now - t0
+                message = pusher.message(seq, t_s) if pusher else synthetic_message(operator, seq, t_s)
+                ws.send(message.encode())
                 sent[seq] = time.monotonic()
                 next_send += 1.0 / 60.0
             try:
@@ -67,18 +149,52 @@ def _client(url: str, duration_s: float, result: dict) -> None:
                 recv_t = time.monotonic()
                 frames += 1
                 sizes.append(len(msg))
-                applied = PosesMessage.decode(msg).hand_seq
+                poses = PosesMessage.decode(msg)
+                applied = poses.hand_seq
+                if recv_t - t0 >= WARMUP_S:
+                    counted_frames += 1
+                    contact_frames += bool(poses.flags & (PoseFlags.LEFT_CONTACT | PoseFlags.RIGHT_CONTACT))
                 while pending_min <= applied:
                     if pending_min in sent:
                         latencies.append(1e3 * (recv_t - sent.pop(pending_min)))
                     pending_min += 1
-        result.update(latencies_ms=latencies, frames=frames, frame_bytes=sizes, seconds=time.monotonic() - t0)
+        result.update(
+            latencies_ms=latencies,
+            frames=frames,
+            frame_bytes=sizes,
+            seconds=time.monotonic() - t0,
+            hand_contact_fraction=contact_frames / max(1, counted_frames),
+        )
+
+
+def bench_tasks(scene: str) -> list[str]:
+    """The tasks benched for a scene: its first task; for Jenga one task per distinct layout (the tower
+    first: the heaviest)."""
+    names = tasks.list_tasks(scene)
+    if scene != "jenga":
+        return names[:1]
+    chosen: list[str] = []
+    layouts: list[dict] = []
+    for name in sorted(names, key=lambda n: tasks.get(n).options.get("layout") != "tower"):
+        options = tasks.get(name).options
+        if options not in layouts:
+            layouts.append(options)
+            chosen.append(name)
+    return chosen
 
 
 def bench_scene(
-    scene: str, seconds: float, retargeter: Retargeter, out_dir: Path, rt_priority: int | None = None
+    scene: str,
+    seconds: float,
+    retargeter: Retargeter,
+    out_dir: Path,
+    rt_priority: int | None = None,
+    task: str | None = None,
+    push: bool = True,
 ) -> dict:
-    task = tasks.list_tasks(scene)[0]
+    """One scene's task (default its first) served in real time; with `push` the stand-in headset's right
+    hand pushes an object (`PushOperator`), else it streams the synthetic operator (hands in the air)."""
+    task = task or tasks.list_tasks(scene)[0]
     collection = Collection(CollectionConfig(scene=scene, task=task, out_dir=out_dir, seed=0))
     sim = SimLoop(collection, retargeter, SimLoopConfig(realtime_priority=rt_priority))
     retarget_ms: list[float] = []
@@ -96,7 +212,8 @@ def bench_scene(
         # The stand-in headset runs in its own process, as a headset would: it must not share our GIL.
         url = f"ws://127.0.0.1:{server.port}/ws?token={server.token}"
         proc = subprocess.run(
-            [sys.executable, "-m", "spd_vr._bench", "--client", url, "--seconds", str(seconds + 1.0)],
+            [sys.executable, "-m", "spd_vr._bench", "--client", url, "--seconds", str(seconds + 1.0)]
+            + (["--push-task", task, "--push-seed", str(collection.sample.seed)] if push else []),
             capture_output=True,
             text=True,
             timeout=seconds + 120,
@@ -114,6 +231,8 @@ def bench_scene(
         mesh_bytes = sum(len(m) for m in sim.assets.meshes)
         return {
             "task": task,
+            "hands": "push" if push else "synthetic (in the air)",
+            "hand_contact_fraction": round(float(result.get("hand_contact_fraction", 0.0)), 3),
             "ticks": len(times),
             "tick_ms_p50": round(float(np.percentile(warm, 50)), 3),
             "tick_ms_p99": round(float(np.percentile(warm, 99)), 3),
@@ -153,10 +272,15 @@ def run(argv: list[str] | None = None) -> dict:
         help="SCHED_FIFO priority of the sim thread, as `spd collect` uses (default 10; 0: off)",
     )
     parser.add_argument("--client", default=None, help=argparse.SUPPRESS)  # the stand-in headset process
+    parser.add_argument("--push-task", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--push-seed", type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--no-push", action="store_true", help="hands in the air (synthetic operator) instead of pushing"
+    )
     args = parser.parse_args(argv or [])
     if args.client:
         result: dict = {}
-        _client(args.client, args.seconds, result)
+        _client(args.client, args.seconds, result, args.push_task, args.push_seed)
         return result
     args.quiet = args.quiet or args.json
     scenes = [n for item in args.scenes or [] for n in item.split(",") if n]
@@ -173,11 +297,19 @@ def run(argv: list[str] | None = None) -> dict:
     }
     with tempfile.TemporaryDirectory() as tmp:
         for scene in scenes:
-            if not args.quiet:
-                print(f"bench vr: {scene} ...", flush=True)
-            out["scenes"][scene] = bench_scene(
-                scene, args.seconds, retargeter, Path(tmp) / scene, args.rt_priority or None
-            )
+            for k, task in enumerate(bench_tasks(scene)):
+                key = scene if k == 0 else task  # Jenga: "jenga" is the tower, then one entry per layout
+                if not args.quiet:
+                    print(f"bench vr: {key} ({task}) ...", flush=True)
+                out["scenes"][key] = bench_scene(
+                    scene,
+                    args.seconds,
+                    retargeter,
+                    Path(tmp) / key,
+                    args.rt_priority or None,
+                    task=task,
+                    push=not args.no_push,
+                )
     p99 = [s["tick_ms_p99"] for s in out["scenes"].values()]
     out["worst_tick_ms_p99"] = max(p99) if p99 else None
     out["tick_budget_ms"] = round(1e3 / 60, 2)
