@@ -112,10 +112,76 @@ def test_import_refuses_another_robot(small_real_dataset, tmp_path):
         import_lerobot(out, tmp_path / "imported")
 
 
-def test_export_refuses_a_dataset_with_unrendered_steps(tmp_path, record_sim_episode):
+def _video_frames(path) -> np.ndarray:
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    frames = []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        frames.append(frame[..., ::-1])
+    cap.release()
+    return np.array(frames)
+
+
+def test_the_default_stride_8_sim_dataset_exports_every_step_with_the_prompt_as_task(tmp_path, robot):
+    """The pipeline's default (images every 8th step, rendered): the export renders the other steps from
+    the source states, at 30 fps, and LeRobot's task is the registry's natural-language prompt."""
+    import mujoco
+    import pyarrow.parquet as pq
+
+    import spd_sim
+    from spd_data import SimEpisodeWriter
+    from spd_data._render import render_dataset
     from spd_data._training_format import TrainingFormatConfig, build_training_dataset
 
-    record_sim_episode(tmp_path / "src" / "a.h5", n_ticks=96)
-    build_training_dataset(tmp_path / "src", tmp_path / "ds", TrainingFormatConfig(image_stride=1))
-    with pytest.raises(DatasetError, match="rendered"):
-        export_lerobot(tmp_path / "ds", tmp_path / "out")
+    name = "jenga_tower_extract"
+    prompt = spd_sim.tasks.get(name).prompt_for({})
+    assert prompt != name
+    sample = {"task": name, "scene": "jenga", "seed": 4, "values": {}}
+    d = mujoco.MjData(robot)
+    d.qpos[spd_sim.joint_qpos_adr(robot)] = spd_sim.home_qpos()
+    with SimEpisodeWriter(tmp_path / "src" / "ep.h5", robot, sample, versions={"t": "1"}) as w:
+        for i in range(60):
+            cmd = spd_sim.joints.clip_to_limits(spd_sim.home_qpos() + 0.4 * np.sin(i / 9 + np.arange(56)))
+            w.append(10**9 + i * 16_666_667, cmd, d, (False, False))
+            d.ctrl[:56] = cmd
+            for _ in range(8):
+                mujoco.mj_step(robot, d)
+    ds = tmp_path / "ds"
+    build_training_dataset(tmp_path / "src", ds, TrainingFormatConfig(image_stride=8))
+    render_dataset(ds, lambda s: robot, progress=False)
+    (e,) = read_index(ds)[0]
+    assert e.image_stride == 8 and e.rendered
+    info = export_lerobot(ds, tmp_path / "lr", build_model=lambda s: robot)
+    assert info["fps"] == 30 and info["total_frames"] == e.n_steps == 30
+    assert info["spd/frames_made"] == 30 * 3
+    tasks = pq.read_table(tmp_path / "lr" / "meta/tasks.parquet").to_pydict()
+    assert tasks["task"] == [prompt]  # the (pandas) index column LeRobot reads as the task string
+    rows = pq.read_table(tmp_path / "lr" / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    assert rows[0]["tasks"] == [prompt] and rows[0]["spd/task"] == name
+    video = _video_frames(tmp_path / "lr" / "videos/observation.images.top/chunk-000/file-000.mp4")
+    assert len(video) == 30
+    with h5py.File(ds / e.file) as f:
+        stored = f["images"][:, 0]  # steps 0, 8, 16, 24
+    diff = np.abs(video[::8].astype(int) - stored.astype(int)).mean()
+    assert diff < 8  # the rendered steps equal the stored ones (up to MPEG-4 loss)
+    assert np.abs(video[1:].astype(int) - video[:-1].astype(int)).mean() > 0.1  # every step its own frame
+
+
+def test_a_real_dataset_at_image_stride_8_exports_every_steps_held_frame(tmp_path, make_real_episode):
+    from spd_data._training_format import TrainingFormatConfig, build_training_dataset
+
+    make_real_episode(tmp_path / "src", "r8", duration_s=2.0, seed=3)
+    build_training_dataset(tmp_path / "src", tmp_path / "ds", TrainingFormatConfig(image_stride=8))
+    build_training_dataset(tmp_path / "src", tmp_path / "ds1", TrainingFormatConfig(image_stride=1))
+    info = export_lerobot(tmp_path / "ds", tmp_path / "lr")
+    (e,) = read_index(tmp_path / "ds1")[0]
+    assert info["total_frames"] == e.n_steps and info["spd/frames_made"] == e.n_steps * 3
+    video = _video_frames(tmp_path / "lr" / "videos/observation.images.left_wrist/chunk-000/file-000.mp4")
+    with h5py.File(tmp_path / "ds1" / e.file) as f:
+        every_step = f["images"][:, 1]
+    assert len(video) == e.n_steps
+    assert np.abs(video.astype(int) - every_step.astype(int)).mean() < 8

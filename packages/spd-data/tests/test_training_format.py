@@ -163,3 +163,54 @@ def test_render_packs_episodes_of_one_scene_into_shared_batches_and_shards_agree
             np.testing.assert_array_equal(a["masks"][:], b["masks"][:])
             np.testing.assert_array_equal(a["images"][:], b["images"][:])
     assert all(e.rendered for e in read_index(sharded)[0])
+
+
+def test_source_paths_are_relative_to_the_dataset_root_and_render_from_another_directory(
+    tmp_path, record_sim_episode, monkeypatch
+):
+    """Built from one working directory with relative paths, rendered (and merged) from another."""
+    from spd_data._edit import merge_datasets
+
+    work = tmp_path / "work"
+    record_sim_episode(work / "src" / "sim0.h5", n_ticks=60, revert_at=None)
+    monkeypatch.chdir(work)
+    build_training_dataset("src", "ds", TrainingFormatConfig(image_stride=8))
+    entries, _ = read_index(work / "ds")
+    assert entries[0].source_path == "../src/sim0.h5"
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert render_dataset(work / "ds", build_robot_scene, progress=False) == 4  # ceil(30 steps / 8)
+    merge_datasets(tmp_path / "merged", [work / "ds"])
+    merged, _ = read_index(tmp_path / "merged")
+    assert merged[0].source_path == "../work/src/sim0.h5"
+    assert merged[0].rendered
+
+
+def test_joint_datasets_name_their_units_and_joints_and_sim_files_carry_the_task_sample(
+    tmp_path, record_sim_episode, make_real_episode
+):
+    from spd_sim.joints import JOINT_NAMES
+
+    task_sample = {"scene": "robot_only", "task": "wave", "seed": 7, "params": {"amp_rad": 0.3}}  # conftest's
+
+    record_sim_episode(tmp_path / "src" / "sim0.h5", n_ticks=60, revert_at=None)
+    make_real_episode(tmp_path / "src", "real0", duration_s=2.0)
+    build_training_dataset(tmp_path / "src", tmp_path / "ds", TrainingFormatConfig(image_stride=8))
+    for eid in ("sim0_s0", "real0_s0"):
+        with h5py.File(tmp_path / "ds" / "episodes" / f"{eid}.h5") as f:
+            for name in ("proprio", "actions"):
+                assert f[name].attrs["units"] == "rad"
+                assert tuple(f[name].attrs["joint_names"]) == JOINT_NAMES
+            assert f["t_ns"].attrs["units"] == "ns"
+            if eid.startswith("sim"):
+                assert json.loads(f.attrs["task_sample_json"]) == task_sample
+                assert f.attrs["seed"] == task_sample["seed"]
+            else:
+                assert f["frame_age_ns/top"].attrs["units"] == "ns"
+                assert f["frame_stale/top"].attrs["limit_ns"] == 50_000_000
+    with h5py.File(tmp_path / "src" / "sim0.h5") as f:  # the sim episode itself
+        assert f["command"].attrs["units"] == "rad"
+        assert tuple(f["command"].attrs["joint_names"]) == JOINT_NAMES
+        cols = f["state"].attrs["robot_state_columns"]
+        np.testing.assert_array_equal(cols, 1 + f.attrs["robot_qpos_adr"])  # after the time column

@@ -20,7 +20,13 @@ import h5py
 import numpy as np
 
 from spd_data._errors import DatasetError, InvalidConfigError
-from spd_data._training_format import EPISODES_DIR, read_index, rebuild_index
+from spd_data._training_format import (
+    EPISODES_DIR,
+    read_index,
+    rebuild_index,
+    relative_source_path,
+    source_file,
+)
 
 
 def _episode_path(root: Path, episode_id: str) -> Path:
@@ -112,10 +118,13 @@ def merge_datasets(out: str | os.PathLike, inputs: list[str | os.PathLike]) -> i
                     f"{Path(ds) / e.file}: episode id {e.episode_id!r} exists in the merge already"
                 )
             existing.add(e.episode_id)
-            plan.append((Path(ds) / e.file, out / EPISODES_DIR / f"{e.episode_id}.h5"))
-    for src, dst in plan:
+            source = relative_source_path(out, source_file(ds, e.source_path))
+            plan.append((Path(ds) / e.file, out / EPISODES_DIR / f"{e.episode_id}.h5", source))
+    for src, dst, source in plan:
         tmp = dst.with_suffix(".h5.partial")
         shutil.copyfile(src, tmp)
+        with h5py.File(tmp, "r+") as f:  # the source path is relative to the dataset root: rebase it
+            f.attrs["source_path"] = source
         os.replace(tmp, dst)
     rebuild_index(out)
     return len(plan)

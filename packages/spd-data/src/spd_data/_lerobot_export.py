@@ -15,6 +15,13 @@ Export layout (`codebase_version` "v3.0", one data file and one video per camera
     videos/observation.images.<cam>/chunk-CCC/file-EEE.mp4   224x168 MPEG-4 (OpenCV 'mp4v'), 30 fps
 
 `observation.state` is the training format's proprio [rad], `action` its actions [rad] (not normalised).
+Every grid step is exported at 30 fps. Where the dataset stores images only every `image_stride` steps (the
+default pipeline: 8), the export makes the frames it needs without changing the dataset: sim episodes are
+rendered at every step from their source episode's states (`build_model`, `backend` as in
+`render_dataset`), real episodes decode every step's held camera frame from their source episode. LeRobot's
+`task` (tasks.parquet, each episode's `tasks`) is the task's natural-language prompt (the training file's
+`prompt` attribute: spd-sim's task registry for the sampled values); the registry name is kept as
+`spd/task` in the episode rows.
 Masks are not exported (LeRobot has no such feature). `import_lerobot` reads such a dataset back into the
 training format when its robot matches (robot_type and the 56 joint names).
 """
@@ -24,6 +31,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +39,18 @@ import h5py
 import numpy as np
 
 from spd_data._errors import DatasetError, MissingDependencyError
-from spd_data._training_format import EPISODES_DIR, IMAGE_HW, read_images, read_index, rebuild_index
+from spd_data._training_format import (
+    EPISODES_DIR,
+    IMAGE_HW,
+    EpisodeEntry,
+    read_images,
+    read_index,
+    rebuild_index,
+    relative_source_path,
+    source_file,
+    task_prompt,
+    task_scene_model,
+)
 from spd_sim import CAMERA_NAMES
 from spd_sim.joints import JOINT_NAMES, NUM_JOINTS
 from spd_sim.rates import TRAIN_HZ
@@ -103,10 +122,59 @@ def _write_video(path: Path, frames_rgb: np.ndarray, cv2) -> None:
     writer.release()
 
 
+def _every_step_frames(
+    root: Path, e: EpisodeEntry, f: h5py.File, build_model: Callable[[dict[str, Any]], Any], backend: str
+) -> np.ndarray:
+    """(T, K, H, W, 3) uint8 RGB of every grid step of one training episode: the stored images when it
+    holds every step, else rendered (sim) or decoded (real) from its source episode."""
+    if e.image_stride == 1 and e.rendered:
+        return np.stack([read_images(f, i) for i in range(f["images"].shape[0])])
+    source = source_file(root, e.source_path)
+    if e.source_kind == "sim":
+        from spd_data._render import make_renderer
+        from spd_data._sim_episode import read_sim_episode
+
+        src = read_sim_episode(source)
+        built = build_model(src.task_sample)
+        renderer = make_renderer(built[0] if isinstance(built, tuple) else built, backend)  # type: ignore[arg-type]
+        try:
+            states = np.asarray(src.state)[f["source_index/tick"][:]]
+            return np.concatenate(
+                [renderer.render_batch(states[i : i + 64])[0] for i in range(0, len(states), 64)]
+            )
+        finally:
+            renderer.close()
+    if e.source_kind == "real":
+        from spd_data._real_episode import read_real_episode
+        from spd_data._training_format import _decode_frames
+
+        src = read_real_episode(source)
+        cams = json.loads(f.attrs["cameras"])
+        return np.stack(
+            [
+                _decode_frames(src.streams[f"cam_{c}"].data["jpeg"], f[f"source_index/{c}"][:], source)
+                for c in cams
+            ],
+            axis=1,
+        )
+    raise DatasetError(
+        f"{root / e.file}: images every {e.image_stride} steps and no source to make the others from "
+        f"(source_kind {e.source_kind!r}); LeRobot video needs every step"
+    )
+
+
 def export_lerobot(
-    dataset: str | os.PathLike, out: str | os.PathLike, *, overwrite: bool = False
+    dataset: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    overwrite: bool = False,
+    build_model: Callable[[dict[str, Any]], Any] = task_scene_model,
+    backend: str = "cpu",
 ) -> dict[str, Any]:
-    """Export a rendered training dataset (images at every step) to a LeRobot v3.0 dataset at `out`."""
+    """Export a training dataset to a LeRobot v3.0 dataset at `out`: every grid step at 30 fps, frames the
+    dataset does not hold (image stride > 1, unrendered) rendered or decoded from the source episodes
+    (`build_model` maps a task sample to the scene model, as in `render_dataset`). The info's
+    `spd/frames_made` counts those frames."""
     pa, pq, cv2 = _deps()
     root, out = Path(dataset), Path(out)
     entries, _ = read_index(root)
@@ -114,22 +182,24 @@ def export_lerobot(
         if not overwrite:
             raise DatasetError(f"{out}: exists already (pass overwrite=True to replace it)")
         shutil.rmtree(out)
+    prompts = []
     for e in entries:
-        if e.image_stride != 1 or not e.rendered:
-            raise DatasetError(
-                f"{root / e.file}: LeRobot video needs every step rendered (image_stride 1, rendered)"
-            )
-    tasks = sorted({e.task or "default" for e in entries})
+        with h5py.File(root / e.file, "r") as f:
+            prompts.append(_prompt_of(f, e))
+    tasks = sorted(set(prompts))
     task_index = {t: i for i, t in enumerate(tasks)}
     ep_rows: list[dict[str, Any]] = []
     all_state, all_action = [], []
     index0 = 0
     vec = pa.list_(pa.float32(), NUM_JOINTS)
+    frames_made = 0
     for ep, e in enumerate(entries):
         with h5py.File(root / e.file, "r") as f:
             state = f["proprio"][:].astype(np.float32)
             action = f["actions"][:].astype(np.float32)
-            images = np.stack([read_images(f, i) for i in range(f["images"].shape[0])])
+            images = _every_step_frames(root, e, f, build_model, backend)
+            if not (e.image_stride == 1 and e.rendered):
+                frames_made += images.shape[0] * images.shape[1]
         n = len(state)
         all_state.append(state)
         all_action.append(action)
@@ -147,7 +217,7 @@ def export_lerobot(
                 "frame_index": pa.array(frame),
                 "episode_index": pa.array(np.full(n, ep, np.int64)),
                 "index": pa.array(index0 + frame),
-                "task_index": pa.array(np.full(n, task_index[e.task or "default"], np.int64)),
+                "task_index": pa.array(np.full(n, task_index[prompts[ep]], np.int64)),
             }
         )
         data_path = out / f"data/chunk-{chunk:03d}/file-{file:03d}.parquet"
@@ -155,7 +225,7 @@ def export_lerobot(
         pq.write_table(table, data_path)
         row: dict[str, Any] = {
             "episode_index": ep,
-            "tasks": [e.task or "default"],
+            "tasks": [prompts[ep]],
             "length": n,
             "data/chunk_index": chunk,
             "data/file_index": file,
@@ -165,6 +235,7 @@ def export_lerobot(
             "meta/episodes/file_index": 0,
             "spd/episode_id": e.episode_id,
             "spd/scene": e.scene,
+            "spd/task": e.task,
         }
         for k, key in enumerate(VIDEO_KEYS):
             _write_video(out / f"videos/{key}/chunk-{chunk:03d}/file-{file:03d}.mp4", images[:, k], cv2)
@@ -206,9 +277,19 @@ def export_lerobot(
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
         "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
         "features": _features(),
+        "spd/frames_made": frames_made,
     }
     (meta / "info.json").write_text(json.dumps(info, indent=4))
     return info
+
+
+def _prompt_of(f: h5py.File, e: EpisodeEntry) -> str:
+    """The episode's natural-language prompt: the training file's `prompt` attribute (files written before
+    it existed: from their task sample, else the task name)."""
+    if "prompt" in f.attrs:
+        return str(f.attrs["prompt"])
+    sample = json.loads(f.attrs["task_sample_json"]) if "task_sample_json" in f.attrs else None
+    return task_prompt(e.task, sample) or e.task or "default"
 
 
 def _write_tasks(path: Path, tasks: list[str], pa, pq) -> None:
@@ -306,8 +387,10 @@ def import_lerobot(src: str | os.PathLike, dataset: str | os.PathLike) -> list[s
         with h5py.File(tmp, "w") as f:
             a = f.attrs
             a["schema"], a["schema_version"] = TRAINING_SCHEMA, TRAINING_SCHEMA_VERSION
-            a["episode_id"], a["scene"], a["task"] = eid, str(ep.get("spd/scene") or ""), str(ep["tasks"][0])
-            a["source_kind"], a["source_path"], a["source_episode_id"] = "lerobot", str(src), eid
+            a["episode_id"], a["scene"] = eid, str(ep.get("spd/scene") or "")
+            a["task"], a["prompt"] = str(ep.get("spd/task") or ep["tasks"][0]), str(ep["tasks"][0])
+            a["source_kind"], a["source_episode_id"] = "lerobot", eid
+            a["source_path"] = relative_source_path(root, src)
             a["source_span"] = np.array([0, n], np.int64)
             a["image_stride"] = 1
             a["cameras"] = json.dumps(list(CAMERA_NAMES))
@@ -342,6 +425,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--format", choices=("lerobot",), default="lerobot")
     p.add_argument("--import", dest="import_src", help="import this LeRobot dataset into DATASET instead")
     p.add_argument("--overwrite", action="store_true")
+    p.add_argument(
+        "--backend",
+        choices=("cpu", "warp"),
+        default="cpu",
+        help="renderer of the sim frames the dataset lacks",
+    )
     a = p.parse_args(argv)
     if a.import_src:
         ids = import_lerobot(a.import_src, a.dataset)
@@ -349,6 +438,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if not a.out:
         p.error("OUT is required for export")
-    info = export_lerobot(a.dataset, a.out, overwrite=a.overwrite)
-    print(f"exported {info['total_episodes']} episodes, {info['total_frames']} frames -> {a.out}")
+    info = export_lerobot(a.dataset, a.out, overwrite=a.overwrite, backend=a.backend)
+    made = info["spd/frames_made"]
+    print(
+        f"exported {info['total_episodes']} episodes, {info['total_frames']} steps at {FPS} fps -> {a.out}"
+        + (
+            f" ({made} camera frames rendered/decoded for the steps the dataset stores no image of)"
+            if made
+            else ""
+        )
+    )
     return 0

@@ -45,6 +45,7 @@ from spd_data._training_format import (
     image_codec,
     read_index,
     rebuild_index,
+    source_file,
     task_scene_model,
     write_images,
 )
@@ -614,7 +615,7 @@ def render_dataset(
     groups: dict[str, tuple[Any, list[tuple[EpisodeEntry, Any]]]] = {}
     total = 0
     for e in todo:
-        src = read_sim_episode(e.source_path)
+        src = read_sim_episode(source_file(root, e.source_path))  # root-relative in the files
         built = build_model(src.task_sample)
         model = built[0] if isinstance(built, tuple) else built
         buf = np.empty(mujoco.mj_sizeModel(model), np.uint8)

@@ -7,10 +7,17 @@ The rule (documented in README.md, tested in tests/test_resample.py):
 * `hold` (default; commands, camera frames, contact flags): the latest sample at or before `t_k`. A command
   holds until the next one and a frame is what a camera last delivered, so this is exact, not an estimate.
 * `linear_causal` (joint measurements `q_rad`): the line through the latest two samples at or before `t_k`,
-  evaluated at `t_k` (causal first-order extrapolation over less than one sample period). It uses no future
-  sample, removes hold's lag bias of ~v*dt/2 on moving joints (up to 8.3 ms of staleness at 120 Hz) and is
-  used only where the two samples are 0.5 to `max_gap_periods` nominal periods apart and the latest is at
-  most 1.5 periods old (else hold), so a dropout or a doubled stamp never amplifies noise.
+  followed from the latest sample for h = min(t_k - t_latest, period - 1 ns): causal first-order
+  extrapolation over less than one period of the stream (`MAX_EXTRAPOLATION_PERIODS`), never more, however
+  late `t_k` falls. It uses no future sample and removes hold's lag bias of ~v*dt/2 on moving joints (up to
+  8.3 ms of staleness at 120 Hz). It applies only where the two samples are 0.5 to `max_gap_periods`
+  periods apart and the latest is at most `HOLD_AFTER_PERIODS` (1.5) periods old (else hold), so a dropout
+  or a doubled stamp never amplifies noise. The period is the stream's own recorded rate (`rate_hz` of its
+  file), given by the caller: it is never estimated from the samples (which would read future intervals).
+* Camera frames are held; a frame older than `CAMERA_STALE_PERIODS` (1.5) periods of its camera's recorded
+  rate at a grid time (50 ms at 30 fps: a dropped frame) is flagged stale. `GridEpisode.frame_age_ns` and
+  `frame_stale` carry, per camera, the age of the held frame and that flag at every grid step, and the
+  training files store them (`frame_age_ns/<camera>`, `frame_stale/<camera>`).
 * Time comes only from `t_ns`; sample indices are never used as time. `tolerance_ns` (0 for real streams)
   lets a sample stamped up to that much after `t_k` count as at `t_k`: sim ticks stamped k * 16_666_667 ns
   land 1 ns after the 30 Hz grid, which is timestamp rounding, not latency.
@@ -28,6 +35,13 @@ from spd_sim.rates import TRAIN_HZ
 
 Method = Literal["hold", "linear_causal"]
 METHODS: tuple[str, ...] = ("hold", "linear_causal")
+
+MAX_EXTRAPOLATION_PERIODS = 1.0
+"""`linear_causal` follows the line for less than this many periods past the latest sample (period - 1 ns)."""
+HOLD_AFTER_PERIODS = 1.5
+"""`linear_causal` holds instead when the latest sample is older than this many periods (a dropout)."""
+CAMERA_STALE_PERIODS = 1.5
+"""A held camera frame older than this many periods of its camera's recorded rate is flagged stale."""
 
 
 def training_grid(
@@ -63,9 +77,17 @@ def resample(
     nominal_period_ns: float | None = None,
     max_gap_periods: float = 2.0,
 ) -> np.ndarray:
-    """Resample (N, ...) `values` stamped `t_ns` (N,) onto `grid_ns` (K,) -> (K, ...) by `method`."""
+    """Resample (N, ...) `values` stamped `t_ns` (N,) onto `grid_ns` (K,) -> (K, ...) by `method`.
+
+    `nominal_period_ns`: the stream's period from its recorded rate (1e9 / rate_hz); `linear_causal` needs it.
+    """
     if method not in METHODS:
         raise InvalidConfigError(f"unknown resampling method {method!r}; valid methods: {', '.join(METHODS)}")
+    if method == "linear_causal" and (nominal_period_ns is None or not nominal_period_ns > 0):
+        raise InvalidConfigError(
+            "linear_causal needs the stream's period: pass nominal_period_ns = 1e9 / rate_hz (the stream's "
+            f"recorded rate), got {nominal_period_ns!r}"
+        )
     t_ns = np.asarray(t_ns, dtype=np.int64)
     values = np.asarray(values)
     if values.shape[0] != t_ns.shape[0]:
@@ -76,17 +98,16 @@ def resample(
         return held
     prev = np.maximum(i - 1, 0)
     dt_ns = (t_ns[i] - t_ns[prev]).astype(np.float64)
-    if nominal_period_ns is None:
-        nominal_period_ns = float(np.median(np.diff(t_ns))) if t_ns.size > 1 else 1.0
     since_ns = (np.asarray(grid_ns) - t_ns[i]).astype(np.float64)
     # extrapolate only from a regular pair of recent samples: no dropout, no near-duplicate stamps
     ok = (
         (i > 0)
         & (dt_ns >= 0.5 * nominal_period_ns)
         & (dt_ns < max_gap_periods * nominal_period_ns)
-        & (since_ns <= 1.5 * nominal_period_ns)
+        & (since_ns <= HOLD_AFTER_PERIODS * nominal_period_ns)
     )
-    frac = np.where(ok, since_ns / np.where(ok, dt_ns, 1.0), 0.0)
+    horizon_ns = np.minimum(since_ns, np.floor(MAX_EXTRAPOLATION_PERIODS * nominal_period_ns) - 1.0)
+    frac = np.where(ok, horizon_ns / np.where(ok, dt_ns, 1.0), 0.0)
     frac = frac.reshape(frac.shape + (1,) * (values.ndim - 1))
     out = held.astype(np.float64) + frac * (held.astype(np.float64) - values[prev].astype(np.float64))
     return out.astype(values.dtype) if np.issubdtype(values.dtype, np.floating) else out
@@ -119,6 +140,19 @@ class GridEpisode:
     """sim: {"tick": (T,) row of the sim episode}; real: {camera name: (T,) frame index of its stream}."""
     scene: str = ""
     task: str = ""
+    frame_age_ns: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    """real: {camera name: (T,) int64 age of the held frame at each grid time [ns]}; sim: empty."""
+    frame_stale_limit_ns: dict[str, int] = dataclasses.field(default_factory=dict)
+    """real: {camera name: CAMERA_STALE_PERIODS periods of its recorded rate [ns]}."""
+    task_sample: dict | None = None
+    """sim: the episode's task sample (scene, task, seed and every randomised value); real: None."""
+    prompt: str = ""
+    """real: episode.json's "prompt" (the instruction the operator followed), if recorded."""
+
+    @property
+    def frame_stale(self) -> dict[str, np.ndarray]:
+        """{camera name: (T,) bool}: the held frame is older than its camera's limit (`frame_age_ns`)."""
+        return {c: age > self.frame_stale_limit_ns[c] for c, age in self.frame_age_ns.items()}
 
     @property
     def n_steps(self) -> int:
@@ -134,6 +168,7 @@ class GridEpisode:
             command=self.command[start:stop],
             contact=None if self.contact is None else self.contact[start:stop],
             source_index={k: v[start:stop] for k, v in self.source_index.items()},
+            frame_age_ns={k: v[start:stop] for k, v in self.frame_age_ns.items()},
         )
 
 
@@ -159,12 +194,14 @@ def grid_sim_episode(episode, hz: int = TRAIN_HZ) -> GridEpisode:
         source_index={"tick": tick},
         scene=scene,
         task=task,
+        task_sample=dict(episode.task_sample),
     )
 
 
 def grid_real_episode(episode, hz: int = TRAIN_HZ, joint_method: Method = JOINT_METHOD) -> GridEpisode:
-    """A `RealEpisode` on the 30 Hz grid: joints by `joint_method`, commands and frames by hold."""
-    from spd_data._schema import CAMERA_STREAMS, REAL_STREAMS
+    """A `RealEpisode` on the 30 Hz grid: joints by `joint_method` at each stream's recorded rate, commands
+    and frames by hold (with each held frame's age and staleness flag)."""
+    from spd_data._schema import CAMERA_STREAMS
     from spd_sim import joints
 
     streams = episode.streams
@@ -181,14 +218,16 @@ def grid_real_episode(episode, hz: int = TRAIN_HZ, joint_method: Method = JOINT_
             s.data["q_rad"],
             grid,
             joint_method,
-            nominal_period_ns=1e9 / REAL_STREAMS[part].nominal_rate_hz,
+            nominal_period_ns=1e9 / float(s.rate_hz),
         )
     cmd = streams["command"]
-    frames = {
-        cam: latest_index(streams[stream].t_ns, grid)
-        for cam, stream in CAMERA_STREAMS.items()
-        if stream in streams
-    }
+    frames, ages, limits = {}, {}, {}
+    for cam, stream in CAMERA_STREAMS.items():
+        if stream in streams:
+            s = streams[stream]
+            frames[cam] = latest_index(s.t_ns, grid)
+            ages[cam] = (grid - s.t_ns[frames[cam]]).astype(np.int64)
+            limits[cam] = round(CAMERA_STALE_PERIODS * 1e9 / float(s.rate_hz))
     return GridEpisode(
         episode_id=episode.episode_id,
         source_kind="real",
@@ -200,4 +239,7 @@ def grid_real_episode(episode, hz: int = TRAIN_HZ, joint_method: Method = JOINT_
         source_index=frames,
         scene=str(episode.metadata.get("scene", "")),
         task=str(episode.metadata.get("task", "")),
+        prompt=str(episode.metadata.get("prompt", "")),
+        frame_age_ns=ages,
+        frame_stale_limit_ns=limits,
     )

@@ -145,3 +145,23 @@ def migrate(raw: dict[str, Any], schema: str, found: int, supported: int, path: 
     if version != supported:
         raise SchemaVersionError(path, schema, found, supported)
     return raw
+
+
+JOINT_UNITS = "rad"
+"""Unit of every joint position dataset (measured, commanded), written as its `units` attribute."""
+
+
+def write_joint_attrs(
+    dataset: Any, joint_names: tuple[str, ...] | None = None, units: str = JOINT_UNITS
+) -> None:
+    """Say what a dataset's joint columns are: attrs `units` and `joint_names` (one name per column of
+    its last axis; default the 56 in canonical order, `spd_sim.joints.JOINT_NAMES`)."""
+    if joint_names is None:
+        from spd_sim.joints import JOINT_NAMES
+
+        joint_names = JOINT_NAMES
+    width = dataset.shape[-1] if len(dataset.shape) > 1 else None
+    if width is not None and width != len(joint_names):
+        raise ValueError(f"{dataset.name}: {width} columns but {len(joint_names)} joint names")
+    dataset.attrs["units"] = units
+    dataset.attrs["joint_names"] = list(joint_names)

@@ -6,11 +6,14 @@ File layout (`spd.sim_episode` v1, one HDF5 file per episode, rows = 60 Hz contr
             versions_json (software versions), state_spec (int, mjSTATE_INTEGRATION), state_layout_json
             ({component: [start, stop]} within a state row), substeps_per_tick, timestep_s, control_hz,
             model_dims_json (nq, nv, nu, na, nbody, nmocap, neq, state_size), robot_qpos_adr (56,)
-    t_ns       (N,)   int64    monotonic time of the tick [ns]
+    t_ns       (N,)   int64    monotonic time of the tick [ns]                       attrs units="ns"
     command    (N, 56) float64  the command applied from this tick for `substeps_per_tick` physics steps
+                               [rad]; attrs units="rad", joint_names (the 56, spd_sim.joints.JOINT_NAMES)
     state      (N, S) float64  `mj_getState(mjSTATE_INTEGRATION)` at the tick, before `command` is applied;
                                INTEGRATION includes time, qpos, qvel, act, history, qacc_warmstart, ctrl,
-                               applied forces, eq_active, mocap and userdata: all that bit-exact stepping needs
+                               applied forces, eq_active, mocap and userdata: all that bit-exact stepping needs;
+                               attrs robot_joint_names (56), robot_state_columns (56,) (the column of each
+                               robot joint in a row), robot_joint_units="rad", layout
     contact    (N, 2) bool     per hand (left, right): touching any object at the tick
     reset      (N,)   bool     True where the state was set rather than reached by stepping the previous row
                                (row 0, the row after a `revert`, the first row after a pause)
@@ -44,9 +47,18 @@ from spd_data._errors import (
     ReplayMismatchError,
 )
 from spd_data._rows_h5 import RowTable, open_episode_file
-from spd_data._schema import EVENT_DTYPE, EVENT_KINDS, SIM_SCHEMA, SIM_SCHEMA_VERSION, check_version, migrate
+from spd_data._schema import (
+    EVENT_DTYPE,
+    EVENT_KINDS,
+    JOINT_UNITS,
+    SIM_SCHEMA,
+    SIM_SCHEMA_VERSION,
+    check_version,
+    migrate,
+    write_joint_attrs,
+)
 from spd_sim import rates
-from spd_sim.joints import NUM_JOINTS
+from spd_sim.joints import JOINT_NAMES, NUM_JOINTS
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -198,6 +210,13 @@ class SimEpisodeWriter:
             self._events = self._f.create_dataset(
                 "events", shape=(0,), maxshape=(None,), chunks=(64,), dtype=EVENT_DTYPE
             )
+            write_joint_attrs(self._f["command"])  # units "rad", the 56 joint names
+            st = self._f["state"].attrs
+            st["layout"] = "mjSTATE_INTEGRATION (state_layout_json): qpos in MuJoCo units (rad, m, wxyz)"
+            st["robot_joint_names"] = list(JOINT_NAMES)
+            st["robot_state_columns"] = state_layout(model)["qpos"][0] + robot_qpos_adr  # of each name
+            st["robot_joint_units"] = JOINT_UNITS
+            self._f["t_ns"].attrs["units"] = "ns"
             self._f.swmr_mode = True
             tmp_ok = True
         finally:

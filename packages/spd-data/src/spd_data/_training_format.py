@@ -12,13 +12,19 @@ Layout (`spd.training` v1):
                                 loader reads only this and the files it names (`rebuild_index` writes it)
     <dataset>/stats.json        normalisation statistics of proprio and actions over every step
     <dataset>/episodes/<id>.h5  one training episode (a contact-cut span of one source episode):
-        attrs    schema, schema_version, episode_id, scene, task, source_kind, source_path, source_span
-                 ([start, stop) steps of the source grid), image_stride, cameras, instances_json
-        t_ns     (T,) int64 grid times [ns]
+        attrs    schema, schema_version, episode_id, scene, task, prompt (the task's natural-language
+                 instruction: spd-sim's registry for the sample, or episode.json's "prompt"), source_kind, source_path (relative to
+                 the dataset root, POSIX separators; `source_file` resolves it), source_span ([start,
+                 stop) steps of the source grid), image_stride, cameras, instances_json; sim: task_sample_json
+                 (the episode's whole task sample: scene, task, seed and every randomised value) and seed
+        t_ns     (T,) int64 grid times [ns]                                attrs units="ns"
         proprio  (T, 56) float32 measured joint positions [rad]          chunks (256, 56), lzf
         actions  (T, 56) float32 commanded joint positions [rad]         chunks (256, 56), lzf
+                 (both: attrs units="rad", joint_names = the 56 names of spd_sim.joints.JOINT_NAMES)
         contact  (T, 2) bool per hand (sim) / absent (real)
         source_index/<name> (T,) int64: sim "tick" rows / real per-camera frame indices
+        frame_age_ns/<camera> (T,) int64 (real): age of the held frame at each step [ns]
+        frame_stale/<camera>  (T,) bool (real): that age exceeds attrs limit_ns (1.5 camera periods)
         images   (I, K, 168, 224, 3) uint8, I = ceil(T / image_stride): image i is step i * image_stride;
                  chunks of one image step (all K cameras), gzip level 1
         masks    (I, K, 168, 224) int16 instance ids, same chunks, gzip level 1 (sim only)
@@ -56,7 +62,7 @@ from spd_data._errors import (
     SpdDataError,
 )
 from spd_data._resample import GridEpisode, grid_real_episode, grid_sim_episode
-from spd_data._schema import TRAINING_SCHEMA, TRAINING_SCHEMA_VERSION, check_version
+from spd_data._schema import TRAINING_SCHEMA, TRAINING_SCHEMA_VERSION, check_version, write_joint_attrs
 from spd_data._validate import InvalidEpisode, episode_kind, find_episodes
 from spd_sim import CAMERA_NAMES, D405
 from spd_sim.joints import NUM_JOINTS
@@ -225,20 +231,31 @@ def write_training_episode(
         a["schema_version"] = TRAINING_SCHEMA_VERSION
         a["episode_id"] = episode_id
         a["scene"], a["task"] = g.scene, g.task
-        a["source_kind"], a["source_path"] = g.source_kind, g.source_path
+        a["source_kind"], a["source_path"] = g.source_kind, relative_source_path(out_dir, g.source_path)
         a["source_episode_id"] = grid.episode_id
+        a["prompt"] = task_prompt(g.task, g.task_sample) or g.prompt or g.task
+        if g.task_sample is not None:
+            a["task_sample_json"] = json.dumps(g.task_sample, sort_keys=True)
+            if "seed" in g.task_sample:
+                a["seed"] = int(g.task_sample["seed"])
         a["source_span"] = np.array(span, np.int64)
         a["image_stride"] = config.image_stride
         a["cameras"] = json.dumps(list(config.cameras))
         a["instances_json"] = json.dumps(instances or {"names": ["background"], "kinds": ["background"]})
         chunk = (min(config.lowdim_chunk_steps, T), NUM_JOINTS)
-        f.create_dataset("t_ns", data=g.t_ns.astype(np.int64))
-        f.create_dataset("proprio", data=g.q_rad.astype(np.float32), chunks=chunk, compression="lzf")
-        f.create_dataset("actions", data=g.command.astype(np.float32), chunks=chunk, compression="lzf")
+        f.create_dataset("t_ns", data=g.t_ns.astype(np.int64)).attrs["units"] = "ns"
+        for name, values in (("proprio", g.q_rad), ("actions", g.command)):
+            ds = f.create_dataset(name, data=values.astype(np.float32), chunks=chunk, compression="lzf")
+            write_joint_attrs(ds)
         if g.contact is not None:
-            f.create_dataset("contact", data=g.contact)
+            f.create_dataset("contact", data=g.contact).attrs["columns"] = ["left_hand", "right_hand"]
         for name, idx in g.source_index.items():
             f.create_dataset(f"source_index/{name}", data=idx.astype(np.int64))
+        stale = g.frame_stale
+        for cam, age in g.frame_age_ns.items():
+            f.create_dataset(f"frame_age_ns/{cam}", data=age.astype(np.int64)).attrs["units"] = "ns"
+            ds = f.create_dataset(f"frame_stale/{cam}", data=stale[cam])
+            ds.attrs["limit_ns"] = int(g.frame_stale_limit_ns[cam])
         gz = {"compression": "gzip", "compression_opts": config.image_gzip_level}
         create_image_store(f, n_img, K, config)
         rendered = np.zeros(n_img, bool)
@@ -249,7 +266,7 @@ def write_training_episode(
                 stream = source.streams[f"cam_{cam}"]
                 frames[:, k] = _decode_frames(
                     stream.data["jpeg"], g.source_index[cam][steps], Path(g.source_path)
-                )
+                )  # g.source_path: the path the episode was read from (the file keeps it root-relative)
             for i in range(n_img):
                 write_images(f, i, frames[i])
             rendered[:] = True
@@ -312,6 +329,40 @@ def build_training_dataset(
     return report
 
 
+def task_prompt(task: str, task_sample: dict[str, Any] | None = None) -> str | None:
+    """The natural-language prompt of `task` from spd-sim's task registry, for the sample's values (a
+    prompt may depend on them); None when the registry has no such task."""
+    from spd_sim import UnknownNameError, tasks
+
+    try:
+        t = tasks.get(task)
+    except UnknownNameError:  # not a registry task (e.g. a real-robot task named in episode.json)
+        return None
+    values = (task_sample or {}).get("values", {})
+    try:
+        return t.prompt_for(values)
+    except (KeyError, TypeError):  # a prompt of sample values, and no sample (real episodes)
+        return None
+
+
+def relative_source_path(dataset: str | os.PathLike, source: str | os.PathLike) -> str:
+    """`source` (absolute, or relative to the current directory) relative to the dataset root, POSIX
+    separators: what a training file stores, so that the dataset works from any working directory and moves
+    together with its sources (a source on another drive stays absolute)."""
+    src = Path(source).resolve()
+    try:
+        return Path(os.path.relpath(src, Path(dataset).resolve())).as_posix()
+    except ValueError:  # another drive (Windows)
+        return src.as_posix()
+
+
+def source_file(dataset: str | os.PathLike, source_path: str) -> Path:
+    """The source episode of a training file whose `source_path` attribute is `source_path`: resolved
+    against the dataset root (absolute paths as they are)."""
+    p = Path(source_path)
+    return p if p.is_absolute() else Path(dataset) / p
+
+
 @dataclasses.dataclass(frozen=True)
 class EpisodeEntry:
     episode_id: str
@@ -321,6 +372,7 @@ class EpisodeEntry:
     task: str
     source_kind: str
     source_path: str
+    """Relative to the dataset root (`source_file(root, source_path)` is the file)."""
     image_stride: int
     rendered: bool
 
