@@ -1,10 +1,6 @@
 """The one camera definition (`spd_sim.D405`): MuJoCo's cameras use it, and the crop that gives a real D405
 frame the sim camera's intrinsics (`D405.crop_from`)."""
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo's first import: headless OpenGL
-
 import dataclasses
 
 import mujoco
