@@ -102,7 +102,17 @@ def run_leader_node(name: str, settings: LeaderSettings, graph: GraphConfig) -> 
         if q is None:
             counts["stale"] += 1
             return
-        node.publish_msg(JointCommand(q_rad=np.asarray(q, float)))
+        q = np.asarray(q, float)
+        if q.shape != (56,) or not np.all(np.isfinite(q)):  # the first boundary that sees a bad retarget
+            counts["rejected_non_finite"] = counts.get("rejected_non_finite", 0) + 1
+            if counts["rejected_non_finite"] in (1, 100, 10_000):
+                _log.error(
+                    "leader: not publishing a command of shape %s with NaN/inf (#%d; the arms hold the last good one)",
+                    q.shape,
+                    counts["rejected_non_finite"],
+                )
+            return
+        node.publish_msg(JointCommand(q_rad=q))
         counts["commands"] += 1
 
     node.stats_hook = lambda: dict(counts)
