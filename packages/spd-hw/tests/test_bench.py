@@ -14,5 +14,6 @@ def test_bench_returns_one_json_dict_with_units_in_the_keys():
         "can_raw_frames_per_s",
         "can_servo_rate_hz",
         "wire_command_rtt_ratio_vs_raw_p50",
+        "camera_capture_p50_us",
     ):
         assert key in out and out[key] > 0

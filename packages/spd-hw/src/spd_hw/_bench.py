@@ -5,6 +5,8 @@
                     three fields, JPEGs rendered from spd-sim's cameras). Baseline: the same bytes bounced
                     without encode/decode (`raw`), same sockets, same process pair; the ratio is the cost of
                     the wire format.
+    camera_capture_*  the real capture path of one D405 frame (`crop_to_sim`: 848x480 RGB -> the sim camera's
+                    224x168 window + area resize) p50/p99; baseline: the straight resize it replaced (`raw`).
     loop_<hz>hz_*   `RateLoop` at 60/120/250 Hz with an empty tick: achieved rate, start jitter p50/p99,
                     overruns.
     can_*           python-can virtual bus: raw frames/s one way (sender thread -> receiver), and the DM
@@ -180,6 +182,31 @@ def _can_servo(seconds: float) -> dict:
     return out
 
 
+def _capture(n: int) -> dict:
+    """Per-frame time of the real capture path on a random 848x480 frame, vs the straight resize."""
+    import cv2
+
+    import spd_sim
+    from spd_hw._camera import crop_to_sim
+
+    sensor = spd_sim.D405_COLOR
+    crop = spd_sim.D405.crop_from(sensor)
+    frame = np.random.default_rng(0).integers(0, 256, (sensor.height_px, sensor.width_px, 3), np.uint8)
+    size = (spd_sim.D405.width_px, spd_sim.D405.height_px)
+    out = {}
+    for key, fn in (
+        ("camera_capture", lambda: crop_to_sim(frame, crop)),
+        ("camera_capture_raw", lambda: cv2.resize(frame, size, interpolation=cv2.INTER_AREA)),
+    ):
+        times = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        out[f"{key}_p50_us"], out[f"{key}_p99_us"] = _pct(times)
+    return out
+
+
 def run(argv: list[str]) -> dict:
     p = argparse.ArgumentParser(prog="spd bench hw")
     p.add_argument("--quiet", action="store_true")
@@ -216,6 +243,10 @@ def run(argv: list[str]) -> dict:
     out["wire_camera_set_rtt_ratio_vs_raw_p50"] = (
         out["wire_camera_set_rtt_p50_us"] / out["wire_camera_set_raw_rtt_p50_us"]
     )
+
+    _log(q, "camera capture: D405 frame -> sim camera")
+    out.update(_capture(n // 4))
+    out["camera_capture_ratio_vs_raw_p50"] = out["camera_capture_p50_us"] / out["camera_capture_raw_p50_us"]
 
     for hz in (60, 120, 250):
         _log(q, f"loop at {hz} Hz for {secs} s")
