@@ -29,6 +29,7 @@ from spd_hw._errors import SpdHwError as SpdHwError
 from spd_hw._errors import UnknownNameError as UnknownNameError
 from spd_hw._follower import ArmFollower as ArmFollower
 from spd_hw._follower import FollowerConfig as FollowerConfig
+from spd_hw._glove import calibrate_with_gloves as calibrate_with_gloves
 from spd_hw._launcher import GraphConfig as GraphConfig
 from spd_hw._launcher import Launcher as Launcher
 from spd_hw._launcher import ProcessSpec as ProcessSpec
@@ -113,6 +114,7 @@ __all__ = [
     "__version__",
     "build_graph",
     "build_robot_graph",
+    "calibrate_with_gloves",
     "messages",
     "node_settings",
     "preflight_episode_root",

@@ -12,7 +12,8 @@ The leader does not clip: the retargeter's targets are inside `JOINT_LIMITS_RAD`
 followers own the limits for whatever reaches them (`spd_hw._follower`: arm joints, shrunk by a margin, before
 anything goes to CAN; `spd_hw._hand`: hand joints, before the hand backend). When the operator input is older
 than `input_timeout_s` the leader publishes nothing, so the followers' watchdogs take the arms to the safe
-state.
+state. The retargeter applies the operator's finger calibration (`LeaderSettings.operator_calibration`, a
+file written by `spd calibrate`; the nominal map when unset).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from spd_hw._launcher import GraphConfig
 from spd_hw._messages import GloveFrame, JointCommand, OperatorFrame, PedalState, WristPoses
 from spd_hw._node import Node
 from spd_hw._node_settings import LeaderSettings
-from spd_retarget import HandInput, Retargeter
+from spd_retarget import HandInput, Retargeter, read_operator_calibration
 from spd_sim import joints
 
 _log = logging.getLogger(__name__)
@@ -55,6 +56,20 @@ def retarget_tick(
     return retargeter.tick(inputs, bool(clutch)).q_rad
 
 
+def leader_retargeter(settings: LeaderSettings) -> Retargeter:
+    """The leader's retargeter, with the operator's calibration when the settings name one."""
+    if settings.operator_calibration is None:
+        return Retargeter()
+    calibration = read_operator_calibration(settings.operator_calibration)
+    _log.info(
+        "leader: operator %s calibration %s (sha256 %s)",
+        calibration.operator,
+        settings.operator_calibration,
+        calibration.sha256[:12],
+    )
+    return Retargeter(calibrations=calibration.hands)
+
+
 def run_leader_node(name: str, settings: LeaderSettings, graph: GraphConfig) -> int:
     mode = settings.mode
     node = Node.for_process(name, graph.run_dir)
@@ -67,13 +82,13 @@ def run_leader_node(name: str, settings: LeaderSettings, graph: GraphConfig) -> 
     gl = sub(settings.glove, GloveFrame.TOPIC)
     pd = sub(settings.pedal, PedalState.TOPIC)
     timeout_ns = int(settings.input_timeout_s * 1e9)
-    retargeter: Retargeter | None = Retargeter() if mode == "retarget" else None
+    retargeter: Retargeter | None = leader_retargeter(settings) if mode == "retarget" else None
     counts = {"commands": 0, "retargeted": 0, "direct": 0, "stale": 0}
 
     def retarget(*args) -> np.ndarray:
         nonlocal retargeter
         if retargeter is None:
-            retargeter = Retargeter()
+            retargeter = leader_retargeter(settings)
         counts["retargeted"] += 1
         return retarget_tick(retargeter, *args)
 

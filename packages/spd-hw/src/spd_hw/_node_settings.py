@@ -100,10 +100,21 @@ class LeaderSettings:
     """Publisher of `pedal`: its clutch button gates the retargeter (webxr input)."""
     input_timeout_s: float = 0.25
     rate_hz: float = CONTROL_HZ
+    operator_calibration: str | None = None
+    """Path of the operator's finger calibration file (`spd calibrate --operator NAME` writes
+    `~/.spd/operators/NAME.json`; spd-retarget's `read_operator_calibration`); None: the nominal map."""
 
     def __post_init__(self) -> None:
         if self.operator is None and self.webxr is None:
             raise ConfigError("leader settings: give an 'operator' or a 'webxr' publisher")
+        if self.operator_calibration is not None:
+            from pathlib import Path
+
+            if not Path(self.operator_calibration).is_file():
+                raise ConfigError(
+                    f"leader settings: operator_calibration {self.operator_calibration!r} is not a file; "
+                    "run `spd calibrate --operator NAME` or leave it unset for the nominal map"
+                )
 
 
 @dataclasses.dataclass(frozen=True)

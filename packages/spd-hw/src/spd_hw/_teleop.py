@@ -33,6 +33,7 @@ import dataclasses
 import json
 import logging
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -69,6 +70,8 @@ class SimTeleopConfig:
     operator_stream: str | None = None
     """An `operator.h5` (see `spd_hw._operator_replay`); None: a synthetic stream."""
     leader_mode: str = "auto"
+    operator_calibration: str | None = None
+    """The operator's finger calibration file for the leader's retargeter (`spd calibrate`); None: nominal."""
     cameras: tuple[str, ...] = CAMERA_NAMES
     camera_fps: float = CAMERA_FPS
     """Sim camera rate. 30 fps as on the robot; a software-rendering (no GPU) box may need less."""
@@ -113,15 +116,25 @@ class TeleopReport:
         return cls(str(launcher.run_dir), episodes, stats, launcher.events, launcher.stop_reason)
 
 
-def sim_calibration() -> dict:
+def operator_calibration_metadata(path: str | None) -> dict[str, str]:
+    """What episodes record about the operator's finger calibration: operator, file sha256, format version,
+    source and path (spd-retarget's `OperatorCalibration.provenance`), or the nominal map's marker."""
+    if path is None:
+        return {"operator_calibration": "nominal", "operator_calibration_sha256": "nominal"}
+    from spd_retarget import read_operator_calibration
+
+    return {**read_operator_calibration(path).provenance(), "operator_calibration_path": str(path)}
+
+
+def sim_calibration(operator_calibration: str | None = None) -> dict:
     """The calibration recorded with a sim episode: each arm's motor map (ids, models, directions, zero
-    offsets), the motor table, and the hands' (nominal) calibration."""
+    offsets), the motor table, and the hands' calibration (the operator's file, or the nominal map)."""
     from spd_hw._dm_motor import MOTOR_MODELS, YAM_PRO_MOTORS
 
     return {
         "arms": {side: [dataclasses.asdict(m) for m in YAM_PRO_MOTORS] for side in joints.SIDES},
         "motor_models": {k: dataclasses.asdict(v) for k, v in MOTOR_MODELS.items()},
-        "hands": {side: "nominal (sim)" for side in joints.SIDES},
+        "hands": operator_calibration_metadata(operator_calibration),
     }
 
 
@@ -213,9 +226,15 @@ def sim_station(config: SimTeleopConfig) -> Station:
             for c in config.cameras
         },
         inputs=(ProcessSpec("operator", "operator_replay", {"path": config.operator_stream}, stop_order=0),),
-        leader=LeaderSettings(mode=config.leader_mode, operator="operator"),
+        leader=LeaderSettings(
+            mode=config.leader_mode, operator="operator", operator_calibration=config.operator_calibration
+        ),
         pedal=None,
-        metadata={"calibration": sim_calibration(), "robot": "sim", **config.metadata},
+        metadata={
+            "calibration": sim_calibration(config.operator_calibration),
+            "robot": "sim",
+            **config.metadata,
+        },
         record=config.record,
         min_free_bytes=config.min_free_bytes,
         command_source=config.command_source,
@@ -254,6 +273,8 @@ class RobotTeleopConfig:
     command_source: CommandSource | None = None
     """A process publishing `command` instead of the leader (then webxr, glove and leader do not run; the
     pedal still does: reset and record buttons); None: the leader."""
+    operator_calibration: str | None = None
+    """The operator's finger calibration file for the leader's retargeter (`spd calibrate`); None: nominal."""
 
 
 def robot_station(config: RobotTeleopConfig) -> Station:
@@ -278,9 +299,19 @@ def robot_station(config: RobotTeleopConfig) -> Station:
             ProcessSpec("webxr", "webxr", WebxrSettings(server=config.webxr), stop_order=0),
             ProcessSpec("glove", "glove", GloveSettings(source=config.glove_source), stop_order=0),
         ),
-        leader=LeaderSettings(mode="retarget", webxr="webxr", glove="glove", pedal="pedal"),
+        leader=LeaderSettings(
+            mode="retarget",
+            webxr="webxr",
+            glove="glove",
+            pedal="pedal",
+            operator_calibration=config.operator_calibration,
+        ),
         pedal=PedalSettings(backend=config.pedal_backend, backend_args=config.pedal_args),
-        metadata={"robot": "yam_pro_sharpa", **config.metadata},
+        metadata={
+            "robot": "yam_pro_sharpa",
+            "calibration": {"hands": operator_calibration_metadata(config.operator_calibration)},
+            **config.metadata,
+        },
         command_source=config.command_source,
         env={"OMP_NUM_THREADS": "1"},
     )
@@ -329,7 +360,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--operator-stream", default=None, help="operator.h5 to replay (default: synthetic)")
     parser.add_argument("--leader-mode", default="auto", choices=("auto", "retarget", "stream_targets"))
     parser.add_argument("--no-record", action="store_true")
-    parser.add_argument("--operator", default="sim", help="operator name for the episode metadata")
+    parser.add_argument(
+        "--operator",
+        default=None,
+        help="operator whose finger calibration the leader loads (`spd calibrate`; 'nominal': the nominal "
+        "map); recorded in the episode metadata (default: 'sim', nominal map)",
+    )
+    parser.add_argument(
+        "--operators-dir",
+        default=None,
+        help="operator calibrations (default $SPD_OPERATORS_DIR or ~/.spd/operators)",
+    )
     parser.add_argument("--task", default="sim_teleop", help="task name for the episode metadata")
     parser.add_argument(
         "--camera-sensor",
@@ -339,11 +380,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    calibration_path = None
+    if args.operator is not None:
+        from spd_retarget import CalibrationFileError, load_operator_calibration
+
+        try:
+            calibration_path = load_operator_calibration(args.operator, args.operators_dir).path
+        except CalibrationFileError as e:
+            print(f"spd teleop: error: {e}", file=sys.stderr)
+            return 2
     config = SimTeleopConfig(
         operator_stream=args.operator_stream,
         leader_mode=args.leader_mode,
+        operator_calibration=None if calibration_path is None else str(calibration_path),
         record=not args.no_record,
-        metadata={"operator": args.operator, "task": args.task},
+        metadata={"operator": args.operator or "sim", "task": args.task},
         camera_sensor=args.camera_sensor,
     )
     launcher = start_sim_teleop(config, args.out)
