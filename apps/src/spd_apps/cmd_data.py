@@ -1,20 +1,17 @@
-"""`spd data build|stats|export|edit`: datasets (spd-data).
+"""`spd data build|stats|export|edit|preview-augment`: datasets (spd-data).
 
 spd data build episodes/ runs/dataset          validate, resample to 30 Hz, cut contact-free spans
 spd data stats runs/dataset                    episodes and minutes per scene and task
-spd data export runs/dataset --format lerobot  (spd-data's exporter; flags: `spd data export --help`)
+spd data export runs/dataset OUT               LeRobot v3.0 (spd-data's exporter; `spd data export --help`)
 spd data edit runs/dataset ...                 delete / split / merge (spd-data's editor)
+spd data preview-augment runs/dataset          PNG grid: samples before / after the training augmentations
 """
 
 from __future__ import annotations
 
 import argparse
 
-from spd_apps.library_entry import entry_point
-
-ACTIONS = ("build", "stats", "export", "edit")
-EXPORT = [("spd_data._lerobot_export", "main"), ("spd_data.export", "main")]
-EDIT = [("spd_data._edit", "main"), ("spd_data.dataset_edit", "main")]
+ACTIONS = ("build", "stats", "export", "edit", "preview-augment")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,15 +44,41 @@ def build(argv: list[str]) -> int:
     return 0 if not report.invalid else 1
 
 
+def preview_augment(argv: list[str]) -> int:
+    from spd_data import preview_augmentations
+
+    p = argparse.ArgumentParser(
+        prog="spd data preview-augment",
+        description="write a PNG grid of training samples as the policy sees them: original, tint, "
+        "background, mirror (each alone) and one draw of the training mix",
+    )
+    p.add_argument("dataset", help="rendered training dataset folder")
+    p.add_argument("--out", default=None, help="PNG to write (default DATASET/augment_preview.png)")
+    p.add_argument("--samples", type=int, default=4, help="rows: windows drawn by the loader (default 4)")
+    p.add_argument("--seed", type=int, default=0, help="sampler and augmentation seed (default 0)")
+    for name in ("tint", "background", "mirror"):
+        p.add_argument(f"--p-{name}", type=float, default=0.5, help=f"training-mix probability of {name}")
+    a = p.parse_args(argv)
+    out = a.out or f"{a.dataset.rstrip('/')}/augment_preview.png"
+    probs = {"tint": a.p_tint, "background": a.p_background, "mirror": a.p_mirror}
+    path = preview_augmentations(a.dataset, out, samples=a.samples, seed=a.seed, probabilities=probs)
+    print(f"spd data preview-augment: {path}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     if args.action == "build":
         return build(args.argv)
+    if args.action == "preview-augment":
+        return preview_augment(args.argv)
     if args.action == "stats":
         from spd_data import stats_command
 
         return stats_command(args.argv)
-    candidates, purpose = {
-        "export": (EXPORT, "dataset export (LeRobot format)"),
-        "edit": (EDIT, "dataset editing (delete / split / merge)"),
-    }[args.action]
-    return int(entry_point("spd-data", candidates, purpose)(args.argv) or 0)
+    if args.action == "export":
+        from spd_data import export_command
+
+        return int(export_command(args.argv) or 0)
+    from spd_data import edit_command
+
+    return int(edit_command(args.argv) or 0)

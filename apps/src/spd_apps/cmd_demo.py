@@ -7,9 +7,11 @@ Steps (each a library call, the same ones the single commands make):
   1. scripted collection (`spd script`): Jenga episodes through the retargeter, recorded by SimEpisodeWriter
   2. contact-span cutting and the 30 Hz training format (`spd data build`)
   3. rendering of the three cameras at 224x168 (`spd render`)
-  4. a short training run of a small policy (`spd train --small`)
+  4. a short training run of a small policy (`spd train --small`), with the training augmentations on
+     (object tint, background swap, left/right mirror, counted in the run's augment.json); a PNG grid of
+     samples before and after them (`spd data preview-augment`)
   5. closed-loop evaluation in sim, scored by the task rubric (`spd eval`)
-  6. the report: loss curve (PNG), stage plot (PNG), summary.txt
+  6. the report: loss curve (PNG), stage plot (PNG), augmentation preview (PNG), summary.txt
 Reruns resume: finished episodes, dataset files and rendered frames are kept; training and the
 evaluation start over.
 """
@@ -143,6 +145,18 @@ def run(args: argparse.Namespace) -> int:
     )
     summary = cmd_train.run_training(train_args)
     print(f"      final loss {summary['final_loss']:.3f} at {summary['steps_per_s']:.2f} steps/s", flush=True)
+    aug = summary.get("augment") or {}
+    aug_line = (
+        f"augmented samples: tint {aug['tint']}, background {aug['background']}, mirror {aug['mirror']} "
+        f"of {aug['samples']} ({run_dir / 'augment.json'})"
+        if aug.get("enabled")
+        else f"augmentations off ({aug.get('note', 'no augment hook')})"
+    )
+    print(f"      {aug_line}", flush=True)
+    from spd_data import preview_augmentations
+
+    report.mkdir(parents=True, exist_ok=True)
+    preview_png = preview_augmentations(dataset, report / "augment_preview.png", samples=3)
 
     stage.begin("eval", f"closed-loop evaluation: {args.trials} trial(s) of {args.trial_s:.0f} s in sim")
     from spd_apps.cmd_eval import evaluate
@@ -173,6 +187,8 @@ def run(args: argparse.Namespace) -> int:
         f"scripted collection: {len(results)} new attempt(s), success rate {scripted_rate:.0%}; {len(kept)} episode(s) kept",
         f"training data: {len(build.written) + len(build.kept)} training episode(s), {build.cut_steps} contact-free steps cut; {n} image steps rendered",
         f"training: {summary['steps']} steps of the small policy, final loss {summary['final_loss']:.3f}",
+        f"training {aug_line}",
+        f"augmentation preview: {preview_png}",
         f"evaluation: {row.trials} trial(s), success rate {row.success_rate:.0%}, mean score {row.mean_score:.2f} / {row.max_score}; "
         + ", ".join(f"{name} {frac:.0%}" for name, frac in zip(row.stage_names, row.stage_fractions)),
         f"wall time: {total_s:.0f} s (" + ", ".join(f"{k} {v:.0f} s" for k, v in stage.times.items()) + ")",

@@ -106,16 +106,16 @@ def test_linear_causal_needs_the_streams_recorded_period():
 def test_linear_causal_extrapolates_less_than_one_period_and_holds_after_a_dropout(
     since_periods, extrapolated_periods
 ):
-    from spd_data._resample import HOLD_AFTER_PERIODS, MAX_EXTRAPOLATION_PERIODS
-
-    assert (MAX_EXTRAPOLATION_PERIODS, HOLD_AFTER_PERIODS) == (1.0, 1.5)
     period = 10_000_000
     t = np.array([0, period, 2 * period], dtype=np.int64)  # regular samples; value = time in periods
     v = t / period
     g = np.array([2 * period + round(since_periods * period)])
     got = resample(t, v, g, "linear_causal", nominal_period_ns=period)[0]
     assert got == pytest.approx(2 + extrapolated_periods, abs=1e-12)
-    assert got - 2 < MAX_EXTRAPOLATION_PERIODS
+    assert got - 2 < 1.0  # never one period or more past the latest sample
+    from spd_data._resample import HOLD_AFTER_PERIODS, MAX_EXTRAPOLATION_PERIODS
+
+    assert (MAX_EXTRAPOLATION_PERIODS, HOLD_AFTER_PERIODS) == (1.0, 1.5)
 
 
 def test_each_joint_stream_is_extrapolated_at_its_own_recorded_rate(tmp_path, make_real_episode):

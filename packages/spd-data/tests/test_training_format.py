@@ -175,12 +175,12 @@ def test_source_paths_are_relative_to_the_dataset_root_and_render_from_another_d
     record_sim_episode(work / "src" / "sim0.h5", n_ticks=60, revert_at=None)
     monkeypatch.chdir(work)
     build_training_dataset("src", "ds", TrainingFormatConfig(image_stride=8))
-    entries, _ = read_index(work / "ds")
-    assert entries[0].source_path == "../src/sim0.h5"
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
     assert render_dataset(work / "ds", build_robot_scene, progress=False) == 4  # ceil(30 steps / 8)
+    entries, _ = read_index(work / "ds")
+    assert entries[0].source_path == "../src/sim0.h5"
     merge_datasets(tmp_path / "merged", [work / "ds"])
     merged, _ = read_index(tmp_path / "merged")
     assert merged[0].source_path == "../work/src/sim0.h5"

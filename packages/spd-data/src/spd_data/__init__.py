@@ -17,6 +17,7 @@ if "mujoco" not in _sys.modules and not _os.environ.get("DISPLAY"):
 from spd_data._contact_cuts import ContactCutConfig as ContactCutConfig
 from spd_data._contact_cuts import kept_spans as kept_spans
 from spd_data._edit import delete_episodes as delete_episodes
+from spd_data._edit import main as edit_command
 from spd_data._edit import merge_datasets as merge_datasets
 from spd_data._edit import split_episode as split_episode
 from spd_data._errors import DatasetError as DatasetError
@@ -31,6 +32,7 @@ from spd_data._errors import SchemaVersionError as SchemaVersionError
 from spd_data._errors import SpdDataError as SpdDataError
 from spd_data._lerobot_export import export_lerobot as export_lerobot
 from spd_data._lerobot_export import import_lerobot as import_lerobot
+from spd_data._lerobot_export import main as export_command
 from spd_data._mirror import mirror_replay_error as mirror_replay_error
 from spd_data._mirror import mirror_robot_qpos as mirror_robot_qpos
 from spd_data._real_episode import RealEpisode as RealEpisode
@@ -84,15 +86,21 @@ from spd_data._validate import validate_episode as validate_episode
 
 __version__ = "0.1.0"
 
-_TORCH_LOADER = ("PolicyBatches", "policy_source")
-"""Names of the window loader, imported on first use (they need the `torch` extra)."""
+_TORCH_NAMES = {
+    "PolicyBatches": "_loader",
+    "policy_source": "_loader",
+    "augment_batch": "_augment",
+    "preview_augmentations": "_augment_preview",
+}
+"""Names that need the `torch` extra -> their private module, imported on first use."""
 
 
 def __getattr__(name: str):
-    if name in _TORCH_LOADER:
-        from spd_data import _loader  # MissingDependencyError names the extra when torch is absent
+    if name in _TORCH_NAMES:
+        import importlib
 
-        return getattr(_loader, name)
+        # MissingDependencyError names the extra when torch is absent
+        return getattr(importlib.import_module(f"spd_data.{_TORCH_NAMES[name]}"), name)
     raise AttributeError(f"module 'spd_data' has no attribute {name!r}")
 
 
@@ -133,9 +141,12 @@ __all__ = [
     "SpdDataError",
     "TrainingFormatConfig",
     "WarpBatchRenderer",
+    "augment_batch",
     "build_training_dataset",
     "dataset_table",
     "delete_episodes",
+    "edit_command",
+    "export_command",
     "export_lerobot",
     "find_episodes",
     "format_table",
@@ -149,6 +160,7 @@ __all__ = [
     "mirror_replay_error",
     "mirror_robot_qpos",
     "policy_source",
+    "preview_augmentations",
     "read_index",
     "read_real_episode",
     "read_real_stream",

@@ -12,12 +12,21 @@ Parts (each in this process, so ratios compare like with like):
   dataset and the scaling to 75 h.
 * loader: 256-step windows, batch 8, images every 8th step, through `make_loader` with 2 workers against the
   serial baseline (0 workers) and against what training consumes (`--train-batch` samples per step).
+* augment: the training augmentations (`augment_batch`: tint, background, mirror) on one training batch of
+  32 image steps x 3 cameras built from the rendered frames and their masks, on the training device (CUDA
+  when present, else the CPU; timed with CUDA events / perf_counter after a warm-up), at the trainer's
+  default probabilities (0.5 each) and with all three on every sample; beside it one training step of
+  spd-policy's trainer on the same device (`--aug-train-config`: published on CUDA, small on the CPU; when
+  spd-policy is installed), and the augmentation's share of that step. On the CPU the batch defaults to 8
+  samples (64 would need ~10 GB of temporaries); the figures scaled to the published batch of 64 are given
+  as `..._scaled_to_64`.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
 import os
 import platform
@@ -520,6 +529,133 @@ def bench_loader(
     return out
 
 
+PUBLISHED_BATCH = 64
+"""spd-policy's published global batch size (`TrainConfig.batch_size`)."""
+
+
+def _device_name(device) -> str:
+    import torch
+
+    if device.type == "cuda":
+        return f"{torch.cuda.get_device_name(device)} ({device})"
+    return f"cpu: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch threads {torch.get_num_threads()}"
+
+
+def _timed_ms(fn, device, reps: int) -> list[float]:
+    """Wall times of `fn()` [ms] on `device` (CUDA events in the current stream, else perf_counter)."""
+    import torch
+
+    out = []
+    for _ in range(reps):
+        if device.type == "cuda":
+            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+            start.record()
+            fn()
+            end.record()
+            end.synchronize()
+            out.append(float(start.elapsed_time(end)))
+        else:
+            t0 = time.perf_counter()
+            fn()
+            out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+def bench_augment(
+    frames: tuple[np.ndarray, np.ndarray],
+    instance_kinds: list[str],
+    device_name: str | None,
+    batch_size: int | None,
+    reps: int,
+    train_config: str,
+    quiet: bool,
+) -> dict[str, Any]:
+    """Augmentation cost per training batch on the training device, beside one training step there."""
+    import torch
+
+    from spd_data._augment import KIND_CODES, augment_batch
+    from spd_data._loader import MAX_INSTANCES
+
+    device = torch.device(device_name or ("cuda" if torch.cuda.is_available() else "cpu"))
+    b = batch_size or (PUBLISHED_BATCH if device.type == "cuda" else 8)
+    rgb, masks = frames  # (N, K, H, W, 3), (N, K, H, W)
+    s_steps, (n, k, h, w) = 32, masks.shape
+    pick = np.arange(b * s_steps) % n
+    images = torch.from_numpy(rgb[pick].reshape(b, s_steps, k, h, w, 3)).permute(0, 1, 2, 5, 3, 4)
+    kinds = torch.zeros(b, MAX_INSTANCES, dtype=torch.int8)
+    for j, kind in enumerate(instance_kinds[:MAX_INSTANCES]):
+        kinds[:, j] = KIND_CODES[kind]
+    batch = {
+        "images": images.contiguous().to(device),
+        "masks": torch.from_numpy(masks[pick].reshape(b, s_steps, k, h, w)).to(device),
+        "instance_kinds": kinds.to(device),
+        "has_masks": torch.ones(b, dtype=torch.bool, device=device),
+    }
+    for key in ("proprio", "prev_action", "actions"):
+        batch[key] = torch.randn(b, 256, 56, device=device)
+    gen = torch.Generator(device=device).manual_seed(0)
+    out: dict[str, Any] = {
+        "device": _device_name(device),
+        "batch_size": b,
+        "image_steps": s_steps,
+        "cameras": k,
+        "image_hw": [h, w],
+        "images_per_batch": b * s_steps * k,
+    }
+    for label, probs in (
+        ("default_p0.5", {"tint": 0.5, "background": 0.5, "mirror": 0.5}),
+        ("all_p1", {"tint": 1.0, "background": 1.0, "mirror": 1.0}),
+    ):
+        run = functools.partial(augment_batch, batch, gen, probs)
+        _timed_ms(run, device, 1)  # warm-up (kernels, allocator)
+        t = _timed_ms(run, device, reps)
+        out[f"batch_ms_{label}"] = _pct(t)
+        if b != PUBLISHED_BATCH:
+            out[f"batch_ms_{label}_scaled_to_64"] = _pct(t)["p50"] * PUBLISHED_BATCH / b
+        _log(quiet, f"augment {label}: {_pct(t)['p50']:.1f} ms per batch of {b} on {out['device']}")
+    batch.clear()  # free the device memory before the training step
+    try:
+        out["train_step"] = _bench_train_step(device, b, train_config, reps, quiet)
+    except ImportError as e:
+        out["train_step"] = {"skipped": f"spd-policy is not installed ({e})"}
+    step = out["train_step"].get("step_ms", {}).get("p50")
+    if step:
+        out["augment_share_of_step_default"] = out["batch_ms_default_p0.5"]["p50"] / step
+        out["augment_share_of_step_all"] = out["batch_ms_all_p1"]["p50"] / step
+    return out
+
+
+def _bench_train_step(device, batch_size: int, which: str, reps: int, quiet: bool) -> dict[str, Any]:
+    """One training step of spd-policy's trainer (synthetic batches of the same size) on `device` [ms]."""
+    import torch
+
+    from spd_policy import PolicyConfig, TrainConfig, Trainer
+
+    if which == "auto":
+        which = "published" if device.type == "cuda" else "small"
+    model = PolicyConfig() if which == "published" else PolicyConfig.small()
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = TrainConfig(
+            run_dir=tmp,
+            steps=10**9,
+            batch_size=batch_size,
+            device=str(device),
+            quiet=True,
+            model=model,
+            resume=False,
+        )
+        trainer = Trainer(cfg)
+        for _ in range(2):  # warm-up (compile, allocator)
+            trainer.train_step()
+        times = _timed_ms(trainer.train_step, device, max(2, min(reps, 5)))
+        del trainer
+        if device.type == "cuda":
+            torch.cuda.empty_cache()
+    res = {"config": which, "batch_size": batch_size, "step_ms": _pct(times)}
+    _log(quiet, f"train step ({which}, batch {batch_size}): {res['step_ms']['p50']:.0f} ms")
+    return res
+
+
 @contextlib.contextmanager
 def _stdout_to_stderr():
     """Send everything written to fd 1 (Warp's and OpenGL's chatter too) to stderr while measuring, so that
@@ -577,6 +713,23 @@ def _run(argv: list[str]) -> dict[str, Any]:
         help="comma-separated nworld values: time each raw MuJoCo Warp call and the renderer's paths",
     )
     p.add_argument("--parts-reps", type=int, default=8, help="repetitions of each timed part (median)")
+    p.add_argument("--skip-augment", action="store_true", help="skip the augmentation part")
+    p.add_argument(
+        "--aug-device", default=None, help="device of the augmentation part (default: cuda, else cpu)"
+    )
+    p.add_argument(
+        "--aug-batch",
+        type=int,
+        default=None,
+        help="samples per augmented batch (default: 64 on CUDA, 8 on CPU)",
+    )
+    p.add_argument("--aug-reps", type=int, default=5, help="timed augmentation batches (median)")
+    p.add_argument(
+        "--aug-train-config",
+        choices=("auto", "published", "small"),
+        default="auto",
+        help="model of the training step timed beside it (auto: published on CUDA, small on CPU)",
+    )
     p.add_argument("--out", default=None, help="also write the JSON object here, rewritten after every part")
     p.add_argument(
         "--dataset-devices",
@@ -644,6 +797,20 @@ def _run(argv: list[str]) -> dict[str, Any]:
                 image_stride=a.dataset_stride,
                 workers=workers,
             )
+        save()
+    if not a.skip_augment:
+        if frames is None:
+            from spd_data._render import CpuRenderer
+
+            r = CpuRenderer(scene.model)
+            frames = r.render_batch(states)
+            r.close()
+        from spd_data._render import instance_map
+
+        kinds = list(instance_map(scene.model).kinds)
+        result["augment"] = bench_augment(
+            frames, kinds, a.aug_device, a.aug_batch, a.aug_reps, a.aug_train_config, a.quiet
+        )
         save()
     if not a.skip_loader:
         for codec in a.codecs.split(","):
