@@ -7,7 +7,8 @@ compared between MuJoCo's image and the browser's screenshot:
 * colour: the hue of the median colour differs by at most `HUE_TOLERANCE_DEG`, and the browser's colour keeps
   at least `MIN_SATURATION_RATIO` of MuJoCo's saturation (hue and saturation, not RGB: MuJoCo's lights add up
   past 1 and clip bright colours, the browsers light differently; neither moves a hue far); a geom MuJoCo
-  shows unsaturated (grey, white) must not show saturated (`GREY_SATURATION`);
+  shows unsaturated (grey, white) must not show saturated (`GREY_SATURATION`); geoms in shadow
+  (`DARK_VALUE`) are not compared;
 * texture (the spelling blocks' letters): the luminance over those pixels correlates with MuJoCo's by at
   least `TEXTURE_MIN_CORRELATION` (a letter drawn where MuJoCo draws it; a plain block scores about 0).
 Screenshots and MuJoCo's renders are written to the test's output folder.
@@ -43,6 +44,9 @@ block colours red and orange are ~20 deg apart as MuJoCo draws them, yellow and 
 MIN_SATURATION_RATIO = 0.4
 GREY_SATURATION = 0.15
 """Saturation (max - min) / max below which a colour counts as grey (a white block is 0)."""
+DARK_VALUE = 40
+"""Geoms whose median colour is darker than this (max channel, 0-255) in MuJoCo's render are not compared:
+their hue and saturation are noise."""
 TEXTURE_MIN_CORRELATION = 0.5
 MIN_PIXELS = 40
 """Objects showing fewer interior pixels than this (occluded, out of view) are not compared."""
@@ -119,6 +123,8 @@ def _colour_mismatch(mujoco_rgb: np.ndarray, browser_rgb: np.ndarray) -> str | N
     hue_a, sat_a = _hue_saturation(mujoco_rgb)
     hue_b, sat_b = _hue_saturation(browser_rgb)
     said = f"MuJoCo {np.round(mujoco_rgb)}, browser {np.round(browser_rgb)}"
+    if max(mujoco_rgb) < DARK_VALUE:
+        return None  # in shadow in MuJoCo's view: neither hue nor saturation says anything
     if sat_a < GREY_SATURATION:
         return (
             f"grey in MuJoCo, saturation {sat_b:.2f} in the browser ({said})"

@@ -32,12 +32,23 @@ def _import_viser():
 class SceneView:
     """Viser scene nodes mirroring a MuJoCo model: one frame + mesh per body, frustums for SPD's cameras."""
 
-    def __init__(self, server, model: mujoco.MjModel, root: str = "/sim", show_cameras: bool = True):
+    def __init__(
+        self,
+        server,
+        model: mujoco.MjModel,
+        root: str = "/sim",
+        show_cameras: bool = True,
+        mujoco_lights: bool = True,
+    ):
+        """`mujoco_lights`: light the scene as the model does (`mirror_lights`) instead of Viser's default
+        environment map, whose reflections wash pale colours out to white."""
         self.server = server
         self.model = model
         self.root = root
         self._frames: dict[int, object] = {}
         self._cams: dict[int, object] = {}
+        if mujoco_lights:
+            mirror_lights(server, model, f"{root}/lights")
         meshes = body_meshes(model)
         textures = mesh_textures(model, meshes)
         for mesh in meshes:
@@ -103,6 +114,40 @@ def _lan_address() -> str:
             return sock.getsockname()[0]
         except OSError:
             return socket.gethostname()
+
+
+def mirror_lights(server, model: mujoco.MjModel, root: str = "/lights") -> None:
+    """Replace Viser's environment map and default lights with the model's: its directional and spot
+    lights as directional lights (fixed to the world), plus an ambient light for the model's ambient terms
+    and its camera-fixed headlight (which Viser cannot attach to the camera). three.js divides diffuse
+    light by pi, so intensities are MuJoCo's times pi."""
+    server.scene.configure_environment_map(hdri=None, environment_intensity=0.0)
+    server.scene.configure_default_lights(enabled=False)
+    head = model.vis.headlight
+    ambient = float(np.mean(head.ambient)) + float(np.mean(head.diffuse)) * HEADLIGHT_AS_AMBIENT
+    ambient += float(np.sum(np.mean(model.light_ambient, axis=1))) if model.nlight else 0.0
+    server.scene.add_light_ambient(f"{root}/ambient", intensity=np.pi * LIGHT_EXPOSURE * ambient)
+    for i in range(model.nlight):
+        direction = np.asarray(model.light_dir[i], dtype=np.float64)
+        direction /= max(np.linalg.norm(direction), 1e-9)
+        # A Viser directional light shines along its local -z: rotate -z onto the light's direction.
+        q = np.zeros(4)
+        mujoco.mju_quatZ2Vec(q, -direction)
+        server.scene.add_light_directional(
+            f"{root}/light_{i}",
+            intensity=np.pi * LIGHT_EXPOSURE * float(np.mean(model.light_diffuse[i])),
+            wxyz=tuple(q),
+            position=tuple(model.light_pos[i]),
+        )
+
+
+LIGHT_EXPOSURE = 0.6
+"""MuJoCo's lights add up past 1 on surfaces facing them (MuJoCo clips those to white); Viser tone-maps the
+excess into washed-out, desaturated pale colours. Scaled by this, pale plates and clear bottles keep
+their tint."""
+HEADLIGHT_AS_AMBIENT = 0.7
+"""Share of the headlight's diffuse intensity added as ambient light (its mean over surfaces facing the
+viewer, roughly)."""
 
 
 def _add_body_mesh(server, path: str, mesh: BodyMesh, textures: dict[int, MeshTexture]) -> None:

@@ -41,8 +41,8 @@ renderer.xr.setReferenceSpaceType('local-floor');
 
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(0x202428);
-scene.add(new THREE.HemisphereLight(0xffffff, 0x404048, 1.6));
-const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x404048, 1.3)); // brighter washes pale colours out to white
+const sun = new THREE.DirectionalLight(0xffffff, 1.1);
 sun.position.set(0.5, 3, 1);
 scene.add(sun);
 
