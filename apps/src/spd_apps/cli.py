@@ -16,6 +16,10 @@ import sys
 
 # Literal registry: subcommand -> (module, one-line help). Add a command by adding a line here.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "calibrate": (
+        "spd_apps.cmd_calibrate",
+        "an operator's finger calibration: guided poses (VR hands or gloves), residuals in mm, one file each",
+    ),
     "collect": ("spd_apps.cmd_collect", "VR collection in sim: the spd-vr server (headset + pedal)"),
     "teleop": (
         "spd_apps.cmd_teleop",

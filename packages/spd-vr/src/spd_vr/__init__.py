@@ -39,10 +39,13 @@ from spd_vr._sim_loop import SimLoop as SimLoop
 from spd_vr._sim_loop import SimLoopConfig as SimLoopConfig
 from spd_vr._trial import TrialResult as TrialResult
 from spd_vr._trial import summarize_trials as summarize_trials
+from spd_vr._vr_calibration import CalibrationTimeout as CalibrationTimeout
+from spd_vr._vr_calibration import calibrate_in_vr as calibrate_in_vr
 
 __all__ = [
     "EVAL_SEED_BASE",
     "ActionOutcome",
+    "CalibrationTimeout",
     "Collection",
     "CollectionConfig",
     "EvalConfig",
@@ -63,6 +66,7 @@ __all__ = [
     "UnknownScriptedTask",
     "WorldPlacement",
     "__version__",
+    "calibrate_in_vr",
     "collect_command",
     "evaluate_policies",
     "rollout",
