@@ -99,6 +99,7 @@ def test_reading_a_folder_without_index_names_it(tmp_path):
 
 
 def test_jpeg_image_codec_stores_smaller_and_reads_back_close(tmp_path, make_real_episode):
+    pytest.importorskip("torch", reason="reading back goes through the window loader: spd-data[torch]")
     from spd_data._loader import LoaderConfig, WindowDataset
 
     make_real_episode(tmp_path / "src", "r", duration_s=2.0)
