@@ -95,8 +95,12 @@ def _safe_sequence(frames) -> tuple[float, float]:
     return max(first_damp.values()), max(first_off.values())
 
 
+EMULATOR_WATCHDOG = WatchdogConfig(feedback_timeout_s=0.3)
+"""Rigs whose fault is not lost feedback: the emulator thread can starve for 100+ ms on a loaded box."""
+
+
 class _Rig:
-    def __init__(self, arm, name: str, watchdog: WatchdogConfig = WatchdogConfig()):
+    def __init__(self, arm, name: str, watchdog: WatchdogConfig = EMULATOR_WATCHDOG):
         ch = f"spd-fault-{name}-{os.getpid()}"
         self.emu = DmMotorEmulator(can.Bus(interface="virtual", channel=ch), MOTORS, arm).start()
         self.drv = DmArmDriver(can.Bus(interface="virtual", channel=ch), MOTORS, DriverConfig())
@@ -146,7 +150,7 @@ def _record(fault: str, t_fault_s: float, rig: _Rig) -> tuple[float, float]:
 
 @pytest.mark.parametrize("fault", ["stale_command", "lost_feedback", "motor_error", "over_temperature"])
 def test_each_watchdog_fault_puts_damping_then_disable_frames_on_the_bus(left_arm, fault):
-    wd = WatchdogConfig()
+    wd = WatchdogConfig() if fault == "lost_feedback" else EMULATOR_WATCHDOG  # hardware bound where tested
     rig = _Rig(left_arm, fault, wd)
     try:
         rig.run(0.4)
@@ -212,6 +216,13 @@ def test_a_non_finite_or_out_of_shape_driver_command_never_reaches_the_bus(
     drv = rig.drv
     good = [rig.home.copy(), np.zeros(6), np.full(6, 20.0), np.full(6, 1.0), np.zeros(6)]
     drv.set_mit(*good)
+
+    def want(i: int) -> bytes:
+        m = MOTORS[i]
+        return dm_motor.pack_mit(m.direction * good[0][i] + m.zero_offset_rad, 0.0, 20.0, 1.0, 0.0, m.limits)
+
+    t_set = time.time()
+    assert _wait(lambda: any(t > t_set and d == want(CMD_IDS[a]) for t, a, d in rig.monitor.frames[-50:]))
     bad = [a.copy() for a in good]
     if wrong_shape is None:
         bad[field][joint] = value
@@ -223,16 +234,20 @@ def test_a_non_finite_or_out_of_shape_driver_command_never_reaches_the_bus(
         accepted = drv.set_mit(*bad, source="test")
     except TypeError:  # a driver without the `source` argument
         accepted = drv.set_mit(*bad)
-    time.sleep(0.03)  # several servo cycles
-    frames = rig.monitor.since(t0)
-    assert frames
-    for _t, arb, data in frames:
-        i = CMD_IDS[arb]
-        m = MOTORS[i]
-        want = dm_motor.pack_mit(m.direction * good[0][i] + m.zero_offset_rad, 0.0, 20.0, 1.0, 0.0, m.limits)
-        assert data == want  # the last good command, bit for bit
+    assert _wait(lambda: len(rig.monitor.since(t0)) >= 4 * len(MOTORS))  # several servo cycles on the bus
+    for _t, arb, data in rig.monitor.since(t0):
+        assert data == want(CMD_IDS[arb])  # the last good command, bit for bit
     assert accepted is False and drv.state().rejected_commands == n0 + 1
     assert drv.state().mode == "mit" and not drv.state().fault
+
+
+def _wait(pred, timeout_s: float = 20.0) -> bool:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if pred():
+            return True
+        time.sleep(0.005)
+    return False
 
 
 @pytest.fixture(scope="module")

@@ -80,8 +80,13 @@ def test_commands_respect_joint_velocity_and_torque_limits(left_arm):
         q = np.clip(q + rng.uniform(-0.05, 0.05, 6), lim[:, 0], lim[:, 1])
 
 
+EMULATOR_WATCHDOG = WatchdogConfig(feedback_timeout_s=0.3)
+"""For rigs that expect no fault: the emulator is a thread of this process, which a loaded 2-core box can
+starve for 100+ ms (a real DM motor answers within the servo period). Fault tests pass the hardware default."""
+
+
 class _Rig:
-    def __init__(self, arm, name, watchdog=WatchdogConfig(), follower=FollowerConfig()):
+    def __init__(self, arm, name, watchdog=EMULATOR_WATCHDOG, follower=FollowerConfig()):
         ch = f"spd-test-{name}"
         self.emu = DmMotorEmulator(
             can.Bus(interface="virtual", channel=ch), dm_motor.YAM_PRO_MOTORS, arm

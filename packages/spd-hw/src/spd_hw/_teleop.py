@@ -58,7 +58,7 @@ from spd_sim.rates import CAMERA_FPS
 _log = logging.getLogger(__name__)
 
 
-SIM_WATCHDOG: dict = {"command_timeout_s": 0.5, "feedback_timeout_s": 0.3}
+SIM_WATCHDOG: dict = {"command_timeout_s": 0.5, "feedback_timeout_s": 0.4}
 """Watchdog bounds of the sim graph: twice/three times the hardware defaults, because the simulated motors
 (an emulator thread sharing the arm process) and the leader run on a shared dev box whose scheduler stalls
 processes for 100-250 ms at times; a real DM motor answers within the servo period. The fault tests
