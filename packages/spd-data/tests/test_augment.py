@@ -123,3 +123,28 @@ def test_mirror_batch_images_equal_the_render_of_the_mirrored_state(robot):
     agree = (swap_ids[mirrored] == masks[1]).mean(axis=(1, 2))
     assert np.all(agree > 0.99), agree  # measured: 1.0 for all three cameras
     assert (masks[0] > 0).mean() > 0.05  # the robot is in view
+
+
+def test_augment_batch_changes_only_the_selected_samples_and_counts_them(sim_dataset):
+    from spd_data._augment import augment_batch
+
+    batch = _batch(sim_dataset)
+    g = torch.Generator().manual_seed(0)
+    out, counts = augment_batch(batch, g, {"tint": 1.0})
+    kinds = batch["instance_kinds"][0]
+    code = kinds[batch["masks"].long().clamp(0, 255)].unsqueeze(3).expand_as(batch["images"])
+    obj = code == KIND_CODES["object"]
+    assert torch.equal(out["images"][~obj], batch["images"][~obj])
+    assert not torch.equal(out["images"][obj], batch["images"][obj])
+    assert (int(counts["tint"]), int(counts["background"]), int(counts["mirror"])) == (2, 0, 0)
+    # a sample without masks (a real episode) gets neither tint nor background, only the mirror
+    no_masks = dict(batch, has_masks=torch.tensor([True, False]))
+    out, counts = augment_batch(no_masks, g, {"tint": 1.0, "background": 1.0, "mirror": 1.0})
+    assert torch.equal(out["images"][1], mirror_batch(batch)["images"][1])
+    assert not torch.equal(out["images"][0], mirror_batch(batch)["images"][0])
+    assert (int(counts["tint"]), int(counts["background"]), int(counts["mirror"])) == (1, 1, 2)
+    # p = 0 everywhere: the batch unchanged
+    same, counts = augment_batch(batch, g, {"tint": 0.0, "background": 0.0, "mirror": 0.0})
+    assert torch.equal(same["images"], batch["images"]) and int(sum(counts.values())) == 0
+    with pytest.raises(ValueError, match="valid"):
+        augment_batch(batch, g, {"colour": 0.5})

@@ -191,6 +191,10 @@ def augment_batch(
     `images`, `masks` and `instance_kinds` when tint or background may apply; `has_masks` (B,) bool, if
     present, restricts those two to the samples with masks. `counts[name]` is a () int64 tensor on the
     batch's device: how many samples got that augmentation (read it when you log, not every step).
+
+    The same pixels as `tint_instances` then `swap_background` then `mirror_batch`, fused so that the images
+    are converted once (float16 on CUDA, float32 on the CPU), the per-pixel instance lookup is shared, and
+    the result is rounded to uint8 once; the mirror then moves uint8 pixels only.
     """
     unknown = sorted(set(probabilities) - set(AUGMENTATIONS))
     if unknown:
@@ -200,23 +204,68 @@ def augment_batch(
             raise ValueError(f"augmentation probability {name}={p} is not in [0, 1]")
     dev = batch["proprio"].device
     b = batch["proprio"].shape[0]
-    out = dict(batch)
-    counts: dict[str, torch.Tensor] = {}
+    p_tint, p_bg, p_mirror = (float(probabilities.get(n, 0.0)) for n in AUGMENTATIONS)
+    draws = torch.rand((3, b), generator=generator, device=dev)
+    zero = torch.zeros((), dtype=torch.int64, device=dev)
     has_masks = batch.get("has_masks")
     pixel_ok = torch.ones(b, dtype=torch.bool, device=dev) if has_masks is None else has_masks.to(dev).bool()
-    for name in AUGMENTATIONS:
-        p = float(probabilities.get(name, 0.0))
-        which = torch.rand(b, generator=generator, device=dev) < p
-        if p <= 0.0:
-            counts[name] = torch.zeros((), dtype=torch.int64, device=dev)
-            continue
-        if name == "tint":
-            which = which & pixel_ok
-            out = tint_instances(out, generator, strength=tint_strength, which=which)
-        elif name == "background":
-            which = which & pixel_ok
-            out = swap_background(out, generator, which=which)
-        else:
-            out = mirror_batch(out, which)
-        counts[name] = which.sum()
+    which_tint = (draws[0] < p_tint) & pixel_ok
+    which_bg = (draws[1] < p_bg) & pixel_ok
+    which_mirror = draws[2] < p_mirror
+    out = dict(batch)
+    if p_tint > 0 or p_bg > 0:
+        out["images"] = _tint_and_background(
+            batch,
+            generator,
+            which_tint if p_tint > 0 else None,
+            which_bg if p_bg > 0 else None,
+            tint_strength,
+        )
+    if p_mirror > 0:
+        out = mirror_batch(out, which_mirror)
+    counts = {
+        "tint": which_tint.sum() if p_tint > 0 else zero,
+        "background": which_bg.sum() if p_bg > 0 else zero,
+        "mirror": which_mirror.sum() if p_mirror > 0 else zero,
+    }
     return out, counts
+
+
+def _tint_and_background(
+    batch: dict[str, Any],
+    generator: torch.Generator | None,
+    which_tint: torch.Tensor | None,
+    which_bg: torch.Tensor | None,
+    strength: float,
+) -> torch.Tensor:
+    """(B, S, K, 3, H, W) uint8: object tint on the `which_tint` samples, then background/table textures on
+    the `which_bg` samples (each a (B,) bool or None for none), in one float pass."""
+    images = batch["images"]
+    b, _s, k, _, h, w = images.shape
+    dev = images.device
+    wdt = torch.float16 if dev.type == "cuda" else torch.float32
+    kinds_table = batch["instance_kinds"].to(dev)
+    n_inst = kinds_table.shape[1]
+    flat = batch["masks"].reshape(b, -1).long().clamp_(0, n_inst - 1)
+    flat += (torch.arange(b, device=dev) * n_inst)[:, None]  # (B, P) row of the (B * I) instance tables
+    x = images.to(wdt)
+    if which_tint is not None:
+        gains = 1.0 + strength * (2 * torch.rand((b, n_inst, 3), generator=generator, device=dev) - 1)
+        tinted = (kinds_table == KIND_CODES["object"]) & which_tint[:, None]
+        gains = torch.where(tinted[..., None], gains, torch.ones_like(gains)).to(wdt).reshape(-1, 3)
+        g = gains[flat].reshape(*batch["masks"].shape, 3).movedim(-1, -3)  # (B, S, K, 3, H, W)
+        x = x * g
+    if which_bg is not None:
+        kinds = kinds_table.reshape(-1).long()[flat].reshape(batch["masks"].shape)[:, :, :, None]
+        sel = which_bg.view(b, 1, 1, 1, 1, 1)
+        bg = _textures((b * k, h, w), generator, dev).reshape(b, 1, k, 3, h, w).to(wdt)
+        x = torch.where(sel & (kinds == KIND_CODES["background"]), bg, x)
+        tex = _textures((b * k, h, w), generator, dev).reshape(b, 1, k, 3, h, w)
+        static = sel & (kinds == KIND_CODES["static"])  # (B, S, K, 1, H, W)
+        lum = x.mean(dim=3, keepdim=True, dtype=torch.float32)  # sums over H x W overflow float16
+        mean_lum = (lum * static).sum(dim=(-1, -2), keepdim=True) / static.sum(
+            dim=(-1, -2), keepdim=True
+        ).clamp(min=1)
+        shaded = (tex * (lum / mean_lum.clamp(min=1.0))).to(wdt)
+        x = torch.where(static, shaded, x)
+    return x.clamp_(0, 255).round_().to(torch.uint8)
