@@ -1,6 +1,6 @@
 """`spd bench AREA --json`: run one package's benchmark and print one JSON object.
 
-Each library owns its benchmark in `spd_<area>.bench` with `run(argv: list[str]) -> dict`; this command only
+Each library owns its benchmark and exports it as `spd_<area>.run_bench(argv: list[str]) -> dict`; this command only
 dispatches and prints, so the numbers and their units are defined next to the code they measure.
 """
 
@@ -11,14 +11,14 @@ import importlib
 import json
 import sys
 
-# Literal registry: area -> module holding `run(argv) -> dict`.
+# Literal registry: area -> the package whose front door exports `run_bench(argv) -> dict`.
 AREAS: dict[str, str] = {
-    "sim": "spd_sim._bench",
-    "retarget": "spd_retarget._bench",
-    "hw": "spd_hw._bench",
-    "data": "spd_data._bench",
-    "policy": "spd_policy._bench",
-    "vr": "spd_vr._bench",
+    "sim": "spd_sim",
+    "retarget": "spd_retarget",
+    "hw": "spd_hw",
+    "data": "spd_data",
+    "policy": "spd_policy",
+    "vr": "spd_vr",
 }
 
 
@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         args.json = True
     if args.json:
         rest.append("--quiet")
-    result = module.run(rest)
+    result = module.run_bench(rest)
     json.dump(result, sys.stdout, indent=None if args.json else 2)
     sys.stdout.write("\n")
     return 0

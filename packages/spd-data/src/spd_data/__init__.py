@@ -104,6 +104,13 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'spd_data' has no attribute {name!r}")
 
 
+def run_bench(argv: list[str] | None = None) -> dict:
+    """`spd bench data`: loader, render, augmentation and format figures; argv as the command's options, returns one JSON-able dict (keys name figure and unit)."""
+    from spd_data._bench import run
+
+    return run(list(argv or []))
+
+
 __all__ = [
     "EVENT_KINDS",
     "REAL_SCHEMA",
@@ -171,6 +178,7 @@ __all__ = [
     "render_model",
     "replay_sim_episode",
     "resample",
+    "run_bench",
     "scan_episodes",
     "software_versions",
     "split_episode",

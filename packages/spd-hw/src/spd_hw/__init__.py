@@ -66,6 +66,14 @@ from spd_hw._watchdog import WatchdogConfig as WatchdogConfig
 
 __version__ = "0.1.0"
 
+
+def run_bench(argv: list[str] | None = None) -> dict:
+    """`spd bench hw`: hardware-stack hot paths (wire, CAN, camera capture); argv as the command's options, returns one JSON-able dict (keys name figure and unit)."""
+    from spd_hw._bench import run
+
+    return run(list(argv or []))
+
+
 __all__ = [
     "EPISODE_STREAMS",
     "FAULT_CODES",
@@ -120,6 +128,7 @@ __all__ = [
     "preflight_episode_root",
     "read_node_stats",
     "robot_station",
+    "run_bench",
     "run_sim_teleop",
     "sim_station",
     "start_sim_teleop",

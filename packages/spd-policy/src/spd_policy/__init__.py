@@ -68,6 +68,13 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'spd_policy' has no attribute {name!r}")
 
 
+def run_bench(argv: list[str] | None = None) -> dict:
+    """`spd bench policy`: training step, MFU and inference latency; argv as the command's options, returns one JSON-able dict (keys name figure and unit)."""
+    from spd_policy._bench import run
+
+    return run(list(argv or []))
+
+
 __all__ = [
     "CAMERA_NAMES",
     "CONTROL_RATE_HZ",
@@ -109,6 +116,7 @@ __all__ = [
     "load_normalization",
     "load_policy",
     "resolve_checkpoint",
+    "run_bench",
     "save_checkpoint",
     "serve",
     "split_parameters",

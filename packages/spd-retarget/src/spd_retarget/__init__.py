@@ -84,6 +84,14 @@ from spd_retarget._wrist_ik import arm_submodel as arm_submodel
 
 __version__ = "0.1.0"
 
+
+def run_bench(argv: list[str] | None = None) -> dict:
+    """`spd bench retarget`: per-tick retargeting latency; argv as the command's options, returns one JSON-able dict (keys name figure and unit)."""
+    from spd_retarget._bench import run
+
+    return run(list(argv or []))
+
+
 __all__ = [
     "CALIBRATION_FORMAT",
     "CALIBRATION_POSES",
@@ -157,6 +165,7 @@ __all__ = [
     "read_operator_calibration",
     "robot_reference_fingertips",
     "robot_reference_poses",
+    "run_bench",
     "save_calibration",
     "save_operator_calibration",
     "serve_retarget_view",

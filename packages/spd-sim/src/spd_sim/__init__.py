@@ -75,6 +75,14 @@ from spd_sim._viser_view import viser_url as viser_url
 
 __version__ = "0.1.0"
 
+
+def run_bench(argv: list[str] | None = None) -> dict:
+    """`spd bench sim`: physics speed per scene (steps/s, contacts, real-time factor); argv as the command's options, returns one JSON-able dict (keys name figure and unit)."""
+    from spd_sim._bench import run
+
+    return run(list(argv or []))
+
+
 __all__ = [
     "CAMERA_NAMES",
     "D405",
@@ -136,6 +144,7 @@ __all__ = [
     "robot_geom_filter",
     "robot_model",
     "robot_spec",
+    "run_bench",
     "scene_names",
     "scorable_tasks",
     "serve_scene",

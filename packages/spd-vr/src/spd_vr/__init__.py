@@ -42,6 +42,14 @@ from spd_vr._trial import summarize_trials as summarize_trials
 from spd_vr._vr_calibration import CalibrationTimeout as CalibrationTimeout
 from spd_vr._vr_calibration import calibrate_in_vr as calibrate_in_vr
 
+
+def run_bench(argv: list[str] | None = None) -> dict:
+    """`spd bench vr`: the collection server's tick per scene; argv as the command's options, returns one JSON-able dict (keys name figure and unit)."""
+    from spd_vr._bench import run
+
+    return run(list(argv or []))
+
+
 __all__ = [
     "EVAL_SEED_BASE",
     "ActionOutcome",
@@ -70,6 +78,7 @@ __all__ = [
     "collect_command",
     "evaluate_policies",
     "rollout",
+    "run_bench",
     "run_scripted_episode",
     "scripted_tasks",
     "serve_episode",
