@@ -7,7 +7,10 @@
 Every spd-policy training flag applies (below); `--dataset` feeds spd-data's window loader
 (`spd_data.policy_source`: windows of the model's `seq_steps`), whose normalisation statistics the
 checkpoints carry (`norm_stats.json`), so that `spd deploy`, `spd eval` and `spd serve` normalise exactly as
-training did.
+training did. With `--dataset`, the training augmentations run on every batch on the training device
+(object tint, background swap, left/right mirror, each with probability 0.5 per sample; `--p-tint`,
+`--p-background`, `--p-mirror` set them, `--no-augment` turns them off); RUN_DIR/augment.json counts them.
+`spd data preview-augment DATASET` shows what they do.
 """
 
 from __future__ import annotations
