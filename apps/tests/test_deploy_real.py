@@ -67,7 +67,9 @@ def test_deploy_real_sim_runs_and_records_the_policys_commands(cli_run):
     rc, ep = cli_run
     assert rc == 0
     cmd = _stream(ep, "command")
-    assert len(cmd["t_ns"]) > 60  # > 1 s of 60 Hz commands (the policy starts once cameras stream)
+    # Enough commands for the checks below; how many a 4 s run publishes depends on the machine's load (a 60 Hz
+    # loop on an idle box gives ~200; 29 were seen at load 20 on 2 cores), so no rate is asserted.
+    assert len(cmd["t_ns"]) > 16
     # Timestamps strictly increase and no command comes early (the 60 Hz loop never runs fast); how far a
     # loaded box falls behind is a speed figure, not asserted here.
     interval_ms = np.diff(cmd["t_ns"]) / 1e6
