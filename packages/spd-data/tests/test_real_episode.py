@@ -102,3 +102,20 @@ def test_reference_writer_output_reads_back(tmp_path):
         0.49
     )
     assert ep.streams["cam_top"].data["jpeg"][7].tolist() == [0xFF, 0xD8, 7]
+
+
+def test_the_writers_joint_datasets_name_their_units_and_joints(tmp_path):
+    import h5py
+
+    from spd_sim.joints import JOINT_NAMES
+
+    with RealEpisodeWriter(tmp_path, "w1", {"scene": "lab"}) as w:
+        for i in range(5):
+            w.append("right_hand", 1000 + i * 8_333_333, q_rad=np.zeros(22), tau_nm=np.zeros(22))
+            w.append("command", 1000 + i * 16_666_667, command=np.zeros(56))
+    with h5py.File(tmp_path / "w1" / "right_hand.h5") as f:
+        assert f["q_rad"].attrs["units"] == "rad" and f["tau_nm"].attrs["units"] == "N*m"
+        assert tuple(f["q_rad"].attrs["joint_names"]) == JOINT_NAMES[34:56]
+        assert f["t_ns"].attrs["units"] == "ns"
+    with h5py.File(tmp_path / "w1" / "command.h5") as f:
+        assert tuple(f["command"].attrs["joint_names"]) == JOINT_NAMES

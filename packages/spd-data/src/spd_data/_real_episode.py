@@ -272,6 +272,31 @@ def read_real_episode(
     )
 
 
+JOINT_DATASET_UNITS = {
+    "q_rad": "rad",
+    "q_target_rad": "rad",
+    "dq_rad_s": "rad/s",
+    "tau_nm": "N*m",
+    "temp_mosfet_c": "degC",
+    "temp_rotor_c": "degC",
+    "motor_state": "code",
+    "command": "rad",
+}
+"""Units of the per-joint datasets of the arm, hand and command streams (their `units` attribute)."""
+
+
+def _joint_attrs(ds: h5py.Dataset, stream: str, name: str) -> None:
+    """A per-joint dataset says its units and joint names (the stream's slice of the 56)."""
+    from spd_data._schema import write_joint_attrs
+    from spd_sim.joints import JOINT_NAMES, SLICES
+
+    if name not in JOINT_DATASET_UNITS or len(ds.shape) != 2:
+        return
+    names = JOINT_NAMES if stream == "command" else JOINT_NAMES[SLICES[stream]] if stream in SLICES else None
+    if names is not None and ds.shape[1] == len(names):
+        write_joint_attrs(ds, tuple(names), JOINT_DATASET_UNITS[name])
+
+
 class _StreamFile:
     """One `<stream>.h5` being written: buffered rows, flushed together (see the module docstring)."""
 
@@ -289,9 +314,11 @@ class _StreamFile:
         f.create_dataset("t_ns", (0,), np.int64, maxshape=(None,), chunks=(chunk_rows,))
         for name, d in self.specs.items():
             dtype = VLEN_U8 if d.vlen else np.dtype(d.dtype)
-            f.create_dataset(
+            ds = f.create_dataset(
                 name, (0, *d.tail), dtype, maxshape=(None, *d.tail), chunks=(chunk_rows, *d.tail)
             )
+            _joint_attrs(ds, stream, name)
+        f["t_ns"].attrs["units"] = "ns"
         f.create_dataset("n_rows", data=np.zeros(1, np.int64))
         f.create_dataset("complete", data=np.zeros(1, np.uint8))
         f.flush()
