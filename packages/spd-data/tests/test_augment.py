@@ -148,3 +148,20 @@ def test_augment_batch_changes_only_the_selected_samples_and_counts_them(sim_dat
     assert torch.equal(same["images"], batch["images"]) and int(sum(counts.values())) == 0
     with pytest.raises(ValueError, match="valid"):
         augment_batch(batch, g, {"colour": 0.5})
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_augment_batch_runs_on_the_gpu_without_a_host_synchronisation(sim_dataset):
+    from spd_data._augment import augment_batch
+
+    batch = {k: v.cuda() for k, v in _batch(sim_dataset).items()}
+    g = torch.Generator(device="cuda").manual_seed(0)
+    probs = {"tint": 1.0, "background": 1.0, "mirror": 1.0}
+    augment_batch(batch, g, probs)  # warm-up: the mirror map's device constants are copied once
+    torch.cuda.set_sync_debug_mode("error")  # any device -> host wait raises
+    try:
+        out, counts = augment_batch(batch, g, probs)
+    finally:
+        torch.cuda.set_sync_debug_mode(0)
+    assert out["images"].is_cuda and counts["mirror"].is_cuda
+    assert int(counts["mirror"]) == 2
