@@ -92,8 +92,7 @@ def test_unknown_brick_contact_model_names_the_valid_ones():
         build_scene("jenga", options={"brick_contacts": "spheres"})
 
 
-@pytest.mark.slow  # ~15 s alone, ~35 s on the loaded 2-core machine
-def test_tower_stands_60_s_untouched():
+def test_tower_stands_60_s_untouched():  # ~9 s (asleep after ~1 s); ~35 s on a heavily loaded machine
     scene = tower("pads")
     settle(scene, 1.0)
     start = scene.object_positions()
