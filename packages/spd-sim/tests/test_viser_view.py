@@ -11,6 +11,10 @@ from spd_sim import _body_meshes as body_meshes
 from spd_sim import _tasks as tasks
 from spd_sim._viser_view import serve_scene
 
+needs_viser = pytest.mark.skipif(
+    importlib.util.find_spec("viser") is None, reason="the Viser view needs the viz extra: spd-sim[viz]"
+)
+
 
 def test_every_robot_body_has_geometry_to_draw_even_without_visual_meshes():
     scene = tasks.build_scene("jenga", seed=0)
@@ -37,9 +41,7 @@ def _screenshot_stats(png: bytes) -> tuple[float, int]:
 
 
 @pytest.mark.browser
-@pytest.mark.skipif(
-    importlib.util.find_spec("viser") is None, reason="the Viser view needs the viz extra: spd-sim[viz]"
-)
+@needs_viser
 def test_viser_page_renders_the_scene_in_chromium(browser, free_port, tmp_path):
     scene = tasks.build_scene("jenga", seed=0)
     ready, stop = threading.Event(), threading.Event()
@@ -76,6 +78,7 @@ def test_without_viser_the_view_raises_the_packages_error_naming_the_extra(monke
     assert isinstance(info.value, SpdSimError) and isinstance(info.value, ImportError)
 
 
+@needs_viser
 def test_viser_url_is_the_port_viser_really_took_and_a_reachable_host():
     import socket
 
