@@ -3,15 +3,15 @@
 The package API is what this module re-exports. The 60 Hz entry point is `Retargeter.tick`.
 """
 
-from spd_retarget._calibration import CALIBRATION_FORMAT as CALIBRATION_FORMAT
-from spd_retarget._calibration import CALIBRATION_VERSION as CALIBRATION_VERSION
-from spd_retarget._calibration import CalibrationRecorder as CalibrationRecorder
-from spd_retarget._calibration import HandCalibration as HandCalibration
-from spd_retarget._calibration import calibration_path as calibration_path
-from spd_retarget._calibration import calibration_samples_from_keypoints as calibration_samples_from_keypoints
-from spd_retarget._calibration import fit_calibration as fit_calibration
-from spd_retarget._calibration import load_calibration as load_calibration
-from spd_retarget._calibration import save_calibration as save_calibration
+from spd_retarget._hand_calibration import CALIBRATION_FORMAT as CALIBRATION_FORMAT
+from spd_retarget._hand_calibration import CALIBRATION_VERSION as CALIBRATION_VERSION
+from spd_retarget._hand_calibration import CalibrationRecorder as CalibrationRecorder
+from spd_retarget._hand_calibration import HandCalibration as HandCalibration
+from spd_retarget._hand_calibration import calibration_path as calibration_path
+from spd_retarget._hand_calibration import calibration_samples_from_keypoints as calibration_samples_from_keypoints
+from spd_retarget._hand_calibration import fit_calibration as fit_calibration
+from spd_retarget._hand_calibration import load_calibration as load_calibration
+from spd_retarget._hand_calibration import save_calibration as save_calibration
 from spd_retarget._calibration_routine import MAX_FIT_RESIDUAL_MM as MAX_FIT_RESIDUAL_MM
 from spd_retarget._calibration_routine import POSE_PROMPTS as POSE_PROMPTS
 from spd_retarget._calibration_routine import CalibrationResult as CalibrationResult

@@ -5,7 +5,7 @@
     {"format": "spd-operator-calibration", "version": 1, "operator": "ana", "source": "webxr",
      "created_unix_s": ..., "max_residual_mm": ..., "hands": {"left": <hand calibration>, "right": ...}}
 
-Each hand entry is the `HandCalibration` JSON of `spd_retarget._calibration` (A (5, 3, 3), b_m (5, 3) [m],
+Each hand entry is the `HandCalibration` JSON of `spd_retarget._hand_calibration` (A (5, 3, 3), b_m (5, 3) [m],
 residual_mm (5,)). `spd calibrate --operator NAME` writes it; `spd collect` / `spd teleop` / `spd deploy
 --real` with `--operator NAME` load it with `load_operator_calibration`, which names the known operators when
 the file is missing. `NOMINAL_OPERATOR` ("nominal") is the nominal synthetic hand's map, only when asked for.
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spd_retarget._calibration import HandCalibration, calibration_from_json_dict
+from spd_retarget._hand_calibration import HandCalibration, calibration_from_json_dict
 from spd_retarget._errors import CalibrationFileError, InvalidInputError, check_choice
 from spd_retarget._keypoints import KEYPOINT_CONVENTIONS
 from spd_sim import joints

@@ -67,7 +67,7 @@ def robot_reference_fingertips(side: str) -> dict[str, np.ndarray]:
 @functools.lru_cache(maxsize=4)
 def nominal_calibration(side: str):
     """The calibration of the nominal synthetic operator hand (no noise): the default before an operator calibrates."""
-    from spd_retarget._calibration import fit_calibration
+    from spd_retarget._hand_calibration import fit_calibration
 
     samples = {pose: fingertips_of(pose_keypoints_palm(pose, side))[None] for pose in CALIBRATION_POSES}
     return fit_calibration(

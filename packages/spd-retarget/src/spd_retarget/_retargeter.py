@@ -19,7 +19,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from spd_retarget._calibration import HandCalibration
+from spd_retarget._hand_calibration import HandCalibration
 from spd_retarget._clutch import ClutchConfig, WristClutch
 from spd_retarget._errors import InvalidInputError, check_choice
 from spd_retarget._hand_ik import HandIK, HandIKConfig

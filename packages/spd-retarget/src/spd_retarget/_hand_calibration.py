@@ -1,4 +1,4 @@
-"""Per-operator finger calibration: an affine map per digit from operator to robot palm-frame fingertips.
+"""One hand's finger calibration: an affine map per digit from operator to robot palm-frame fingertips.
 
 For each digit d (thumb..pinky): `p_robot = A_d @ p_operator + b_d`, `A_d` (3, 3), `b_d` (3,) [m], both
 points in the palm frame of the same side (`spd_retarget._keypoints`). The map is fitted by least squares

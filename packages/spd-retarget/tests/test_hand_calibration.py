@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from spd_retarget import CalibrationError, CalibrationFileError
-from spd_retarget._calibration import (
+from spd_retarget._hand_calibration import (
     calibration_path,
     calibration_samples_from_keypoints,
     fit_calibration,
