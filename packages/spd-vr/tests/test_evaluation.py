@@ -183,6 +183,7 @@ class _NoClamp:
 
 
 def test_each_task_runs_its_registered_duration_on_the_same_seeds_for_every_policy(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib", reason="evaluate_policies draws the stage plot: spd-vr[plot]")
     from spd_vr import _evaluation
 
     calls = []
