@@ -26,6 +26,7 @@ import csv
 import dataclasses
 import json
 import math
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -113,7 +114,8 @@ class EvalReport:
     """One dict per trial: `policy` plus the TrialResult's fields (also in trials.json)."""
     csv_path: Path
     md_path: Path
-    png_path: Path
+    png_path: Path | None
+    """stages.png, or None when matplotlib (spd-vr[plot]) is not installed."""
 
 
 def eval_row(
@@ -297,6 +299,10 @@ def evaluate_policies(
                     on_trial(done, total, name, r)
             rows.append(eval_row(name, task, results, duration_s=durations[task]))
     csv_path, md_path = write_table(rows, out)
-    png = plot_eval(rows, out / "stages.png")
+    try:
+        png = plot_eval(rows, out / "stages.png")
+    except ImportError as e:  # the tables need no matplotlib; only the figure needs spd-vr[plot]
+        warnings.warn(f"{e}; wrote the tables without stages.png", stacklevel=2)
+        png = None
     (out / "trials.json").write_text(json.dumps(raw, indent=2))
     return EvalReport(rows, raw, csv_path, md_path, png)
