@@ -73,9 +73,10 @@ def test_launcher_stops_the_graph_on_sigterm(tmp_path, wait_until):
         "g = GraphConfig.from_json(open(sys.argv[1]).read()); l = Launcher(g); l.run(); print(l.stop_reason)"
     )
     proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "g.json")], stdout=subprocess.PIPE)
-    assert wait_until(lambda: (tmp_path / "hb.stats.json").exists())
+    # Generous waits: starting two interpreters (launcher + node) took ~25 s on a loaded 2-core box.
+    assert wait_until(lambda: (tmp_path / "hb.stats.json").exists(), timeout_s=120.0)
     proc.send_signal(signal.SIGTERM)
-    out, _ = proc.communicate(timeout=30)
+    out, _ = proc.communicate(timeout=120)
     assert proc.returncode == 0 and b"SIGTERM" in out
     stats = json.loads((tmp_path / "hb.stats.json").read_text())
     assert stats["loop"]["ticks"] > 0
