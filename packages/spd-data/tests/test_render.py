@@ -222,3 +222,49 @@ def test_state_rows_give_the_qpos_and_mocap_that_mj_setstate_gives(object_scene)
         if model.nmocap:
             np.testing.assert_array_equal(mocap_pos[i], d.mocap_pos)
             np.testing.assert_array_equal(mocap_quat[i], d.mocap_quat)
+
+
+@pytest.mark.parametrize("codec", ["gzip", "raw", "jpeg"])
+def test_frame_writer_stores_what_plain_hdf5_writes_would(tmp_path, codec):
+    """Chunks compressed in threads and written directly read back as `write_images` + plain mask writes
+    would have stored them (JPEG: `write_images` itself); untouched steps stay empty."""
+    import h5py
+
+    from spd_data._render import _FrameWriter
+    from spd_data._training_format import TrainingFormatConfig, create_image_store, read_images, write_images
+
+    if codec == "jpeg" and importlib.util.find_spec("cv2") is None:
+        pytest.skip("JPEG storage needs OpenCV")
+    rng = np.random.default_rng(0)
+    n, k, h, w = 5, 3, 168, 224
+    rgb = rng.integers(0, 256, (3, k, h, w, 3), dtype=np.uint8)
+    masks = rng.integers(0, 9, (3, k, h, w)).astype(np.int16)
+
+    def episode(name):
+        f = h5py.File(tmp_path / f"{name}.h5", "w")
+        create_image_store(f, n, k, TrainingFormatConfig(image_codec=codec))
+        f.create_dataset("masks", shape=(n, k, h, w), dtype=np.int16, chunks=(1, k, h, w), compression="gzip")
+        f.create_dataset("rendered", data=np.zeros(n, bool), maxshape=(n,))
+        return f
+
+    files, plain = [episode("a"), episode("b")], [episode("ref_a"), episode("ref_b")]
+    ns, steps = np.array([0, 1, 0]), np.array([4, 0, 2])
+    writer = _FrameWriter(files, workers=2)
+    writer.write(ns, steps, rgb, masks)
+    writer.close()
+    for j, (n_file, i) in enumerate(zip(ns, steps)):
+        write_images(plain[n_file], int(i), rgb[j])
+        plain[n_file]["masks"][i] = masks[j]
+    assert files[0]["rendered"][:].tolist() == [False, False, True, False, True]
+    assert files[1]["rendered"][:].tolist() == [True, False, False, False, False]
+    for f, ref in zip(files, plain):
+        np.testing.assert_array_equal(f["masks"][:], ref["masks"][:])
+        if codec != "jpeg":  # every step, the empty ones too (an empty JPEG slot does not decode)
+            for i in range(n):
+                np.testing.assert_array_equal(read_images(f, i), read_images(ref, i))
+    for n_file, i in zip(ns, steps):
+        np.testing.assert_array_equal(read_images(files[n_file], int(i)), read_images(plain[n_file], int(i)))
+    if codec != "jpeg":
+        np.testing.assert_array_equal(read_images(files[0], 4), rgb[0])
+    for f in files + plain:
+        f.close()

@@ -288,6 +288,122 @@ def bench_render_parts(
     return out
 
 
+def bench_render_host(scene, sample, frames: tuple[np.ndarray, np.ndarray], seconds: float) -> dict[str, Any]:
+    """The host side of `render_dataset`, per image step (one frame per camera), on this machine's CPU:
+    gathering the states (the first version: HDF5 reads per state; now: one read per file), state rows ->
+    qpos (`mj_setState` per state vs slicing), and compression + HDF5 writes (h5py's gzip filter per step
+    vs `_FrameWriter`: zlib in threads, `write_direct_chunk`), on rendered frames cycled over an episode of
+    `seconds` with an image at every step. Checks that what `_FrameWriter` stored reads back unchanged."""
+    import shutil
+
+    import h5py
+    import mujoco
+
+    from spd_data._render import STATE_SPEC, _FrameWriter, _qpos_mocap_of
+    from spd_data._sim_episode import SimEpisodeWriter, read_sim_episode
+    from spd_data._training_format import TrainingFormatConfig, build_training_dataset, write_images
+    from spd_sim import home_qpos
+
+    model, data = scene.model, scene.data
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        q0, home = data.qpos.copy(), home_qpos()
+        phase = np.random.default_rng(0).uniform(0, 2 * np.pi, 56)
+        with SimEpisodeWriter(tmp / "src" / "ep.h5", model, json.loads(sample.to_json())) as w:
+            for i in range(int(seconds * 60)):
+                cmd = home + 0.15 * np.sin(2 * np.pi * 0.2 * i / 60 + phase)
+                w.append(10**9 + i * 16_666_667, cmd, data, (True, False))
+                data.qpos[scene.qpos_adr] = cmd
+                data.time += 1 / 60
+                mujoco.mj_kinematics(model, data)
+        data.qpos[:] = q0
+        build_training_dataset(tmp / "src", tmp / "ds", TrainingFormatConfig(image_stride=1))
+        ep = next((tmp / "ds" / "episodes").glob("*.h5"))
+        src = read_sim_episode(tmp / "src" / "ep.h5")
+        with h5py.File(ep, "r") as f:
+            n = len(f["rendered"])
+        rgb, masks = frames[0][np.arange(n) % len(frames[0])], frames[1][np.arange(n) % len(frames[1])]
+
+        def per_step_us(fn, reps=3):
+            ts = []
+            for _ in range(reps):
+                t0 = time.perf_counter()
+                fn()
+                ts.append(time.perf_counter() - t0)
+            return float(np.median(ts)) / n * 1e6
+
+        with h5py.File(ep, "r") as f:
+
+            def states_per_state():
+                for i in range(n):
+                    tick = int(f["source_index/tick"][i * int(f.attrs["image_stride"])])
+                    src.state[tick]
+
+            def states_per_file():
+                ticks = f["source_index/tick"][:][np.arange(n) * int(f.attrs["image_stride"])]
+                np.asarray(src.state)[ticks]
+
+            gather = {
+                "per_state_reads": per_step_us(states_per_state),
+                "one_read": per_step_us(states_per_file),
+            }
+        states = np.asarray(src.state)[:n]
+        host = mujoco.MjData(model)
+
+        def set_state_loop():
+            q = np.zeros((n, model.nq), np.float32)
+            for i, row in enumerate(states):
+                mujoco.mj_setState(model, host, row, STATE_SPEC)
+                q[i] = host.qpos
+
+        to_qpos = {
+            "mj_setState_loop": per_step_us(set_state_loop),
+            "sliced": per_step_us(lambda: _qpos_mocap_of(model, states)),
+        }
+
+        def fresh() -> Path:
+            shutil.copy(ep, tmp / "w.h5")
+            return tmp / "w.h5"
+
+        def h5py_filter():
+            with h5py.File(fresh(), "r+") as f:
+                for i in range(n):
+                    write_images(f, i, rgb[i])
+                    f["masks"][i] = masks[i]
+
+        def frame_writer(workers):
+            def fn():
+                with h5py.File(fresh(), "r+") as f:
+                    w = _FrameWriter([f], workers)
+                    w.write(np.zeros(n, int), np.arange(n), rgb, masks)
+                    w.close()
+
+            return fn
+
+        copy_us = per_step_us(fresh)
+        write = {"h5py_gzip_filter": per_step_us(h5py_filter) - copy_us}
+        for k in sorted({1, 2, os.cpu_count() or 1}):
+            write[f"frame_writer_{k}_threads"] = per_step_us(frame_writer(k)) - copy_us
+        with h5py.File(tmp / "w.h5") as f:
+            same = bool(np.array_equal(f["images"][:], rgb) and np.array_equal(f["masks"][:], masks))
+            stored = f["images"].id.get_storage_size() + f["masks"].id.get_storage_size()
+        k = rgb.shape[1]
+        return {
+            "image_steps": n,
+            "cameras": k,
+            "gather_states_us_per_step": gather,
+            "state_to_qpos_us_per_step": to_qpos,
+            "compress_write_us_per_step": write,
+            "write_frames_per_s": {name: k * 1e6 / us for name, us in write.items()},
+            "frame_writer_reads_back_equal": same,
+            "stored_bytes_per_frame": stored / (k * n),
+            "raw_bytes_per_frame": int(rgb[0, 0].nbytes + masks[0, 0].nbytes),
+            "load_average": list(os.getloadavg()),
+        }
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def build_bench_dataset(
     root: Path, scene, sample, seconds: float, frames: tuple[np.ndarray, np.ndarray], codec: str, quiet: bool
 ) -> Path:
@@ -349,6 +465,7 @@ def bench_render_dataset(
     quiet: bool,
     image_stride: int = 8,
     workers: list[int] | None = None,
+    references: tuple[bool, ...] = (True,),
 ) -> dict[str, Any]:
     """`render_dataset` end to end (model rebuild from the task sample, batches across episodes, device
     render, compression, HDF5 writes) on `episodes` recorded episodes of `seconds` each, images every
@@ -412,15 +529,23 @@ def bench_render_dataset(
 
     if len(device_sets) == 1 and len(device_sets[0]) == 1:
         device = device_sets[0][0]
-        for nw in nworlds:
-            for wk in workers or [os.cpu_count() or 1]:
-                row = one(
-                    f"{device} nworld {nw} workers {wk}",
-                    lambda ds, nw=nw, wk=wk: render_dataset(
-                        ds, backend=backend, nworld=nw, device=device, progress=False, workers=wk
-                    ),
-                )
-                out["runs"].append({"device": device, "nworld": nw, "workers": wk, **row})
+        for ref in references:
+            for nw in nworlds:
+                for wk in workers or [os.cpu_count() or 1]:
+                    path = "reference" if ref else "fused"
+                    row = one(
+                        f"{device} {path} nworld {nw} workers {wk}",
+                        lambda ds, nw=nw, wk=wk, ref=ref: render_dataset(
+                            ds,
+                            backend=backend,
+                            nworld=nw,
+                            device=device,
+                            progress=False,
+                            workers=wk,
+                            reference=ref,
+                        ),
+                    )
+                    out["runs"].append({"device": device, "path": path, "nworld": nw, "workers": wk, **row})
         return out
     for devices in device_sets:
         row = one(
@@ -732,6 +857,16 @@ def _run(argv: list[str]) -> dict[str, Any]:
     )
     p.add_argument("--out", default=None, help="also write the JSON object here, rewritten after every part")
     p.add_argument(
+        "--dataset-paths",
+        default="reference,fused",
+        help="Warp renderer paths render_dataset is timed with (comma-separated: reference, fused)",
+    )
+    p.add_argument(
+        "--host-parts",
+        action="store_true",
+        help="time render_dataset's host side (state reads, state -> qpos, compression + writes) here",
+    )
+    p.add_argument(
         "--dataset-devices",
         default=None,
         help="comma-separated devices for render_dataset (default: the --warp-device, or cpu); with several, "
@@ -777,6 +912,9 @@ def _run(argv: list[str]) -> dict[str, Any]:
             scene.model, states, nworlds, a.warp_device, a.parts_reps, a.quiet
         )
         save()
+    if a.host_parts and frames is not None:
+        result["render_host"] = bench_render_host(scene, sample, frames, min(a.dataset_seconds, 10.0))
+        save()
     if a.dataset_episodes > 0:
         backend = "cpu" if a.render_backend == "cpu" else "warp"
         devices = (a.dataset_devices or a.warp_device or "cpu").split(",")
@@ -796,6 +934,9 @@ def _run(argv: list[str]) -> dict[str, Any]:
                 a.quiet,
                 image_stride=a.dataset_stride,
                 workers=workers,
+                references=tuple(x == "reference" for x in a.dataset_paths.split(","))
+                if backend == "warp"
+                else (True,),
             )
         save()
     if not a.skip_augment:

@@ -226,12 +226,15 @@ class WarpBatchRenderer:
     * `render_async(states)` then `.wait()` on what it returns: the work is queued on the device (state
       upload, kinematics, BVH refit, render, packing, copy into page-locked host memory) and the call
       returns at once, so the host can compress and write the previous batch meanwhile. `.wait()` returns
-      views of one of `slots` page-locked buffers, valid until `slots` more `render_async` calls.
+      views of one of `slots` page-locked buffers, valid until `slots` more `render_async` calls (with
+      `reference=True` it renders at once and only copies into those buffers).
 
-    `reference=True` keeps the first implementation (per-state `mj_setState` on the host, and per camera
-    `mujoco_warp.get_rgb` / `get_segmentation` + `pack_camera` and two synchronous copies); the default
-    reads qpos/mocap straight out of the state rows and packs all cameras in one kernel (`pack_frames`).
-    Both give identical frames (tested on Warp's CPU device, and compared on the GPU by the bench).
+    `reference=True` (the default) is the first implementation: per-state `mj_setState` on the host, and
+    per camera `mujoco_warp.get_rgb` / `get_segmentation` + `pack_camera` and two synchronous copies.
+    `reference=False`, the fused path, reads qpos/mocap straight out of the state rows, packs all cameras
+    in one kernel (`pack_frames`) and copies RGB and masks back in one block each. Both give identical
+    frames on Warp's CPU device (tested); the bench's `--render-parts` compares them on the GPU
+    (`fused_equals_reference`), and the fused path becomes the default once that has run there.
     """
 
     backend = "warp"
@@ -471,11 +474,12 @@ def make_renderer(
     nworld: int = 64,
     config: RenderConfig = RenderConfig(),
     device: str | None = None,
+    reference: bool = True,
 ) -> CpuRenderer | WarpBatchRenderer:
     if backend == "cpu":
         return CpuRenderer(model, config)
     if backend == "warp":
-        return WarpBatchRenderer(model, nworld, config, device)
+        return WarpBatchRenderer(model, nworld, config, device, reference=reference)
     raise InvalidConfigError(f"unknown render backend {backend!r}; valid backends: cpu, warp")
 
 
@@ -584,18 +588,23 @@ def render_dataset(
     max_frames: int | None = None,
     shard: tuple[int, int] = (0, 1),
     workers: int | None = None,
+    reference: bool = True,
 ) -> int:
-    """Render images and masks of every sim episode in `dataset` not rendered yet; returns frames rendered.
+    """Render images and masks of every sim episode in `dataset` not rendered yet; returns the image steps
+    rendered (each one frame per camera).
 
     Episodes that share a scene model (hash of the compiled model) are rendered together: their unrendered
     image steps are packed `nworld` per batch, one per Warp world, across episode boundaries (the CPU
     backend renders them in turn). After each batch the images, masks and `rendered` flags are flushed, so
     a stopped render resumes at the first unrendered image step. `build_model` maps the task sample to the
     scene MjModel (or (model, state)); the default rebuilds it from spd-sim's task registry
-    (`task_scene_model`). `max_frames` stops early (tests, benches).
+    (`task_scene_model`). `max_frames` (image steps) stops early (tests, benches).
 
-    The device renders batch i + 1 while the host compresses and writes batch i (`render_async`), with
-    `workers` compression threads (default: one per core).
+    The host gathers the states of all unrendered steps once (no per-state HDF5 reads), and compresses
+    chunks with `workers` threads (default: one per core), written with `write_direct_chunk`.
+    `reference=False` selects the Warp renderer's fused path (`WarpBatchRenderer`): the device then renders
+    batch i + 1 while the host compresses and writes batch i. It equals the reference path on Warp's CPU
+    device (tested) and becomes the default once it has run on a GPU.
 
     `shard=(k, n)`: render only the episodes whose position among the unrendered sim episodes is k mod n
     (one process per GPU, see `render_dataset_sharded`); only the unsharded call rebuilds the index.
@@ -631,7 +640,7 @@ def render_dataset(
     for model, items in groups.values():
         if stopped:
             break
-        renderer = make_renderer(model, backend, nworld=nworld, device=device)
+        renderer = make_renderer(model, backend, nworld=nworld, device=device, reference=reference)
         inst_json = json.dumps(instance_map(model).to_json())
         files = [h5py.File(root / e.file, "r+") for e, _ in items]
         writer = _FrameWriter(files, workers)
