@@ -691,9 +691,17 @@ def render_dataset(
 
 
 def _render_shard(args: tuple) -> int:
-    dataset, build_model, backend, nworld, device, k, n = args
+    dataset, build_model, backend, nworld, device, k, n, workers, reference = args
     return render_dataset(
-        dataset, build_model, backend=backend, nworld=nworld, device=device, shard=(k, n), progress=k == 0
+        dataset,
+        build_model,
+        backend=backend,
+        nworld=nworld,
+        device=device,
+        shard=(k, n),
+        progress=k == 0,
+        workers=workers,
+        reference=reference,
     )
 
 
@@ -704,16 +712,21 @@ def render_dataset_sharded(
     *,
     backend: str = "warp",
     nworld: int = 64,
+    reference: bool = True,
 ) -> int:
     """`render_dataset` split over several devices ("cuda:0", "cuda:1", ...): one process per device,
-    each rendering the episodes of its shard (shard 0 shows progress), then one index rebuild.
-    Returns the frames rendered in all."""
+    each rendering the episodes of its shard (shard 0 shows progress) with its share of the cores for
+    compression, then one index rebuild. Returns the image steps rendered in all."""
     import multiprocessing as mp
 
     if not devices:
         raise ValueError("render_dataset_sharded needs at least one device")
     n = len(devices)
-    jobs = [(str(dataset), build_model, backend, nworld, d, k, n) for k, d in enumerate(devices)]
+    workers = max(1, (os.cpu_count() or 1) // n)
+    jobs = [
+        (str(dataset), build_model, backend, nworld, d, k, n, workers, reference)
+        for k, d in enumerate(devices)
+    ]
     with mp.get_context("spawn").Pool(n) as pool:
         frames = sum(pool.map(_render_shard, jobs))
     rebuild_index(dataset)
