@@ -288,6 +288,79 @@ def bench_render_parts(
     return out
 
 
+def bench_render_variants(
+    model, states: np.ndarray, device: str | None, nworld: int, reps: int
+) -> dict[str, Any]:
+    """What the ray-cast render's time goes to: `mujoco_warp.render` alone (median of `reps`) on the render
+    model and on variants of it: no segmentation, one light, the robot's mesh geoms hidden, all robot
+    geoms hidden. The hidden variants change the image; they only locate the cost."""
+    import mujoco
+    import mujoco_warp as mjw
+    import warp as wp
+
+    from spd_data._render import (
+        STATE_SPEC,
+        VISUAL_GROUPS,
+        RenderConfig,
+        _camera_ids,
+        _qpos_mocap_of,
+        instance_map,
+        render_model,
+    )
+
+    wp.config.quiet = True
+    cfg = RenderConfig()
+    inst = instance_map(model)
+    robot = np.isin(inst.geom_instance, inst.ids_of_kind("robot"))
+    batch = states[np.arange(nworld) % len(states)]
+
+    def time_render(m, seg: bool = True) -> float:
+        with wp.ScopedDevice(device):
+            mm, d = mjw.put_model(m), mjw.make_data(m, nworld=nworld)
+            qpos, mocap_pos, mocap_quat = _qpos_mocap_of(m, batch, STATE_SPEC)
+            d.qpos.assign(qpos.astype(np.float32))
+            if mocap_pos is not None:
+                d.mocap_pos.assign(mocap_pos.astype(np.float32))
+                d.mocap_quat.assign(mocap_quat.astype(np.float32))
+            rc = mjw.create_render_context(
+                m,
+                nworld=nworld,
+                cam_res=(cfg.width_px, cfg.height_px),
+                render_rgb=True,
+                render_depth=False,
+                render_seg=seg,
+                enabled_geom_groups=list(VISUAL_GROUPS),
+                cam_active=_camera_ids(m, cfg.cameras),
+            )
+            mjw.kinematics(mm, d)
+            mjw.camlight(mm, d)
+            mjw.refit_bvh(mm, d, rc)
+            mjw.render(mm, d, rc)
+            wp.synchronize_device()
+            ts = []
+            for _ in range(reps):
+                t0 = time.perf_counter()
+                mjw.render(mm, d, rc)
+                wp.synchronize_device()
+                ts.append(time.perf_counter() - t0)
+        return float(np.median(ts)) * 1e3 / (nworld * len(cfg.cameras))
+
+    base = render_model(model)
+    out: dict[str, Any] = {"nworld": nworld, "unit": "ms of mujoco_warp.render per frame"}
+    out["baseline"] = time_render(base)
+    out["no_segmentation"] = time_render(base, seg=False)
+    m = render_model(model)
+    m.light_active[1:] = 0
+    out["one_light"] = time_render(m)
+    m = render_model(model)
+    m.geom_group[robot & (m.geom_type == mujoco.mjtGeom.mjGEOM_MESH)] = 5
+    out["robot_meshes_hidden"] = time_render(m)
+    m = render_model(model)
+    m.geom_group[robot] = 5
+    out["robot_hidden"] = time_render(m)
+    return out
+
+
 def bench_render_host(scene, sample, frames: tuple[np.ndarray, np.ndarray], seconds: float) -> dict[str, Any]:
     """The host side of `render_dataset`, per image step (one frame per camera), on this machine's CPU:
     gathering the states (the first version: HDF5 reads per state; now: one read per file), state rows ->
@@ -862,6 +935,14 @@ def _run(argv: list[str]) -> dict[str, Any]:
         help="Warp renderer paths render_dataset is timed with (comma-separated: reference, fused)",
     )
     p.add_argument(
+        "--render-variants",
+        type=int,
+        default=0,
+        metavar="NWORLD",
+        help="time mujoco_warp.render alone on variants of the scene (no segmentation, one light, robot "
+        "meshes hidden, robot hidden) at this nworld (0: skip)",
+    )
+    p.add_argument(
         "--host-parts",
         action="store_true",
         help="time render_dataset's host side (state reads, state -> qpos, compression + writes) here",
@@ -911,6 +992,12 @@ def _run(argv: list[str]) -> dict[str, Any]:
         result["render_parts"] = bench_render_parts(
             scene.model, states, nworlds, a.warp_device, a.parts_reps, a.quiet
         )
+        save()
+    if a.render_variants > 0:
+        result["render_variants"] = bench_render_variants(
+            scene.model, states, a.warp_device, a.render_variants, max(3, a.parts_reps // 2)
+        )
+        _log(a.quiet, f"render variants: {json.dumps(result['render_variants'])}")
         save()
     if a.host_parts and frames is not None:
         result["render_host"] = bench_render_host(scene, sample, frames, min(a.dataset_seconds, 10.0))
