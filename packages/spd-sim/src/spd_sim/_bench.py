@@ -2,8 +2,8 @@
 
 For every bench entry (each scene, and each Jenga task layout: tower, loose bricks for the hollow tower and
 the tower, criss-cross, the domino row) and every motion of `MOTIONS` (rest, touch, push, crush: scripted
-60 Hz command trajectories through `spd_sim._motion`): CPU steps/s, mean contact count, and the fraction of
-ticks with a hand on an object; Jenga also on plain box bricks (the model before the contact pads). The
+60 Hz command trajectories through `spd_sim._motion`): CPU steps/s, mean contact count, the fraction of
+ticks with a hand on an object, and the CPU steps/s and mean Newton iterations of only those ticks; Jenga also on plain box bricks (the model before the contact pads). The
 wrapper-overhead figures use the touch motion, where both hands come from home onto the
 scene's objects and sweep through them. The same commands run twice on the same compiled model from the
 same initial state: through `Scene.step` (the wrapper every tool uses) and through a bare `mujoco.mj_step`
@@ -213,27 +213,49 @@ def _run_wrapper(scene: Scene, traj: np.ndarray) -> dict:
     """One timed pass of `traj` through `Scene.step` from the initial state, then an untimed pass that
     counts the ticks with a robot-object contact."""
     scene.set_state(scene.initial_state)
-    ncon, touching = [], 0
+    ncon, niter = [], []
+    tick_cpu_s = np.empty(len(traj))
+    d = scene.data
     t0, c0 = time.perf_counter(), time.thread_time()
-    for cmd in traj:
+    for i, cmd in enumerate(traj):
+        c = time.thread_time()
         scene.step(cmd)
-        ncon.append(scene.data.ncon)
+        tick_cpu_s[i] = time.thread_time() - c
+        ncon.append(d.ncon)
+        niter.append(int(d.solver_niter[: max(d.nisland, 1)].max()))
     wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
-    # Contact fraction measured on a second pass so the bookkeeping is not in the timed loop.
+    # Contact flags measured on a second pass so the bookkeeping is not in the timed loop (the passes
+    # agree within sleep-counter noise, see `PhysicsOptions.sleep`).
     scene.set_state(scene.initial_state)
-    for cmd in traj:
+    touching = np.zeros(len(traj), dtype=bool)
+    for i, cmd in enumerate(traj):
         scene.step(cmd)
-        touching += _robot_object_contact(scene)
+        touching[i] = _robot_object_contact(scene)
     steps = len(traj) * SUBSTEPS_PER_CONTROL
     stable = bool(np.all(np.isfinite(scene.data.qpos)))
+    in_contact = tick_cpu_s[touching].sum()
     return {
         "steps_per_s": steps / wall,
         "realtime_factor": steps / wall / SIM_HZ,
         "cpu_steps_per_s": steps / cpu,
+        # Only the ticks with a hand on an object (NaN without any): the touched cost, not averaged with a
+        # sleeping approach.
+        "cpu_steps_per_s_in_contact": (
+            int(touching.sum()) * SUBSTEPS_PER_CONTROL / in_contact if in_contact > 0 else float("nan")
+        ),
+        "mean_solver_iterations_in_contact": (
+            float(np.mean(np.array(niter)[touching])) if touching.any() else float("nan")
+        ),
         "mean_contacts": float(np.mean(ncon)),
-        "hand_object_contact_fraction": touching / len(traj),
+        "hand_object_contact_fraction": float(touching.mean()),
         "stable": stable,
     }
+
+
+def _median(values: list[float]) -> float | None:
+    """Median of the finite values; None (JSON null) where none is finite (no tick in contact)."""
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.median(finite)) if finite else None
 
 
 def _run_bare(scene: Scene, traj: np.ndarray) -> tuple[float, float]:
@@ -269,7 +291,7 @@ def bench_scene(
     for _ in range(repeats):
         wrapper.append(_run_wrapper(scene, traj))
         bare.append(_run_bare(scene, traj))
-    result = {key: float(np.median([w[key] for w in wrapper])) for key in wrapper[0] if key != "stable"}
+    result = {key: _median([w[key] for w in wrapper]) for key in wrapper[0] if key != "stable"}
     result["stable"] = all(w["stable"] for w in wrapper)
     bare_wall = float(np.median([b[0] for b in bare]))
     bare_cpu = float(np.median([b[1] for b in bare]))
@@ -327,7 +349,7 @@ def _motion_result(name: str, seconds: float, options: dict, kind: str, repeats:
     scene = build_scene(name, seed=0, options=options)
     traj = trajectory(scene, kind, seconds)
     runs = [_run_wrapper(scene, traj) for _ in range(repeats)]
-    out = {key: float(np.median([r[key] for r in runs])) for key in runs[0] if key != "stable"}
+    out = {key: _median([r[key] for r in runs]) for key in runs[0] if key != "stable"}
     out["cpu_realtime_factor"] = out["cpu_steps_per_s"] / SIM_HZ
     out["stable"] = all(r["stable"] for r in runs)
     return out
@@ -344,6 +366,7 @@ def bench_entry(name: str, seconds: float, repeats: int = 3, reference: bool = F
             ref = _motion_result(scene_name, seconds, {**options, **REFERENCE_OPTIONS}, kind, repeats)
             result["motions"][kind]["reference_box_bricks"] = {
                 "cpu_steps_per_s": ref["cpu_steps_per_s"],
+                "cpu_steps_per_s_in_contact": ref["cpu_steps_per_s_in_contact"],
                 "mean_contacts": ref["mean_contacts"],
                 "hand_object_contact_fraction": ref["hand_object_contact_fraction"],
                 "speedup_cpu": result["motions"][kind]["cpu_steps_per_s"] / ref["cpu_steps_per_s"],
