@@ -40,6 +40,12 @@ def test_bench_sim_prints_one_json_object_with_named_units():
         for m in entry["motions"].values():
             assert m["cpu_steps_per_s"] > 0 and m["mean_contacts"] >= 0
             assert 0.0 <= m["hand_object_contact_fraction"] <= 1.0
+            # The touched cost: null exactly where no tick had a hand on an object.
+            if m["hand_object_contact_fraction"] == 0.0:
+                assert m["cpu_steps_per_s_in_contact"] is None
+            else:
+                assert m["cpu_steps_per_s_in_contact"] > 0
+                assert m["mean_solver_iterations_in_contact"] >= 1
             assert m["reference_box_bricks"]["speedup_cpu"] > 0
         assert entry["worst_cpu_steps_per_s"] == min(m["cpu_steps_per_s"] for m in entry["motions"].values())
     assert (
