@@ -82,7 +82,10 @@ def run(tmp_path_factory):
         at(6.0)
         marks["leader_kill"] = time.monotonic_ns()
         launcher.send_signal("leader", signal.SIGKILL)
-        at(7.5)
+        # The recorder dies 2.5 s after the leader: the stale-command fault (0.5 s) and the damped hold (0.5 s)
+        # end ~1 s after the kill, and a SIGKILLed recorder may lose its last second, so the first episode
+        # keeps the whole transition even when a loaded box delays it by half a second.
+        at(8.5)
         marks["recorder_kill"] = time.monotonic_ns()
         old_pid = launcher.pid("recorder")
         launcher.send_signal("recorder", signal.SIGKILL)
