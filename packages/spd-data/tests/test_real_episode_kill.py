@@ -136,7 +136,7 @@ def test_a_sample_off_the_schema_is_rejected_before_buffering_and_later_rows_sti
     with RealEpisodeWriter(tmp_path, "bad", streams=("left_arm",)) as w:
         w.append("left_arm", 1, q_rad=np.zeros(6))
         for bad in (np.zeros(7), np.full(6, np.nan), np.array(["a"] * 6), np.zeros((6, 1))):
-            with pytest.raises(EpisodeFormatError, match="left_arm.h5"):
+            with pytest.raises(EpisodeFormatError, match=r"left_arm\.h5"):
                 w.append("left_arm", 2, q_rad=bad)
         with pytest.raises(EpisodeFormatError, match=r"unknown \['x'\]"):
             w.append("left_arm", 2, q_rad=np.zeros(6), x=1)

@@ -234,7 +234,7 @@ def test_frame_writer_stores_what_plain_hdf5_writes_would(tmp_path, codec):
     from spd_data._training_format import TrainingFormatConfig, create_image_store, read_images, write_images
 
     if codec == "jpeg" and importlib.util.find_spec("cv2") is None:
-        pytest.skip("JPEG storage needs OpenCV")
+        pytest.skip("JPEG storage needs OpenCV (opencv-python-headless: the spd-data[jpeg] extra)")
     rng = np.random.default_rng(0)
     n, k, h, w = 5, 3, 168, 224
     rgb = rng.integers(0, 256, (3, k, h, w, 3), dtype=np.uint8)

@@ -76,7 +76,7 @@ def test_the_viser_debug_view_refuses_any_host_but_localhost(host):
     from spd_vr._debug_view import ViserDebugView
     from spd_vr._errors import InvalidConfigError
 
-    with pytest.raises(InvalidConfigError, match="binds only to 127.0.0.1"):
+    with pytest.raises(InvalidConfigError, match=r"binds only to 127\.0\.0\.1"):
         ViserDebugView(None, host=host)
 
 

@@ -3,15 +3,6 @@
 The package API is what this module re-exports. The 60 Hz entry point is `Retargeter.tick`.
 """
 
-from spd_retarget._hand_calibration import CALIBRATION_FORMAT as CALIBRATION_FORMAT
-from spd_retarget._hand_calibration import CALIBRATION_VERSION as CALIBRATION_VERSION
-from spd_retarget._hand_calibration import CalibrationRecorder as CalibrationRecorder
-from spd_retarget._hand_calibration import HandCalibration as HandCalibration
-from spd_retarget._hand_calibration import calibration_path as calibration_path
-from spd_retarget._hand_calibration import calibration_samples_from_keypoints as calibration_samples_from_keypoints
-from spd_retarget._hand_calibration import fit_calibration as fit_calibration
-from spd_retarget._hand_calibration import load_calibration as load_calibration
-from spd_retarget._hand_calibration import save_calibration as save_calibration
 from spd_retarget._calibration_routine import MAX_FIT_RESIDUAL_MM as MAX_FIT_RESIDUAL_MM
 from spd_retarget._calibration_routine import POSE_PROMPTS as POSE_PROMPTS
 from spd_retarget._calibration_routine import CalibrationResult as CalibrationResult
@@ -31,6 +22,17 @@ from spd_retarget._errors import SolverError as SolverError
 from spd_retarget._errors import SpdRetargetError as SpdRetargetError
 from spd_retarget._errors import UnknownChoiceError as UnknownChoiceError
 from spd_retarget._fingertip_task import FingertipPositionsTask as FingertipPositionsTask
+from spd_retarget._hand_calibration import CALIBRATION_FORMAT as CALIBRATION_FORMAT
+from spd_retarget._hand_calibration import CALIBRATION_VERSION as CALIBRATION_VERSION
+from spd_retarget._hand_calibration import CalibrationRecorder as CalibrationRecorder
+from spd_retarget._hand_calibration import HandCalibration as HandCalibration
+from spd_retarget._hand_calibration import calibration_path as calibration_path
+from spd_retarget._hand_calibration import (
+    calibration_samples_from_keypoints as calibration_samples_from_keypoints,
+)
+from spd_retarget._hand_calibration import fit_calibration as fit_calibration
+from spd_retarget._hand_calibration import load_calibration as load_calibration
+from spd_retarget._hand_calibration import save_calibration as save_calibration
 from spd_retarget._hand_ik import HAND_IK_METHODS as HAND_IK_METHODS
 from spd_retarget._hand_ik import HandIK as HandIK
 from spd_retarget._hand_ik import HandIKConfig as HandIKConfig

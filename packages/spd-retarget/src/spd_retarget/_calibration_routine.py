@@ -26,8 +26,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from spd_retarget._hand_calibration import CalibrationRecorder, HandCalibration
 from spd_retarget._errors import CalibrationError, InvalidInputError, check_choice
+from spd_retarget._hand_calibration import CalibrationRecorder, HandCalibration
 from spd_retarget._keypoints import KEYPOINT_CONVENTIONS
 from spd_retarget._synthetic_hand import CALIBRATION_POSES
 from spd_sim import joints

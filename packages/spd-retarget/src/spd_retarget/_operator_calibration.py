@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from spd_retarget._hand_calibration import HandCalibration, calibration_from_json_dict
 from spd_retarget._errors import CalibrationFileError, InvalidInputError, check_choice
+from spd_retarget._hand_calibration import HandCalibration, calibration_from_json_dict
 from spd_retarget._keypoints import KEYPOINT_CONVENTIONS
 from spd_sim import joints
 

@@ -19,9 +19,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from spd_retarget._hand_calibration import HandCalibration
 from spd_retarget._clutch import ClutchConfig, WristClutch
 from spd_retarget._errors import InvalidInputError, check_choice
+from spd_retarget._hand_calibration import HandCalibration
 from spd_retarget._hand_ik import HandIK, HandIKConfig
 from spd_retarget._keypoints import NUM_KEYPOINTS, convention, fingertips_in_palm, keypoints_valid
 from spd_retarget._quaternion import xyzw_to_wxyz

@@ -23,8 +23,8 @@ from collections.abc import Mapping
 import mujoco
 import numpy as np
 
-from spd_retarget._hand_calibration import HandCalibration
 from spd_retarget._errors import MissingDependencyError
+from spd_retarget._hand_calibration import HandCalibration
 from spd_retarget._keypoints import keypoints_in_palm
 from spd_retarget._retargeter import HandInput, Retargeter, RetargeterConfig
 from spd_retarget._synthetic_hand import SyntheticOperator
