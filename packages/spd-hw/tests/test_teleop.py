@@ -1,14 +1,15 @@
 """The whole sim teleop graph, once, with faults injected along the way (module-scoped: one run).
 
-Timeline after start-up (all processes ready):
-    0.0-3.0  normal teleop                           -> streams, rates, tracking (episode 1)
-    3.0-4.5  malformed command messages from "fuzz"  -> counted, arm keeps tracking
-             garbage CAN frames on the left bus      -> counted, arm keeps tracking
-    4.0      SIGKILL cam_top                         -> restarted
-    5.0      right arm CAN feedback dropped          -> right arm damped then off (lost_feedback)
-    6.0      SIGKILL leader                          -> left arm damped then off (stale_command)
-    7.5      SIGKILL recorder                        -> episode 1 readable up to <= 1 s before; restarted
-    ~9.5     graph stopped                           -> episode 2 COMPLETE, every process exits cleanly
+Phases, each ended by what the nodes report (their stats files), not by wall time, so a loaded box stretches
+the run instead of thinning the recording:
+    >= 3 s   normal teleop, until 120 left-arm samples  -> streams, rates, tracking (episode 1)
+    >= 1.5 s malformed command messages from "fuzz"     -> counted, arm keeps tracking (until counted and 60
+             garbage CAN frames on the left bus            left-arm samples recorded inside the window)
+    then     SIGKILL cam_top                            -> restarted
+    +0.5 s   right arm CAN feedback dropped             -> right arm damped then off (lost_feedback)
+    on off   SIGKILL leader                             -> left arm damped then off (stale_command)
+    +2.5 s   SIGKILL recorder                           -> episode 1 readable up to <= 1 s before; restarted
+    then     graph stopped once episode 2 has every stream -> episode 2 COMPLETE, every process exits cleanly
 """
 
 import json
@@ -32,6 +33,11 @@ MARGIN_S = 1.0
 runs ~10 processes on 2 cores; the servo thread then runs below 250 Hz, so 75 cycles take longer than 0.3 s)."""
 
 
+PHASE_TIMEOUT_S = 90.0
+"""Longest wait for one phase's condition: phases end on what the nodes report, not on wall time, so a loaded
+box makes the run longer, never the recording thinner."""
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("episodes")
@@ -43,67 +49,101 @@ def run(tmp_path_factory):
     )
     launcher = start_sim_teleop(cfg, out)
     marks = {}
-    t0 = time.monotonic()
 
-    def at(t_s):
-        while time.monotonic() - t0 < t_s:
+    def stats(name):
+        return read_node_stats(run_dir).get(name, {})
+
+    def samples(stream):
+        return stats("recorder").get("samples", {}).get(stream, 0)
+
+    def wait(min_s, pred, what, tick=None):
+        """At least `min_s`, then until `pred()` (checked every 20 ms, `tick()` run each time)."""
+        t0 = time.monotonic()
+        while True:
             launcher.poll()
-            time.sleep(0.01)
+            if tick is not None:
+                tick()
+            elapsed = time.monotonic() - t0
+            if elapsed >= min_s and pred():
+                return
+            assert elapsed < PHASE_TIMEOUT_S, f"timed out waiting for {what}"
+            time.sleep(0.02)
+
+    streams = ("command", "left_arm", "right_arm", "left_hand", "right_hand", "cam_top", "cam_left_wrist",
+               "cam_right_wrist")
+    raw = fuzz._publisher()
+
+    def send_malformed():
+        raw.send_multipart([b"command", b"{not json", b""])
+        raw.send_multipart(wire.encode("command", 0, time.monotonic_ns(), {"q_rad": np.zeros(3)}))
+        raw.send_multipart(wire.encode("command", 0, time.monotonic_ns(), {"q_rad": np.zeros(56, np.float32)}))
+        hdr = {
+            "v": 1,
+            "topic": "command",
+            "seq": 0,
+            "t_ns": 0,
+            "fields": [{"name": "q_rad", "dtype": "<f8", "shape": [56], "offset": 0}],
+        }
+        raw.send_multipart([b"command", json.dumps(hdr).encode(), b"\0" * 10])
+
+    def faults_counted():
+        # The baseline is the recorder's first stats written after faults_on (its count only grows), so the
+        # 60 samples counted past it were all recorded inside the fault window.
+        if "left_arm_base" not in marks:
+            if samples("left_arm") == marks["left_arm_at_faults_on"]:
+                return False
+            marks["left_arm_base"] = samples("left_arm")
+        arm = stats("left_arm")
+        rejects = arm.get("rejects", {})
+        return (
+            all(rejects.get(k, 0) > 0 for k in ("bad_json", "schema", "byte_length"))
+            and arm.get("can_garbage", 0) + arm.get("can_foreign", 0) > 100
+            and samples("left_arm") >= marks["left_arm_base"] + 60
+        )
 
     try:
-        at(3.0)
+        # Normal teleop: enough of every stream for the rate and tracking tests.
+        wait(3.0, lambda: samples("left_arm") >= 120 and min(samples(s) for s in streams) >= 6, "normal teleop")
         marks["faults_on"] = time.monotonic_ns()
+        marks["left_arm_at_faults_on"] = samples("left_arm")
         fuzz.publish_msg(SimFault.make("garbage_frames", True), topic=SimFault.topic("left"))
-        raw = fuzz._publisher()
-        while time.monotonic() - t0 < 4.5:
-            raw.send_multipart([b"command", b"{not json", b""])
-            raw.send_multipart(wire.encode("command", 0, time.monotonic_ns(), {"q_rad": np.zeros(3)}))
-            raw.send_multipart(
-                wire.encode("command", 0, time.monotonic_ns(), {"q_rad": np.zeros(56, np.float32)})
-            )
-            hdr = {
-                "v": 1,
-                "topic": "command",
-                "seq": 0,
-                "t_ns": 0,
-                "fields": [{"name": "q_rad", "dtype": "<f8", "shape": [56], "offset": 0}],
-            }
-            raw.send_multipart([b"command", json.dumps(hdr).encode(), b"\0" * 10])
-            if "cam_kill" not in marks and time.monotonic() - t0 >= 4.0:
-                launcher.send_signal("cam_top", signal.SIGKILL)
-                marks["cam_kill"] = time.monotonic_ns()
-            launcher.poll()
-            time.sleep(0.02)
+        wait(1.5, faults_counted, "malformed commands and garbage frames counted", tick=send_malformed)
         fuzz.publish_msg(SimFault.make("garbage_frames", False), topic=SimFault.topic("left"))
         marks["faults_off"] = time.monotonic_ns()
-        at(5.0)
+        marks["cam_kill"] = time.monotonic_ns()
+        launcher.send_signal("cam_top", signal.SIGKILL)
+        wait(0.5, lambda: True, "settle")
         marks["drop"] = time.monotonic_ns()
         fuzz.publish_msg(SimFault.make("drop_feedback", True), topic=SimFault.topic("right"))
-        at(6.0)
+        wait(0.0, lambda: stats("right_arm").get("safety") == "off", "the right arm off (lost feedback)")
         marks["leader_kill"] = time.monotonic_ns()
         launcher.send_signal("leader", signal.SIGKILL)
-        # The recorder dies 2.5 s after the leader: the stale-command fault (0.5 s) and the damped hold (0.5 s)
-        # end ~1 s after the kill, and a SIGKILLed recorder may lose its last second, so the first episode
-        # keeps the whole transition even when a loaded box delays it by half a second.
-        at(8.5)
+        wait(0.0, lambda: stats("left_arm").get("safety") == "off", "the left arm off (stale command)")
+        # The arm reported OFF; its OFF samples reach the recorder and are flushed within 0.25 s, and a
+        # SIGKILLed recorder may lose its last second: 2.5 s more keeps the whole transition in episode 1.
+        wait(2.5, lambda: True, "the OFF samples recorded")
         marks["recorder_kill"] = time.monotonic_ns()
         old_pid = launcher.pid("recorder")
         launcher.send_signal("recorder", signal.SIGKILL)
-        # Wait until the restarted recorder (and the restarted leader) have put samples in every stream.
-        t_end = time.monotonic() + 60
-        while time.monotonic() < t_end:
-            rec = read_node_stats(run_dir).get("recorder", {})
-            samples = rec.get("samples", {})
-            if rec.get("pid") != old_pid and len(samples) == 8 and min(samples.values()) > 0:
-                break
-            launcher.poll()
-            time.sleep(0.05)
+
+        # The restarted recorder (and the restarted leader) have put samples in every stream.
+        def restarted():
+            rec = stats("recorder")
+            got = rec.get("samples", {})
+            return rec.get("pid") != old_pid and len(got) == 8 and min(got.values()) > 0
+
+        wait(0.0, restarted, "the restarted recorder's second episode")
     finally:
         launcher.stop("test over")
         fuzz.close()
-    stats = read_node_stats(run_dir)
     episodes = sorted(p for p in out.iterdir() if p.is_dir())
-    return {"launcher": launcher, "marks": marks, "stats": stats, "episodes": episodes, "run_dir": run_dir}
+    return {
+        "launcher": launcher,
+        "marks": marks,
+        "stats": read_node_stats(run_dir),
+        "episodes": episodes,
+        "run_dir": run_dir,
+    }
 
 
 def _stream(ep, name):
@@ -202,7 +242,7 @@ def test_malformed_messages_and_garbage_frames_were_counted_and_the_arm_kept_tra
     arm = _stream(run["episodes"][0], "left_arm")
     m = run["marks"]
     window = (arm["t_ns"] > m["faults_on"]) & (arm["t_ns"] < m["faults_off"])
-    assert window.sum() > 20 and np.all(arm["safety"][window] == Safety.ACTIVE)
+    assert window.sum() > 20 and np.all(arm["safety"][window] == Safety.ACTIVE)  # the fixture waits for 60
 
 
 def test_lost_can_feedback_makes_the_arm_safe_within_the_bound(run, safe_transition):
