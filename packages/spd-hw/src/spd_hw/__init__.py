@@ -29,6 +29,8 @@ from spd_hw._errors import SpdHwError as SpdHwError
 from spd_hw._errors import UnknownNameError as UnknownNameError
 from spd_hw._follower import ArmFollower as ArmFollower
 from spd_hw._follower import FollowerConfig as FollowerConfig
+from spd_hw._follower_actuation import FollowerActuation as FollowerActuation
+from spd_hw._follower_actuation import FollowerActuationConfig as FollowerActuationConfig
 from spd_hw._glove import calibrate_with_gloves as calibrate_with_gloves
 from spd_hw._launcher import GraphConfig as GraphConfig
 from spd_hw._launcher import Launcher as Launcher
@@ -93,6 +95,8 @@ __all__ = [
     "DmMotorEmulator",
     "DriverConfig",
     "EmulatorConfig",
+    "FollowerActuation",
+    "FollowerActuationConfig",
     "FollowerConfig",
     "GraphConfig",
     "HandState",

@@ -19,6 +19,9 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+from collections.abc import Sequence
+
+import numpy as np
 
 from spd_hw._errors import lookup
 
@@ -113,6 +116,13 @@ SPECIAL_FRAMES: dict[bytes, str] = {
 }
 
 
+def mit_torque_nm(p_rad, v_rad_s, kp, kd, tau_ff_nm, q_rad, dq_rad_s, t_max_nm):
+    """The torque [Nm] a motor in MIT mode applies at (q, dq): kp (p - q) + kd (v - dq) + tau_ff, clamped to
+    +-T_MAX (motor space; floats or equal-shape arrays). The emulator and `FollowerActuation` both use it."""
+    tau = kp * (p_rad - q_rad) + kd * (v_rad_s - dq_rad_s) + tau_ff_nm
+    return np.clip(tau, -t_max_nm, t_max_nm)
+
+
 def float_to_uint(x: float, lo: float, hi: float, bits: int) -> int:
     """Clamp `x` onto [lo, hi] and map it linearly onto 0 .. 2**bits - 1 (truncating, as DM's C code)."""
     x = min(max(x, lo), hi)
@@ -121,6 +131,42 @@ def float_to_uint(x: float, lo: float, hi: float, bits: int) -> int:
 
 def uint_to_float(u: int, lo: float, hi: float, bits: int) -> float:
     return u * (hi - lo) / ((1 << bits) - 1) + lo
+
+
+class WireRoundTrip:
+    """What n motors' MIT commands and replies carry through their frames, for all motors at once.
+
+    `command(cmd)` = `unpack_mit(pack_mit(*cmd[i], limits[i]), limits[i])` per row of an (n, 5) array
+    (p_rad, v_rad_s, kp, kd, tau_nm), `reply(p, v)` = the position and velocity of
+    `unpack_reply(pack_reply(...))`: each field clamped to its range and truncated onto its bits, with the
+    same arithmetic as `float_to_uint` / `uint_to_float` (the tests pin it bitwise to them). For
+    `FollowerActuation`, which round-trips 12 motors every servo cycle inside the physics loop."""
+
+    def __init__(self, limits: Sequence[MotorLimits]):
+        p = np.array([lim.p_max_rad for lim in limits])
+        v = np.array([lim.v_max_rad_s for lim in limits])
+        t = np.array([lim.t_max_nm for lim in limits])
+        zero = np.zeros_like(p)
+        self._cmd_lo = np.stack([-p, -v, zero, zero, -t], axis=1)
+        self._cmd_hi = np.stack([p, v, zero + KP_MAX, zero + KD_MAX, t], axis=1)
+        self._cmd_scale = np.array([(1 << b) - 1 for b in (16, 12, 12, 12, 12)], np.float64)
+        self._rep_lo = np.stack([-p, -v], axis=1)
+        self._rep_hi = np.stack([p, v], axis=1)
+        self._rep_scale = np.array([(1 << 16) - 1, (1 << 12) - 1], np.float64)
+
+    @staticmethod
+    def _through(x, lo, hi, scale):
+        u = np.floor((np.clip(x, lo, hi) - lo) * scale / (hi - lo))
+        return u * (hi - lo) / scale + lo
+
+    def command(self, cmd: np.ndarray) -> np.ndarray:
+        """(n, 5) MIT commands (motor space) -> what each motor decodes."""
+        return self._through(cmd, self._cmd_lo, self._cmd_hi, self._cmd_scale)
+
+    def reply(self, p_rad: np.ndarray, v_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) positions and velocities (motor space) -> what the driver decodes from the replies."""
+        out = self._through(np.stack([p_rad, v_rad_s], axis=1), self._rep_lo, self._rep_hi, self._rep_scale)
+        return out[:, 0], out[:, 1]
 
 
 def pack_mit(p_rad: float, v_rad_s: float, kp: float, kd: float, tau_nm: float, limits: MotorLimits) -> bytes:

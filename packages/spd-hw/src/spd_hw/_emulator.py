@@ -167,10 +167,9 @@ class DmMotorEmulator:
                     qm, dqm = self._motor_q(i, q[i]), m.spec.direction * dq[i]
                     if m.timed_out:
                         tau = -self.config.timeout_kd_nm_s_per_rad * dqm
+                        tau = float(np.clip(tau, -lim.t_max_nm, lim.t_max_nm))
                     else:
-                        p, v, kp, kd, tff = m.cmd
-                        tau = kp * (p - qm) + kd * (v - dqm) + tff
-                    tau = float(np.clip(tau, -lim.t_max_nm, lim.t_max_nm))
+                        tau = float(dm_motor.mit_torque_nm(*m.cmd, qm, dqm, lim.t_max_nm))
                 m.tau_nm = tau
                 d.qfrc_applied[self.arm.arm_dof_adr[i]] = m.spec.direction * tau
             mujoco.mj_step(self.model, d)

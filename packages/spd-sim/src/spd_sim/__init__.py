@@ -7,6 +7,7 @@ from spd_sim import _tasks as tasks
 from spd_sim import assets as assets
 from spd_sim import joints as joints
 from spd_sim import rates as rates
+from spd_sim._actuation import Actuation as Actuation
 from spd_sim._body_meshes import body_meshes as body_meshes
 from spd_sim._body_meshes import mesh_textures as mesh_textures
 from spd_sim._body_meshes import render_geom_groups as render_geom_groups
@@ -94,6 +95,7 @@ __all__ = [
     "RUBRICS",
     "SCENES",
     "WRIST_SITES",
+    "Actuation",
     "CameraIntrinsics",
     "ClosedLoop",
     "ClosedLoopPolicy",

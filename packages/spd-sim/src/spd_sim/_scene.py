@@ -2,7 +2,8 @@
 
 Frames as in `spd_sim._robot`: table top at z = 0, the arms face +x, +y is the robot's left.
 `Scene.step(command_rad)` is the 60 Hz control tick: it writes the 56 position targets and runs
-`SUBSTEPS_PER_CONTROL` (8) physics steps at 480 Hz.
+`SUBSTEPS_PER_CONTROL` (8) physics steps at 480 Hz. With `SceneConfig.actuation` set, an `Actuation`
+(`spd_sim._actuation`) turns the command into torques on the arms (and targets on the hands) instead.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import mujoco
 import numpy as np
 
 from spd_sim import joints
+from spd_sim._actuation import Actuation, ActuationFactory, torque_driven_arms
 from spd_sim._errors import InvalidInputError
 from spd_sim._physics import DEFAULT_PHYSICS, PhysicsOptions, apply_physics_options
 from spd_sim._robot import RobotConfig, add_robot, home_qpos, joint_dof_adr, joint_qpos_adr
@@ -48,6 +50,9 @@ task's layout choices (e.g. {"layout": "tower"}). Returns the objects it added."
 class SceneConfig:
     robot: RobotConfig = RobotConfig()
     physics: PhysicsOptions = DEFAULT_PHYSICS
+    actuation: ActuationFactory | None = None
+    """None: the model's ideal position servos. Else `scene -> Actuation` (e.g. `spd_hw.FollowerActuation`):
+    the arms become torque-driven and carry their weight (`spd_sim._actuation`)."""
 
 
 def add_table(spec: mujoco.MjSpec, sampler: Sampler | None = None) -> None:
@@ -86,6 +91,7 @@ class Scene:
         spec: mujoco.MjSpec,
         model: mujoco.MjModel,
         objects: list[SceneObject],
+        actuation: ActuationFactory | None = None,
     ):
         self.name = name
         self.spec = spec
@@ -104,6 +110,10 @@ class Scene:
         self.object_body_ids = np.array(
             [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, o.body) for o in objects], dtype=np.int64
         )
+        self.actuation: Actuation | None = None
+        """What turns commands into actuator inputs (None: `data.ctrl[:56]` = the targets)."""
+        if actuation is not None:
+            self.actuation = actuation(self)
         self.reset()
         self.initial_state = self.get_state()
 
@@ -113,6 +123,8 @@ class Scene:
         q = home_qpos()
         self.data.qpos[self.qpos_adr] = q
         self.data.ctrl[: joints.NUM_JOINTS] = q
+        if self.actuation is not None:
+            self.actuation.reset(self)
         mujoco.mj_forward(self.model, self.data)
 
     def get_state(self) -> np.ndarray:
@@ -126,6 +138,8 @@ class Scene:
         mujoco.mj_setState(
             self.model, self.data, np.asarray(state, dtype=np.float64), mujoco.mjtState.mjSTATE_INTEGRATION
         )
+        if self.actuation is not None:
+            self.actuation.reset(self)
         mujoco.mj_forward(self.model, self.data)
 
     @property
@@ -134,7 +148,8 @@ class Scene:
         return self.data.qpos[self.qpos_adr].copy()
 
     def step(self, command_rad: np.ndarray | None = None, substeps: int = SUBSTEPS_PER_CONTROL) -> None:
-        """One control tick: set the 56 position targets (clamped to joint limits), then `substeps` steps."""
+        """One control tick: set the 56 position targets (clamped to joint limits), then `substeps` steps; with
+        an actuation, hand it the clamped targets and let it write `data.ctrl` before each step."""
         if command_rad is not None:
             command_rad = np.asarray(command_rad, dtype=np.float64)
             if command_rad.shape != (joints.NUM_JOINTS,):
@@ -145,8 +160,16 @@ class Scene:
                 raise InvalidInputError(
                     "command contains NaN or inf: every joint target must be finite [rad]"
                 )
-            self.data.ctrl[: joints.NUM_JOINTS] = joints.clip_to_limits(command_rad)
-        mujoco.mj_step(self.model, self.data, nstep=substeps)
+            if self.actuation is None:
+                self.data.ctrl[: joints.NUM_JOINTS] = joints.clip_to_limits(command_rad)
+            else:
+                self.actuation.set_command(joints.clip_to_limits(command_rad))
+        if self.actuation is None:
+            mujoco.mj_step(self.model, self.data, nstep=substeps)
+            return
+        for _ in range(substeps):
+            self.actuation.apply(self)
+            mujoco.mj_step(self.model, self.data)
 
     def object_positions(self) -> np.ndarray:
         """(n_objects, 3) object body positions in the world frame [m]."""
@@ -176,5 +199,7 @@ def compile_scene(
     add_robot(spec, config.robot)
     objects = builder(spec, sampler, dict(options or {}))
     apply_physics_options(spec, config.physics)
+    if config.actuation is not None:
+        torque_driven_arms(spec)
     model = spec.compile()
-    return Scene(name, spec, model, objects)
+    return Scene(name, spec, model, objects, actuation=config.actuation)
