@@ -60,6 +60,7 @@ from spd_sim._scene import SceneConfig as SceneConfig
 from spd_sim._scene import SceneObject as SceneObject
 from spd_sim._scenes.registry import SCENES as SCENES
 from spd_sim._scenes.registry import scene_names as scene_names
+from spd_sim._target_domain import TargetDomain as TargetDomain
 from spd_sim._task_scorer import TaskScorer as TaskScorer
 from spd_sim._task_scorer import scorable_tasks as scorable_tasks
 from spd_sim._task_scorer import task_scorer as task_scorer
@@ -118,6 +119,7 @@ __all__ = [
     "SpdSimError",
     "SpellingFirstLetter",
     "SpellingWord",
+    "TargetDomain",
     "Task",
     "TaskSample",
     "TaskScorer",

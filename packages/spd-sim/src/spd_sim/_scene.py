@@ -20,6 +20,7 @@ from spd_sim._errors import InvalidInputError
 from spd_sim._physics import DEFAULT_PHYSICS, PhysicsOptions, apply_physics_options
 from spd_sim._robot import RobotConfig, add_robot, home_qpos, joint_dof_adr, joint_qpos_adr
 from spd_sim._sampling import Sampler
+from spd_sim._target_domain import TargetDomain, TargetSampler, apply_target_domain, scene_domain
 from spd_sim.rates import SUBSTEPS_PER_CONTROL
 
 TABLE_SIZE_M = (0.45, 0.75, 0.02)
@@ -50,6 +51,9 @@ task's layout choices (e.g. {"layout": "tower"}). Returns the objects it added."
 class SceneConfig:
     robot: RobotConfig = RobotConfig()
     physics: PhysicsOptions = DEFAULT_PHYSICS
+    domain: TargetDomain | None = None
+    """None: the source (pre-training) domain. A `TargetDomain`: objects, colours, lighting and camera poses
+    of the target domain, every value drawn through the scene's sampler (`spd_sim._target_domain`)."""
     actuation: ActuationFactory | None = None
     """None: the model's ideal position servos. Else `scene -> Actuation` (e.g. `spd_hw.FollowerActuation`):
     the arms become torque-driven and carry their weight (`spd_sim._actuation`)."""
@@ -197,7 +201,10 @@ def compile_scene(
     spec.compiler.degree = False
     add_table(spec, sampler)
     add_robot(spec, config.robot)
-    objects = builder(spec, sampler, dict(options or {}))
+    domain = scene_domain(config.domain, sampler)
+    objects = builder(spec, sampler if domain is None else TargetSampler(sampler, domain), dict(options or {}))
+    if domain is not None:
+        apply_target_domain(spec, sampler, objects, domain)
     apply_physics_options(spec, config.physics)
     if config.actuation is not None:
         torque_driven_arms(spec)
