@@ -2,7 +2,7 @@
 
 run_dir/checkpoints/step_00001000/
     model.safetensors    trainable + buffer weights (the frozen encoder too, unless it is loaded
-                         from VisionConfig.checkpoint_path)
+                         from VisionConfig.checkpoint_path; the trainable conv encoder always)
     ema.safetensors      EMA of the trainable weights (use these for inference)
     train_state.pt       optimiser states, step, loss-log position
     config.json          TrainConfig and PolicyConfig as JSON
@@ -94,7 +94,9 @@ def load_model_weights(model: nn.Module, folder: str | Path, which: str = "model
 
         raise UnknownChoiceError("checkpoint weights", which, ("model", "ema"))
     own = model.state_dict()
-    missing = [k for k in own if k not in sd and not k.startswith("encoder.")]
+    # a frozen encoder's weights may come from its own checkpoint_path; a trained one's only from here
+    frozen_encoder = not getattr(getattr(model, "encoder", None), "trainable", False)
+    missing = [k for k in own if k not in sd and not (frozen_encoder and k.startswith("encoder."))]
     unexpected = [k for k in sd if k not in own]
     if missing or unexpected:
         raise CheckpointError(

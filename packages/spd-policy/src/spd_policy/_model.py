@@ -155,16 +155,50 @@ class PolicyConfig:
         kw.update(overrides)
         return cls(**kw)
 
+    @classmethod
+    def experiment(cls, **overrides) -> PolicyConfig:
+        """The CPU study's configuration (issue 19): 2.0 M parameters, all trained, at the real camera
+        resolution (`IMAGE_HW`, 168 x 224, no crop) with the trainable convolutional encoder.
+
+        - Vision: `VisionConfig(provider="conv")`, two stride-2 convs (32, 64 channels) and a stride-7
+          patchify conv to 64-wide tokens: a 6 x 8 grid, 48 patch tokens per frame (0.23 M parameters).
+          DINOv3 weights cannot be downloaded here, so the encoder learns from the policy loss.
+        - Sequence: 64 steps (2.1 s at 30 Hz, 8 image steps) with the published window of 32 steps, so
+          the later half of every window sees a full 32-step history; chunks of 8 (c = 32 via
+          `chunk_size=32`: targets past the window's end are left out of the loss).
+        - Trunk: 4 blocks of width 128, 4 heads (both streams), one Perceiver-IO re-attention (after
+          block 2), 10 Euler steps at inference as published.
+        The ablation: `experiment(chunk_size=32)`, `experiment(attn_window_steps=1)`. Parameter counts,
+        CPU step times and inference times are in the README ("Experiment configuration").
+        """
+        kw = dict(
+            image_hw=IMAGE_HW,
+            seq_steps=64,
+            attn_window_steps=32,
+            vision=VisionConfig(
+                provider="conv",
+                patch_size=28,
+                embed_dim=64,
+                conv_channels=(16,),
+                conv_strides=(4,),
+                crop_hw=IMAGE_HW,
+            ),
+            n_layer=4,
+            d_model=128,
+            n_head=4,
+            fourier_dim=64,
+            chunk_pos_dim=64,
+        )
+        kw.update(overrides)
+        return cls(**kw)
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> PolicyConfig:
         d = dict(d)
-        vision = dict(d.get("vision", {}))
-        if "crop_hw" in vision:
-            vision["crop_hw"] = tuple(vision["crop_hw"])
-        d["vision"] = VisionConfig(**vision)
+        d["vision"] = VisionConfig(**d.get("vision", {}))  # its __post_init__ makes lists tuples
         for k in ("camera_names", "image_hw"):
             if k in d:
                 d[k] = tuple(d[k])
@@ -458,13 +492,14 @@ class Observations:
 
 
 class Policy(nn.Module):
-    """Frozen DINOv3 encoder + pooling + Perceiver-IO re-attention + two-stream causal trunk + flow head."""
+    """Image encoder (frozen DINOv3, or the trainable conv encoder) + pooling + Perceiver-IO re-attention
+    + two-stream causal trunk + flow head."""
 
     def __init__(self, cfg: PolicyConfig) -> None:
         super().__init__()
         self.cfg = cfg
         d, e, K = cfg.d_model, cfg.vision.embed_dim, cfg.n_cameras
-        self.encoder = build_encoder(cfg.vision)  # frozen, eval
+        self.encoder = build_encoder(cfg.vision)  # DINOv3: frozen, eval; "conv": trained with the rest
         # vision pooling: 4 learnable queries per camera, one shared cross-attention
         self.patch_pos = nn.Parameter(torch.zeros(cfg.vision.n_patches, e))
         self.pool_queries = nn.Parameter(torch.zeros(K, cfg.n_pool_queries, d))
@@ -507,15 +542,20 @@ class Policy(nn.Module):
 
     # --- observation side
 
-    @torch.no_grad()
     def encode_images(self, images_u8: torch.Tensor) -> torch.Tensor:
-        """(..., 3, H, W) uint8 -> (..., P, E) frozen-encoder patch features."""
+        """(..., 3, H, W) uint8 -> (..., P, E) encoder patch features.
+
+        A frozen (DINOv3) encoder runs in eval mode without gradients; the trainable conv encoder
+        follows the policy's mode and builds its graph whenever gradients are on (training).
+        """
+        trainable = self.cfg.vision.trainable
         lead = images_u8.shape[:-3]
-        self.encoder.eval()
+        self.encoder.train(self.training and trainable)
         dev = images_u8.device.type
         dtype = torch.get_autocast_dtype(dev) if torch.is_autocast_enabled(dev) else torch.float32
-        x = self.encoder.preprocess(images_u8.reshape(-1, *images_u8.shape[-3:]), dtype)
-        return self.encoder(x).reshape(*lead, self.cfg.vision.n_patches, -1)
+        with torch.set_grad_enabled(trainable and torch.is_grad_enabled()):
+            x = self.encoder.preprocess(images_u8.reshape(-1, *images_u8.shape[-3:]), dtype)
+            return self.encoder(x).reshape(*lead, self.cfg.vision.n_patches, -1)
 
     def pool_patches(self, patches: torch.Tensor) -> torch.Tensor:
         """(B, S, K, P, E) patches -> (B, S, K, Q, D) pooled tokens."""

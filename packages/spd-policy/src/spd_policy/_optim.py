@@ -4,7 +4,9 @@
 camera cross-attention blocks (`xattn.*`, `pool.*`): their 2-D hidden matrices are what Muon's
 orthogonalised update is made for. Input/output projections (which act like embeddings and heads),
 the flow MLPs, norms, biases, learned queries and the patch-position table go to AdamW, as in
-modded-nanogpt. The frozen encoder is in neither.
+modded-nanogpt. A frozen (DINOv3) encoder is in neither; the trainable conv encoder
+(`VisionConfig(provider="conv")`) goes to AdamW with the rest (its 4-D kernels with weight decay, its
+GroupNorm parameters without).
 
 Muon's learning-rate adjustment: the default `adjust_lr_fn="match_rms_adamw"` (Moonshot's
 "Muon is scalable" rule, lr * 0.2 * sqrt(max(A, B))) scales each update to the RMS an AdamW update

@@ -53,8 +53,11 @@ from spd_policy._normalization import Normalization
 from spd_policy._optim import OptimConfig, build_optimizers
 from spd_policy._synthetic import SyntheticTask
 from spd_policy._training_log import TrainingLog
+from spd_policy._vision import PROVIDERS
 
 ENCODER_MODES = ("online", "cached")
+MODEL_PRESETS = ("published", "small", "experiment", "tiny")
+"""`--config` names: `PolicyConfig()` and its `small()`, `experiment()`, `tiny()` class methods."""
 AUGMENT_JSON = "augment.json"
 """Run-folder file counting the augmented samples (see `AugmentConfig`)."""
 
@@ -123,6 +126,9 @@ class TrainConfig:
     device: str = "auto"
     quiet: bool = False
     dataset: str | None = None  # dataset folder for the `--data` source (spd_data:policy_source)
+    # which MODEL_PRESETS entry `model` was built from on the command line (`--config`), for the record;
+    # None when the caller built `model` itself (the model's own numbers are in `model` either way)
+    model_preset: str | None = None
     model: PolicyConfig = dataclasses.field(default_factory=PolicyConfig)
     augment: AugmentConfig = dataclasses.field(default_factory=AugmentConfig)
 
@@ -292,6 +298,11 @@ class Trainer:
     def __init__(self, cfg: TrainConfig, data: Any = None) -> None:
         if cfg.encoder_mode not in ENCODER_MODES:
             raise UnknownChoiceError("encoder_mode", cfg.encoder_mode, ENCODER_MODES)
+        if cfg.encoder_mode == "cached" and cfg.model.vision.trainable:
+            raise SpdPolicyError(
+                f"encoder_mode='cached' encodes a pool of batches once, which would never train the "
+                f"{cfg.model.vision.provider!r} encoder: use encoder_mode='online' (--encoder-mode online)"
+            )
         self.cfg = cfg
         self.device = pick_device(cfg.device)
         self.compile_encoder = (
@@ -505,13 +516,35 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
     p.add_argument("--task-steps", action="append", default=[], metavar="TASK=N", help="per-task step count")
     p.add_argument("--batch-size", type=int, default=None)
     p.add_argument("--lr", type=float, default=None)
-    p.add_argument("--window", type=int, choices=(1, 32), default=None, help="attention window (steps)")
-    p.add_argument("--chunk", type=int, choices=(8, 32), default=None, help="action chunk size")
+    p.add_argument(
+        "--config",
+        choices=MODEL_PRESETS,
+        default=None,
+        help="model configuration: published (222M, frozen DINOv3; the default), small (0.54M, CPU demos), "
+        "experiment (2.0M with the trainable conv encoder: the CPU study), tiny (tests)",
+    )
+    p.add_argument(
+        "--window", type=int, choices=(1, 32), default=None, help="attention window w [steps] (ablation)"
+    )
+    p.add_argument(
+        "--chunk-size",
+        "--chunk",
+        dest="chunk",
+        type=int,
+        choices=(8, 32),
+        default=None,
+        help="action chunk size c (ablation); 8 actions of each chunk are executed either way",
+    )
     p.add_argument("--encoder-mode", choices=ENCODER_MODES, default="online")
     p.add_argument(
         "--vision-checkpoint", default=None, help="local DINOv3 ViT-B/16 weights (.safetensors/.pth)"
     )
-    p.add_argument("--vision-provider", choices=("native", "timm", "transformers"), default="native")
+    p.add_argument(
+        "--vision-provider",
+        choices=PROVIDERS,
+        default=None,
+        help="image encoder (default: the --config's; published: native DINOv3, experiment: conv)",
+    )
     p.add_argument("--compile", action="store_true", help="torch.compile the training forward")
     p.add_argument(
         "--compile-encoder",
@@ -536,10 +569,8 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
         "--from", dest="init_from", default=None, metavar="CKPT", help="fine-tune from a checkpoint"
     )
     p.add_argument("--init-weights", choices=("ema", "model"), default="ema")
-    p.add_argument("--tiny", action="store_true", help="tiny model (tests, CPU smoke runs)")
-    p.add_argument(
-        "--small", action="store_true", help="small CPU model at the real 168x224 resolution (demos)"
-    )
+    p.add_argument("--tiny", action="store_true", help="= --config tiny (tests, CPU smoke runs)")
+    p.add_argument("--small", action="store_true", help="= --config small (CPU demos at 168x224)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log-every", type=int, default=10)
     p.add_argument("--ckpt-every", type=int, default=1000)
@@ -573,16 +604,17 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         model_kw["attn_window_steps"] = args.window
     if args.chunk is not None:
         model_kw["chunk_size"] = args.chunk
-    if args.tiny and args.small:
-        raise SpdPolicyError("give --tiny or --small, not both")
-    if args.tiny:
-        model = PolicyConfig.tiny(**model_kw)
-    elif args.small:
-        model = PolicyConfig.small(**model_kw)
-    else:
-        model = PolicyConfig(**model_kw)
-    model.vision.checkpoint_path = args.vision_checkpoint
-    model.vision.provider = args.vision_provider
+    preset = _model_preset(args)
+    model = {
+        "published": PolicyConfig,
+        "small": PolicyConfig.small,
+        "experiment": PolicyConfig.experiment,
+        "tiny": PolicyConfig.tiny,
+    }[preset](**model_kw)
+    vision_kw: dict[str, Any] = {"checkpoint_path": args.vision_checkpoint}
+    if args.vision_provider is not None:
+        vision_kw["provider"] = args.vision_provider
+    model.vision = dataclasses.replace(model.vision, **vision_kw)  # validated again (conv: no checkpoint)
     task_steps = {}
     for item in args.task_steps:
         name, _, n = item.partition("=")
@@ -607,6 +639,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         device=args.device,
         quiet=args.quiet,
         dataset=args.dataset,
+        model_preset=preset,
         model=model,
         augment=AugmentConfig(
             enabled=not getattr(args, "no_augment", False),
@@ -621,13 +654,26 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         cfg.steps = args.steps
     if args.batch_size is not None:
         cfg.batch_size = args.batch_size
-    elif args.tiny:
-        cfg.batch_size = 8
-    elif args.small:
-        cfg.batch_size = 4
+    else:
+        cfg.batch_size = PRESET_BATCH_SIZE.get(preset, cfg.batch_size)
     if args.lr is not None:
         cfg.optim.lr = args.lr
     return cfg
+
+
+PRESET_BATCH_SIZE = {"tiny": 8, "small": 4, "experiment": 8}
+"""Default global batch size of a `--config` (the published one keeps TrainConfig's 64)."""
+
+
+def _model_preset(args: argparse.Namespace) -> str:
+    """The MODEL_PRESETS entry of `--config`, `--tiny` or `--small` (aliases); conflicting ones raise."""
+    if args.tiny and args.small:
+        raise SpdPolicyError("give --tiny or --small, not both")
+    alias = "tiny" if args.tiny else "small" if args.small else None
+    chosen = getattr(args, "config", None)
+    if alias is not None and chosen not in (None, alias):
+        raise SpdPolicyError(f"--{alias} is --config {alias}; it contradicts --config {chosen}")
+    return chosen or alias or "published"
 
 
 def main(argv: list[str] | None = None, data: Any = None) -> dict:

@@ -1,4 +1,6 @@
-"""Frozen DINOv3 ViT encoder (ViT-B/16 by default) and loading of its published weights.
+"""Frozen DINOv3 ViT encoder (ViT-B/16 by default) and loading of its published weights; the choice of
+image encoder (`VisionConfig.provider`: the frozen DINOv3 providers, or the trainable "conv" encoder of
+`spd_policy._conv_encoder`).
 
 The module tree follows facebookresearch/dinov3's `DinoVisionTransformer`, so its state-dict keys load
 as they are: `cls_token`, `storage_tokens` (the 4 registers), `mask_token`, `patch_embed.proj`,
@@ -22,16 +24,23 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from spd_policy._errors import MissingExtraError, UnknownChoiceError, WeightLoadingError
+from spd_policy._errors import InvalidConfigError, MissingExtraError, UnknownChoiceError, WeightLoadingError
 
-PROVIDERS = ("native", "timm", "transformers")
+PROVIDERS = ("native", "timm", "transformers", "conv")
+FROZEN_PROVIDERS = ("native", "timm", "transformers")
+"""The DINOv3 providers: frozen, weights from `checkpoint_path` (or a hub name); "conv" is trained."""
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 @dataclasses.dataclass
 class VisionConfig:
-    """DINOv3 ViT encoder; defaults are ViT-B/16 (86M parameters)."""
+    """The image encoder; defaults are the frozen DINOv3 ViT-B/16 (86M parameters).
+
+    provider "conv" is the small CNN of `spd_policy._conv_encoder`, trained with the policy: it reads
+    `patch_size` (total stride: one token per p x p pixels), `embed_dim` (token width E), `crop_hw`,
+    `conv_channels` and `conv_groups`; the ViT fields (depth, heads, registers, RoPE) do not apply to it.
+    """
 
     patch_size: int = 16
     embed_dim: int = 768
@@ -50,6 +59,47 @@ class VisionConfig:
     provider: str = "native"
     timm_name: str = "vit_base_patch16_dinov3.lvd1689m"
     hf_name: str = "facebook/dinov3-vitb16-pretrain-lvd1689m"
+    # provider "conv" (spd_policy._conv_encoder): one conv (GroupNorm, ReLU) per (channels, stride) entry,
+    # then a patchify conv of stride patch_size / prod(conv_strides) to embed_dim, a 3x3 conv on the patch
+    # grid and a 1x1 projection; GroupNorm groups: the largest divisor of the width <= conv_groups
+    conv_channels: tuple[int, ...] = (16,)
+    conv_strides: tuple[int, ...] = (4,)
+    conv_groups: int = 8
+
+    def __post_init__(self) -> None:
+        if self.provider not in PROVIDERS:
+            raise UnknownChoiceError("vision provider", self.provider, PROVIDERS)
+        self.crop_hw = tuple(self.crop_hw)
+        self.conv_channels = tuple(self.conv_channels)
+        self.conv_strides = tuple(self.conv_strides)
+        if self.provider != "conv":
+            return
+        if len(self.conv_channels) != len(self.conv_strides) or min(self.conv_strides, default=1) < 1:
+            raise InvalidConfigError(
+                f"conv encoder: conv_channels={self.conv_channels} and conv_strides={self.conv_strides} "
+                "need one stride >= 1 per channel count"
+            )
+        if self.checkpoint_path is not None:
+            raise InvalidConfigError(
+                f"VisionConfig(provider='conv') is trained with the policy and takes no checkpoint_path "
+                f"(got {self.checkpoint_path!r}): its weights are in the policy's checkpoints; "
+                f"pre-trained DINOv3 weights go with provider one of {FROZEN_PROVIDERS}"
+            )
+        down = math.prod(self.conv_strides)
+        if self.patch_size % down:
+            raise InvalidConfigError(
+                f"conv encoder: patch_size={self.patch_size} must be a multiple of prod(conv_strides)="
+                f"{down} (the strided convs downsample by that, the patchify conv does the rest)"
+            )
+        if any(n % self.patch_size for n in self.crop_hw):
+            raise InvalidConfigError(
+                f"conv encoder: crop_hw={self.crop_hw} must be multiples of patch_size={self.patch_size}"
+            )
+
+    @property
+    def trainable(self) -> bool:
+        """Whether the encoder is trained with the policy (provider "conv") rather than frozen."""
+        return self.provider == "conv"
 
     @property
     def grid_hw(self) -> tuple[int, int]:
@@ -241,7 +291,13 @@ class TimmEncoder(nn.Module):
 
 
 def build_encoder(cfg: VisionConfig) -> nn.Module:
-    """Build the frozen encoder named by `cfg.provider`, loading `cfg.checkpoint_path` if given."""
+    """Build the encoder named by `cfg.provider`: a DINOv3 provider frozen (no gradients, eval mode), weights
+    from `cfg.checkpoint_path` if given; "conv" trainable, freshly initialised (its weights come with the
+    policy's checkpoints)."""
+    if cfg.provider == "conv":
+        from spd_policy._conv_encoder import ConvEncoder
+
+        return ConvEncoder(cfg)
     if cfg.provider == "native":
         enc = DinoVisionTransformer(cfg)
         if cfg.checkpoint_path is not None:
