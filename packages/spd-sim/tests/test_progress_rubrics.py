@@ -34,9 +34,11 @@ def body_pose(scene: Scene, body: str) -> tuple[np.ndarray, np.ndarray]:
 
 def test_registry_names_every_evaluation_rubric():
     assert sorted(RUBRICS) == [
+        "bottle_on_mark",
         "bottles_in_bin",
         "cup_stacking",
         "jenga",
+        "mug_across",
         "mug_hanging",
         "plate_racking",
         "spelling_first_letter",
@@ -50,7 +52,7 @@ def test_registry_names_every_evaluation_rubric():
 
 def test_unknown_rubric_names_the_valid_rubrics():
     scene, _ = reset_task("bottles_toss_in_bin", seed=0)
-    with pytest.raises(UnknownNameError, match="valid rubrics: bottles_in_bin, cup_stacking"):
+    with pytest.raises(UnknownNameError, match="valid rubrics: bottle_on_mark, bottles_in_bin"):
         make_rubric("tidy_up", scene)
 
 

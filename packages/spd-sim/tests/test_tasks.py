@@ -20,7 +20,7 @@ from spd_sim._scenes.spelling_blocks import WORDS
 from spd_sim._tasks import get, list_tasks, reconstruct, reset_task
 
 DATASET_TASKS = {
-    "bottles": ["bottles_toss_in_bin"],
+    "bottles": ["bottles_stand_on_mark", "bottles_toss_in_bin"],
     "cups": ["cups_pyramid", "cups_stack_two_threes", "cups_unstack"],
     "dishes": ["dishes_plate_dishes", "dishes_rack_dishes"],
     "jenga": [
@@ -32,7 +32,7 @@ DATASET_TASKS = {
         "jenga_tower",
         "jenga_tower_extract",
     ],
-    "mugs": ["mugs_hang_mug"],
+    "mugs": ["mugs_hang_mug", "mugs_move_across"],
     "spelling_blocks": [
         "spelling_blocks_pyramid",
         "spelling_blocks_sort_and_unload",
@@ -42,11 +42,13 @@ DATASET_TASKS = {
 }
 ALL_TASKS = sorted(t for tasks in DATASET_TASKS.values() for t in tasks)
 EVALUATION_RUBRICS = {
+    "bottles_stand_on_mark": "bottle_on_mark",
     "bottles_toss_in_bin": "bottles_in_bin",
     "cups_pyramid": "cup_stacking",
     "dishes_rack_dishes": "plate_racking",
     "jenga_tower_extract": "jenga",
     "mugs_hang_mug": "mug_hanging",
+    "mugs_move_across": "mug_across",
     "spelling_blocks_spelling": "spelling_first_letter",  # scores the first step (the scripted operator's)
 }
 MODEL_FIELDS = (
@@ -204,7 +206,7 @@ def test_reconstruction_is_bitwise_identical_across_processes():
 
 
 def test_unknown_task_names_the_valid_tasks():
-    with pytest.raises(UnknownNameError, match="valid tasks: bottles_toss_in_bin, cups_pyramid"):
+    with pytest.raises(UnknownNameError, match="valid tasks: bottles_stand_on_mark, bottles_toss_in_bin"):
         get("cups_juggle")
     with pytest.raises(UnknownNameError, match="valid tasks"):
         reset_task("cups_juggle", seed=0)
@@ -225,7 +227,7 @@ def sample_dict(name: str = "cups_unstack", seed: int = 2) -> dict:
 def test_sample_of_an_unknown_task_names_the_valid_tasks():
     raw = sample_dict()
     raw["task"] = "cups_topple"
-    with pytest.raises(UnknownNameError, match="valid tasks: bottles_toss_in_bin"):
+    with pytest.raises(UnknownNameError, match="valid tasks: bottles_stand_on_mark, bottles_toss_in_bin"):
         reconstruct(raw)
 
 

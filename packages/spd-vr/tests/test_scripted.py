@@ -99,7 +99,7 @@ def test_an_unscripted_task_raises_spd_vrs_error_naming_the_scripted_tasks():
     from spd_vr._scripted import script_for
 
     with pytest.raises(
-        UnknownScriptedTask, match="scripted tasks: bottles_toss_in_bin, jenga_tower_extract"
+        UnknownScriptedTask, match="scripted tasks: bottles_stand_on_mark, bottles_toss_in_bin"
     ) as e:
         script_for("jenga_tower")  # a registered task without a script
     assert isinstance(e.value, SpdVrError) and isinstance(e.value, LookupError)

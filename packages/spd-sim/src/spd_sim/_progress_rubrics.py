@@ -530,3 +530,108 @@ def make_rubric(name: str, scene: Scene) -> Rubric:
     except KeyError:
         raise UnknownNameError("rubric", name, RUBRICS) from None
     return cls(scene)
+
+
+UPRIGHT_COS = 0.95
+"""An object stands upright while its body z axis is within ~18 degrees of world z (cosine above this)."""
+ON_TABLE_Z_M = 0.01
+"""... and on the table while its body origin (the underside centre of a mug or bottle) is below this."""
+
+
+def _stands_on_table(scene: Scene, body_id: int) -> bool:
+    """Whether body `body_id` (origin at its underside centre) stands upright on the table top now."""
+    d = scene.data
+    return bool(d.xmat[body_id, 8] > UPRIGHT_COS and abs(d.xpos[body_id, 2]) < ON_TABLE_Z_M)
+
+
+class MugAcross(Rubric):
+    """Move the mug to the other side of the table and set it down upright; max 2.
+
+    The mug's start side is the side of the midline (world y = 0; the robot's left is +y) its underside
+    centre starts on (y = 0 counts as left). Stages, in order:
+    1. lifted (latched): its centre of mass `LIFT_HEIGHT_M` above the start while a hand touches it;
+    2. across (end state, after 1): it stands upright on the table (`UPRIGHT_COS`, `ON_TABLE_Z_M`), no hand
+       touches it, and its underside centre lies more than `ACROSS_M` past the midline on the other side.
+    With several mugs the best mug's stages count.
+    """
+
+    name = "mug_across"
+    max_score = 2
+    stages = ("lifted", "set down upright on the other side")
+    ACROSS_M = 0.05
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.mugs = _bodies_of_kind(scene, "mug_")
+        self.ids = np.array([_body_id(scene, b) for b in self.mugs])
+        d = scene.data
+        self.start_z_m = d.xipos[self.ids, 2].copy()
+        self.toward = np.where(d.xpos[self.ids, 1] >= 0.0, -1.0, 1.0)
+        """(n,) sign of world y on each mug's other side."""
+        self.lifted = np.zeros(len(self.ids), dtype=bool)
+
+    def update(self, scene: Scene) -> int:
+        held = set().union(*hand_object_contacts(scene).values())
+        d = scene.data
+        best = 0
+        for k, (name, i) in enumerate(zip(self.mugs, self.ids, strict=True)):
+            if not self.lifted[k] and name in held and d.xipos[i, 2] > self.start_z_m[k] + LIFT_HEIGHT_M:
+                self.lifted[k] = True
+            across = (
+                self.lifted[k]
+                and name not in held
+                and _stands_on_table(scene, i)
+                and d.xpos[i, 1] * self.toward[k] > self.ACROSS_M
+            )
+            best = max(best, int(self.lifted[k]) + int(across))
+        self.score = best
+        return best
+
+
+class BottleOnMark(Rubric):
+    """Stand a bottle on the round mark on the table (the bottles scene's `mark` option); max 2.
+
+    1. lifted (latched): a bottle's centre of mass `LIFT_HEIGHT_M` above its start while a hand touches it;
+    2. on the mark (end state, after 1): that bottle stands upright on the table (`UPRIGHT_COS`,
+       `ON_TABLE_Z_M`), no hand touches it, and its underside centre lies within `PLACE_TOL_M` of the mark's
+       centre (horizontally).
+    The best bottle's stages count.
+    """
+
+    name = "bottle_on_mark"
+    max_score = 2
+    stages = ("lifted", "standing on the mark")
+    PLACE_TOL_M = 0.03
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.bottles = _bodies_of_kind(scene, "bottle_")
+        self.ids = np.array([_body_id(scene, b) for b in self.bottles])
+        if bottles.MARK_NAME not in [o.body for o in scene.objects]:
+            raise InvalidInputError(
+                f"the {self.name} rubric needs the bottles scene with a mark (layout option mark=True)"
+            )
+        self.mark_xy_m = scene.data.xpos[_body_id(scene, bottles.MARK_NAME), :2].copy()
+        self.start_z_m = scene.data.xipos[self.ids, 2].copy()
+        self.lifted = np.zeros(len(self.ids), dtype=bool)
+
+    def update(self, scene: Scene) -> int:
+        held = set().union(*hand_object_contacts(scene).values())
+        d = scene.data
+        best = 0
+        for k, (name, i) in enumerate(zip(self.bottles, self.ids, strict=True)):
+            if not self.lifted[k] and name in held and d.xipos[i, 2] > self.start_z_m[k] + LIFT_HEIGHT_M:
+                self.lifted[k] = True
+            on_mark = (
+                self.lifted[k]
+                and name not in held
+                and _stands_on_table(scene, i)
+                and float(np.linalg.norm(d.xpos[i, :2] - self.mark_xy_m)) < self.PLACE_TOL_M
+            )
+            best = max(best, int(self.lifted[k]) + int(on_mark))
+        self.score = best
+        return best
+
+
+RUBRICS["mug_across"] = MugAcross
+RUBRICS["bottle_on_mark"] = BottleOnMark

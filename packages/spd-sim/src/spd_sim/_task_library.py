@@ -124,6 +124,16 @@ register(
         rubric="mug_hanging",
     )
 )
+register(
+    Task(
+        "mugs_move_across",
+        "mugs",
+        "Pick up the mug and set it down upright on the other side of the table.",
+        30.0,
+        {"n_mugs": 1},
+        rubric="mug_across",  # lifted, then standing on the other side, released (success: both)
+    )
+)
 
 # Dishes
 register(
@@ -186,5 +196,15 @@ register(
         {"n_bottles": 4},
         rubric="bottles_in_bin",
         success_score=1,  # one bottle in the bin
+    )
+)
+register(
+    Task(
+        "bottles_stand_on_mark",
+        "bottles",
+        "Pick up a bottle and stand it upright on the white mark on the table.",
+        40.0,
+        {"n_bottles": 3, "mark": True},
+        rubric="bottle_on_mark",  # lifted, then standing on the mark, released (success: both)
     )
 )

@@ -36,6 +36,11 @@ BIN_NAME = "bin"
 BIN_WALL_M = 0.008
 BIN_COLOR = (0.30, 0.32, 0.36, 1.0)
 
+MARK_NAME = "mark"
+MARK_RADIUS_M = 0.045
+"""The round mark on the table a bottle is stood on (a flat disc, seen but never touched)."""
+MARK_COLOR = (0.95, 0.95, 0.95, 1.0)
+
 
 @dataclasses.dataclass(frozen=True)
 class BottleParams:
@@ -217,17 +222,37 @@ def add_bin(spec: mujoco.MjSpec, params: BinParams, pos_m: np.ndarray, yaw_rad: 
     return body
 
 
+def add_mark(spec: mujoco.MjSpec, pos_m: np.ndarray) -> mujoco.MjsBody:
+    """The static mark `MARK_NAME`: a 1 mm disc of radius `MARK_RADIUS_M` on the table at `pos_m` (world,
+    its centre on the table top); visual only (contype and conaffinity 0), so a bottle stands on the table."""
+    body = add_static_body(spec, MARK_NAME, pos_m, 0.0)
+    body.add_geom(
+        name=f"{MARK_NAME}_disc",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[MARK_RADIUS_M, 0.0005, 0.0],
+        pos=[0.0, 0.0, 0.0005],
+        rgba=list(MARK_COLOR),
+        contype=0,
+        conaffinity=0,
+    )
+    return body
+
+
 __all__ = [
     "BIN_COLOR",
     "BIN_NAME",
     "BIN_WALL_M",
     "BOTTLE_COLORS",
     "CAP_COLORS",
+    "MARK_COLOR",
+    "MARK_NAME",
+    "MARK_RADIUS_M",
     "SHAPES",
     "BinParams",
     "BottleParams",
     "add_bin",
     "add_bottle",
+    "add_mark",
     "sample_bin",
     "sample_bottle",
 ]

@@ -10,15 +10,19 @@ from __future__ import annotations
 
 from spd_vr._errors import UnknownScriptedTask
 from spd_vr._scripted.bottles import bottles_toss
+from spd_vr._scripted.bottles_more import bottle_on_mark
 from spd_vr._scripted.jenga import jenga_push
 from spd_vr._scripted.mugs import mug_lift
+from spd_vr._scripted.mugs_more import mug_across
 from spd_vr._scripted.operator import Operator, Script, hand_shape, run_scripted_episode
 from spd_vr._scripted.spelling import spelling_first_letter
 
 SCRIPTS: dict[str, Script] = {
+    "bottles_stand_on_mark": bottle_on_mark,
     "bottles_toss_in_bin": bottles_toss,
     "jenga_tower_extract": jenga_push,
     "mugs_hang_mug": mug_lift,
+    "mugs_move_across": mug_across,
     "spelling_blocks_spelling": spelling_first_letter,
 }
 """Task name -> operator script."""

@@ -107,8 +107,14 @@ def standing(op: Operator, name: str) -> bool:
     return bool(R[2, 2] > 0.95 and abs(p[2]) < 0.01)
 
 
-def choose_bottle(op: Operator, approach_m: float = 0.07, exclude: tuple[str, ...] = ()) -> str | None:
-    """The bottle both hands can get at: fewest neighbours in the hands' way, then nearest the midline.
+def choose_bottle(
+    op: Operator,
+    approach_m: float = 0.07,
+    exclude: tuple[str, ...] = (),
+    near_xy_m: np.ndarray | None = None,
+) -> str | None:
+    """The bottle both hands can get at: fewest neighbours in the hands' way, then nearest the midline (or,
+    given `near_xy_m`, nearest that world point).
 
     Only standing bottles not in `exclude` (already tried) are candidates; None when there is none.
     """
@@ -128,7 +134,8 @@ def choose_bottle(op: Operator, approach_m: float = 0.07, exclude: tuple[str, ..
                     continue
                 nearest = np.clip(pos[j], box[[0, 2]], box[[1, 3]])
                 blocked += bool(np.linalg.norm(pos[j] - nearest) < radii[j] + 0.005)
-        cost.append(blocked + abs(pos[k, 1]) + 0.3 * max(0.0, pos[k, 0] - 0.4))
+        near = abs(pos[k, 1]) if near_xy_m is None else float(np.linalg.norm(pos[k] - near_xy_m))
+        cost.append(blocked + near + 0.3 * max(0.0, pos[k, 0] - 0.4))
     k = int(np.argmin(cost))
     return names[k] if np.isfinite(cost[k]) else None
 
@@ -160,13 +167,27 @@ def bottles_toss(op: Operator, grasp: BottleGrasp = BottleGrasp()) -> Iterator[N
         tried += (name,)
 
 
-def clamp_and_toss(op: Operator, grasp: BottleGrasp, name: str, speed: float) -> Generator[None, None, bool]:
-    """One attempt of `bottles_toss` on bottle `name`; returns whether the clamp lifted it (then it was
-    carried over the bin and let go) or not (then the hands are open, above the bottles)."""
-    from spd_sim.assets import bottles
+@dataclasses.dataclass(frozen=True)
+class ClampHold:
+    """A two-palm clamp on a bottle as `clamp_bottle` leaves it (palms pressed on the body, not lifted)."""
 
+    name: str
+    tilt_rad: dict[str, float]
+    """Per hand, the fingers' tilt below horizontal [rad]."""
+    normal: dict[str, np.ndarray]
+    """Per hand, the palm normal (3,) in the world (towards the bottle)."""
+    axis_m: np.ndarray
+    """(3,) world point on the bottle's axis at the palms' height, where the clamp closed."""
+    z_travel_m: float
+    """Height [m] the palm centres travel at above the bottles."""
+
+
+def clamp_bottle(
+    op: Operator, grasp: BottleGrasp, name: str, speed: float
+) -> Generator[None, None, ClampHold]:
+    """Both hands come down beside bottle `name` (palms facing it, fingers tilted down and curled a little,
+    thumbs forward) and close in until both palms press on the body's upper part; returns the hold."""
     i = int(name.split("_")[1])
-    v = op.scene.sample.values
     radius, height = _bottle_params(op, i)
     p_bottle = op.body_pose(name)[0]
     sides = ("left", "right")
@@ -197,27 +218,45 @@ def clamp_and_toss(op: Operator, grasp: BottleGrasp, name: str, speed: float) ->
         op.servo[s] = False
     yield from op.move_both({s: (axis + grasp.squeeze_m * normal[s], None, None) for s in sides}, 0.8 * speed)
     yield from op.wait(0.3)
+    return ClampHold(name, tilt, normal, axis, z_travel)
+
+
+def let_go_above(op: Operator, hold: ClampHold, speed: float) -> Iterator[None]:
+    """Open the clamp outwards (palms back off, fingers open) and raise both hands to the travel height."""
+    sides = ("left", "right")
+    opened = {s: hand_shape(s, rest=0.1) for s in sides}
+    yield from op.move_both(
+        {s: (op.target[s].p_world_m - 0.04 * hold.normal[s], None, opened[s]) for s in sides}, 0.5 * speed
+    )
+    up = {s: np.array([*op.target[s].p_world_m[:2], hold.z_travel_m]) for s in sides}
+    yield from op.move_both({s: (up[s], None, None) for s in sides}, 0.8 * speed)
+
+
+def clamp_and_toss(op: Operator, grasp: BottleGrasp, name: str, speed: float) -> Generator[None, None, bool]:
+    """One attempt of `bottles_toss` on bottle `name`; returns whether the clamp lifted it (then it was
+    carried over the bin and let go) or not (then the hands are open, above the bottles)."""
+    from spd_sim.assets import bottles
+
+    v = op.scene.sample.values
+    sides = ("left", "right")
+    hold = yield from clamp_bottle(op, grasp, name, speed)
+    tilt, normal, axis = hold.tilt_rad, hold.normal, hold.axis_m
     bin_p, _ = op.body_pose(bottles.BIN_NAME)
     rim = float(v["bin/wall_height_m"])
     lift = rim + 0.06  # the bottle's underside clears the rim
-    hold = {s: op.target[s].p_world_m.copy() for s in sides}
+    hold_p = {s: op.target[s].p_world_m.copy() for s in sides}
     # Lift, and turn the clamp as one about the palms' common normal: the fingers come up towards level,
     # where the arms reach further forward (the bottle tilts with the hands, its top towards the robot).
     R_carry = {s: clamp_rotation(s, tilt[s] - grasp.carry_untilt_rad) for s in sides}
-    yield from op.move_both({s: (hold[s] + [0.0, 0.0, lift], R_carry[s], None) for s in sides}, 1.2 * speed)
+    yield from op.move_both({s: (hold_p[s] + [0.0, 0.0, lift], R_carry[s], None) for s in sides}, 1.2 * speed)
     if op.body_pose(name)[0][2] < grasp.lifted_frac * lift:  # it slipped out: let go, hands up and clear
-        opened = {s: hand_shape(s, rest=0.1) for s in sides}
-        yield from op.move_both(
-            {s: (op.target[s].p_world_m - 0.04 * normal[s], None, opened[s]) for s in sides}, 0.5 * speed
-        )
-        up = {s: np.array([*op.target[s].p_world_m[:2], z_travel]) for s in sides}
-        yield from op.move_both({s: (up[s], None, None) for s in sides}, 0.8 * speed)
+        yield from let_go_above(op, hold, speed)
         return False
     over = np.array([bin_p[0] - grasp.bin_short_m - axis[0], bin_p[1] - axis[1], lift])
     for s in sides:
         op.correction[s] = np.zeros(3)
         op.servo[s] = True  # watch the hands: the arms sag far out
-    yield from op.move_both({s: (hold[s] + over, None, None) for s in sides}, 1.6 * speed)
+    yield from op.move_both({s: (hold_p[s] + over, None, None) for s in sides}, 1.6 * speed)
     yield from op.wait(0.4)
     yield from op.move_both(
         {s: (op.target[s].p_world_m - 0.05 * normal[s], None, None) for s in sides}, 0.5 * speed

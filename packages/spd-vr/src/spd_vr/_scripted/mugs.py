@@ -231,8 +231,10 @@ def mug_lift(op: Operator) -> Iterator[None]:
     yield from op.wait(0.5)
 
 
-def claw_take(op: Operator, side: str, mug: MugView, speed: float) -> Iterator[None]:
-    """Take the standing mug in a top claw with `side` and lift it 10 cm, trying the `CLAW_TRIES` in turn;
+def claw_take(
+    op: Operator, side: str, mug: MugView, speed: float, tries: tuple[ClawTry, ...] = CLAW_TRIES
+) -> Iterator[None]:
+    """Take the standing mug in a top claw with `side` and lift it 10 cm, trying the claws `tries` in turn;
     returns (generator return value) whether the mug came up with the hand."""
     from spd_sim import hands_touching
 
@@ -240,7 +242,7 @@ def claw_take(op: Operator, side: str, mug: MugView, speed: float) -> Iterator[N
         p, R = op.body_pose(mug.body)
         return float((p + R @ [0.0, 0.0, 0.5 * mug.height_m])[2])
 
-    for attempt in CLAW_TRIES:
+    for attempt in tries:
         if op.body_pose(mug.body)[1][2, 2] < 0.9:
             break  # knocked over: no claw from above
         z0 = middle_z()
@@ -274,8 +276,24 @@ def table_hand_over(op: Operator, mug: MugView, giver: str, speed: float) -> Ite
     taker = "left" if giver == "right" else "right"
     out = 1.0 if taker == "left" else -1.0  # the taker's side (world y)
     spot = np.array([SET_DOWN_X_M, SET_DOWN_OUT_M * out, 0.0])
+    yield from set_down(op, mug, giver, spot, speed)
+    if (yield from claw_take(op, taker, mug, speed)):
+        yield from hang(op, mug, taker, speed)
+
+
+def set_down(
+    op: Operator,
+    mug: MugView,
+    giver: str,
+    spot: np.ndarray,
+    speed: float,
+    carry_bottom_z_m: float = CARRY_BOTTOM_Z_M,
+) -> Iterator[None]:
+    """Carry the mug held in `giver`'s top claw with its underside `carry_bottom_z_m` [m] up to above `spot`
+    (world, on the table), set it down upright there (lower it to just above the table, open the claw
+    radially so no finger pushes the wall, rise, open) and bring the hand home."""
     p_mug, _ = op.body_pose(mug.body)
-    carry = spot + [0.0, 0.0, CARRY_BOTTOM_Z_M]
+    carry = spot + [0.0, 0.0, carry_bottom_z_m]
     yield from op.move(giver, 1.6 * speed, p_world_m=op.target[giver].p_world_m + (carry - p_mug))
     yield from op.wait(0.6)
     p_mug, _ = op.body_pose(mug.body)
@@ -295,8 +313,6 @@ def table_hand_over(op: Operator, mug: MugView, giver: str, speed: float) -> Ite
     yield from op.move(giver, 0.5 * speed, shape=hand_shape(giver, rest=0.0, thumb=0.2))
     home = op.home[giver]
     yield from op.move(giver, 1.2 * speed, p_world_m=home.p_world_m, R_world=home.R_world, shape=home.shape)
-    if (yield from claw_take(op, taker, mug, speed)):
-        yield from hang(op, mug, taker, speed)
 
 
 HANDOVER_X_M = 0.30
