@@ -15,5 +15,8 @@ def test_bench_returns_one_json_dict_with_units_in_the_keys():
         "can_servo_rate_hz",
         "wire_command_rtt_ratio_vs_raw_p50",
         "camera_capture_p50_us",
+        "scene_servo_steps_per_s",
+        "scene_follower_actuation_steps_per_s",
+        "scene_follower_actuation_cost_ratio",
     ):
         assert key in out and out[key] > 0

@@ -12,6 +12,9 @@
     can_*           python-can virtual bus: raw frames/s one way (sender thread -> receiver), and the DM
                     driver's servo loop against the emulator (6 motors): achieved servo Hz and frames/s
                     (command + reply), vs the 3000 frames/s that 6 motors at 250 Hz need.
+    scene_*         one spd-sim scene (`mugs`) stepped at 480 Hz under a 60 Hz arm sweep: physics steps/s with
+                    the model's position servos and with `FollowerActuation` (the real control path), and the
+                    cost ratio (follower time / servo time; best of 3, interleaved).
 
 Options: `--quick` (shorter), `--quiet` (no progress on stderr), `--seconds S` per loop-rate measurement,
 `--round-trips N` per wire measurement.
@@ -207,6 +210,41 @@ def _capture(n: int) -> dict:
     return out
 
 
+def _scene_actuation(ticks: int, repeats: int = 3) -> dict:
+    """Physics steps/s of one scene (`mugs`, seed 0) driven by the position servos and by `FollowerActuation`,
+    the same 60 Hz command sweep (arms on a 0.15 rad sine) for `ticks` ticks; best of `repeats`, interleaved."""
+    import spd_sim
+    from spd_hw._follower_actuation import FollowerActuation
+
+    scenes = {
+        "servo": spd_sim.build_scene("mugs", 0),
+        "follower": spd_sim.build_scene(
+            "mugs", 0, config=spd_sim.SceneConfig(actuation=FollowerActuation.factory())
+        ),
+    }
+    q0 = scenes["servo"].qpos_robot
+    arm = np.r_[np.arange(0, 6), np.arange(28, 34)]
+    cmds = []
+    for t in range(ticks):
+        c = q0.copy()
+        c[arm] += 0.15 * np.sin(2 * np.pi * 0.5 * t / 60.0)
+        cmds.append(c)
+    best = {k: float("inf") for k in scenes}
+    for _ in range(repeats):
+        for name, scene in scenes.items():
+            scene.reset()
+            t0 = time.perf_counter()
+            for c in cmds:
+                scene.step(c)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    steps = ticks * 8
+    return {
+        "scene_servo_steps_per_s": steps / best["servo"],
+        "scene_follower_actuation_steps_per_s": steps / best["follower"],
+        "scene_follower_actuation_cost_ratio": best["follower"] / best["servo"],
+    }
+
+
 def run(argv: list[str]) -> dict:
     p = argparse.ArgumentParser(prog="spd bench hw")
     p.add_argument("--quiet", action="store_true")
@@ -260,6 +298,9 @@ def run(argv: list[str]) -> dict:
     out["can_servo_frames_ratio_vs_needed"] = (
         out["can_servo_frames_per_s"] / out["can_servo_frames_needed_per_s"]
     )
+
+    _log(q, "scene physics: position servos vs FollowerActuation")
+    out.update(_scene_actuation(60 if args.quick else 240))
     return {k: (round(v, 3) if isinstance(v, float) else v) for k, v in out.items()}
 
 
