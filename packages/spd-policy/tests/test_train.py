@@ -1,5 +1,6 @@
 import csv
 import importlib.util
+import json
 
 import pytest
 import torch
@@ -205,3 +206,25 @@ def test_compiled_blocks_train_like_the_eager_model_on_gpu(tmp_path):
         trainer = Trainer(cfg)
         losses[compile_blocks] = torch.tensor([trainer.train_step() for _ in range(3)])
     torch.testing.assert_close(losses[True], losses[False], rtol=2e-2, atol=2e-2)  # bf16 autocast both
+
+
+def test_config_flag_picks_the_preset_and_the_ablation_flags_are_recorded_in_the_run_config(tmp_path):
+    argv = ["--config", "experiment", "--chunk-size", "32", "--window", "1", "--run-dir", str(tmp_path)]
+    cfg = train_mod.config_from_args(train_mod.build_parser().parse_args(argv))
+    assert cfg.model == PolicyConfig.experiment(chunk_size=32, attn_window_steps=1)
+    assert cfg.model.vision.provider == "conv" and cfg.model_preset == "experiment" and cfg.batch_size == 8
+    again = TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))  # as config.json stores it
+    assert again == cfg and again.model.chunk_size == 32 and again.model.attn_window_steps == 1
+    # --small stays an alias of --config small, --chunk of --chunk-size
+    alias = train_mod.config_from_args(train_mod.build_parser().parse_args(["--small", "--chunk", "32"]))
+    assert alias.model == PolicyConfig.small(chunk_size=32) and alias.model_preset == "small"
+    plain = train_mod.config_from_args(train_mod.build_parser().parse_args([]))
+    assert plain.model == PolicyConfig() and plain.model_preset == "published" and plain.batch_size == 64
+    with pytest.raises(SpdPolicyError, match="contradicts --config experiment"):
+        train_mod.config_from_args(train_mod.build_parser().parse_args(["--small", "--config", "experiment"]))
+    with pytest.raises(SpdPolicyError, match="checkpoint_path"):  # the conv encoder takes no DINOv3 weights
+        train_mod.config_from_args(
+            train_mod.build_parser().parse_args(["--config", "experiment", "--vision-checkpoint", "w.pth"])
+        )
+    with pytest.raises(SystemExit):  # the ablation values are the paper's: w in {1, 32}, c in {8, 32}
+        train_mod.build_parser().parse_args(["--chunk-size", "16"])
