@@ -20,6 +20,8 @@ import sys
 from pathlib import Path
 
 from spd_apps.cmd_deploy import add_policy_arguments
+from spd_apps.scene_actuation import add_actuation_argument, with_actuation
+from spd_apps.scene_domain import add_domain_argument, scene_config_for
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,6 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="runs/eval", help="folder for eval.csv, eval.md, stages.png")
     parser.add_argument("--record", action="store_true", help="record every trial under OUT/rollouts/")
     parser.add_argument("--quiet", action="store_true", help="only the table")
+    add_domain_argument(parser)
+    add_actuation_argument(parser)
 
 
 def evaluate(
@@ -64,9 +68,12 @@ def evaluate(
     out: Path,
     record: bool,
     quiet: bool,
+    domain: str = "source",
+    actuation: str = "servo",
 ):
     """spd-vr's `evaluate_policies` with the default joint-speed clamp, printing a line per trial unless `quiet`.
-    `seed` None: the held-out default; `duration_s` None: each task's registered duration."""
+    `seed` None: the held-out default; `duration_s` None: each task's registered duration; `domain` "source"
+    or "target" (`spd_apps.scene_domain`); `actuation` "servo" or "follower" (`spd_apps.scene_actuation`)."""
     from spd_hw import JointSpeedClamp
     from spd_vr import EVAL_SEED_BASE, EvalConfig, evaluate_policies
 
@@ -82,6 +89,7 @@ def evaluate(
         seed=EVAL_SEED_BASE if seed is None else seed,
         duration_s=duration_s,
         record=record,
+        scene_config=with_actuation(scene_config_for(domain), actuation),
     )
     report = evaluate_policies(
         policies, tasks, config, clamp=JointSpeedClamp(), out_dir=out, on_trial=progress
@@ -106,7 +114,16 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     tasks = args.task or ["jenga_tower_extract"]
     _, csv_path, md_path, png = evaluate(
-        policies, tasks, args.trials, args.seed, args.duration_s, out, args.record, args.quiet
+        policies,
+        tasks,
+        args.trials,
+        args.seed,
+        args.duration_s,
+        out,
+        args.record,
+        args.quiet,
+        args.domain,
+        args.actuation,
     )
     sys.stdout.write(md_path.read_text())
     print(f"spd eval: wrote {csv_path}, {md_path}, {png}")

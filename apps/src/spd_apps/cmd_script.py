@@ -2,6 +2,8 @@
 
     spd script --task jenga_tower_extract --episodes 10 --out runs/scripted
     spd script --task all --episodes 20 --out runs/scripted --no-record    success rates only
+    spd script --task mugs_hang_mug --domain target --no-record            in the target domain
+    spd script --task mugs_hang_mug --actuation follower --no-record        arms on the real control path
 
 Wrist poses and 25 hand keypoints per hand go through spd-retarget's Retargeter; episodes are written by
 spd-data's SimEpisodeWriter exactly as spd-vr writes a human's; each is scored by the task's rubric.
@@ -14,6 +16,9 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+from spd_apps.scene_actuation import add_actuation_argument, with_actuation
+from spd_apps.scene_domain import add_domain_argument, scene_config_for
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,6 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", default=None, metavar="PATH", help="also write per-episode results here")
     parser.add_argument("--quiet", action="store_true", help="only the summary table")
+    add_domain_argument(parser)
+    add_actuation_argument(parser)
 
 
 def format_summary(summary: dict) -> str:
@@ -57,9 +64,12 @@ def run(args: argparse.Namespace) -> int:
     results = []
     out = None if args.no_record else Path(args.out)
     total = len(tasks) * args.episodes
+    scene_config = with_actuation(scene_config_for(args.domain), args.actuation)
     for task in tasks:
         for i in range(args.episodes):
-            r = run_scripted_episode(task, args.seed + i, out, keep_failed=args.keep_failures)
+            r = run_scripted_episode(
+                task, args.seed + i, out, keep_failed=args.keep_failures, scene_config=scene_config
+            )
             results.append(r)
             if not args.quiet:
                 print(

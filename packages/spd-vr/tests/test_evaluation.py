@@ -188,7 +188,7 @@ def test_each_task_runs_its_registered_duration_on_the_same_seeds_for_every_poli
 
     calls = []
 
-    def fake_rollout(policy, task, seed, *, clamp, duration_s, record_path):
+    def fake_rollout(policy, task, seed, *, clamp, duration_s, record_path, scene_config):
         calls.append((policy, task, seed, duration_s))
         return _trial(seed, 1, task=task, max_score=4, stages=())
 

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spd_sim import ClosedLoopPolicy, CommandFilter
+from spd_sim import ClosedLoopPolicy, CommandFilter, SceneConfig
 from spd_sim import tasks as task_registry
 from spd_vr._errors import InvalidConfigError
 from spd_vr._eval_statistics import Estimate, mean_estimate, rate_estimate
@@ -85,6 +85,8 @@ class EvalConfig:
     """Length of every trial [s]; None (default): each task's `target_duration_s` from the task registry."""
     record: bool = False
     """Record every trial under `out_dir/rollouts/`."""
+    scene_config: SceneConfig = SceneConfig()
+    """How every trial's scene is built; `SceneConfig(domain=TargetDomain())` evaluates in the target domain."""
 
     def __post_init__(self) -> None:
         if self.trials < 1:
@@ -291,7 +293,15 @@ def evaluate_policies(
             results = []
             for seed in config.seeds():
                 rec = out / "rollouts" / f"{name}_{task}_seed{seed:04d}.h5" if config.record else None
-                r = rollout(policy, task, seed, clamp=clamp, duration_s=durations[task], record_path=rec)
+                r = rollout(
+                    policy,
+                    task,
+                    seed,
+                    clamp=clamp,
+                    duration_s=durations[task],
+                    record_path=rec,
+                    scene_config=config.scene_config,
+                )
                 results.append(r)
                 raw.append({"policy": name, **dataclasses.asdict(r)})
                 done += 1

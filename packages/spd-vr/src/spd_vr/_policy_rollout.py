@@ -21,7 +21,7 @@ import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
-from spd_sim import ClosedLoop, ClosedLoopPolicy, CommandFilter, Scene
+from spd_sim import ClosedLoop, ClosedLoopPolicy, CommandFilter, Scene, SceneConfig
 from spd_sim.rates import TICKS_PER_POLICY_STEP, TRAIN_HZ
 from spd_vr._trial import TrialResult, run_trial
 
@@ -35,9 +35,11 @@ def rollout(
     duration_s: float = 8.0,
     record_path: str | Path | None = None,
     on_step: Callable[[int, int], None] | None = None,
+    scene_config: SceneConfig = SceneConfig(),
 ) -> TrialResult:
     """One closed-loop trial of `task` from the randomized reset `seed` for `duration_s` [s], every command
-    through `clamp`; scored by the task's rubric. `on_step(k, n)` after each of the n policy steps."""
+    through `clamp`; scored by the task's rubric. `on_step(k, n)` after each of the n policy steps;
+    `scene_config` builds the scene (e.g. `SceneConfig(domain=TargetDomain())`: the target domain)."""
     from spd_data import CpuRenderer
 
     if not duration_s > 0:
@@ -77,6 +79,7 @@ def rollout(
             operator="spd_vr._policy_rollout",
             record_path=record_path,
             on_tick=after_tick,
+            scene_config=scene_config,
         )
     finally:
         for r in renderers:

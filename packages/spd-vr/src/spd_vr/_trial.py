@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from spd_sim import Scene
+from spd_sim import Scene, SceneConfig
 from spd_sim.rates import CONTROL_DT_S, CONTROL_HZ
 
 SETTLE_S = 0.3
@@ -76,19 +76,21 @@ def run_trial(
     operator: str,
     record_path: str | Path | None = None,
     on_tick: Callable[[int, np.ndarray], None] | None = None,
+    scene_config: SceneConfig = SceneConfig(),
 ) -> TrialResult:
     """Run one trial (see the module docstring); `n_steps` and `clamped_fraction` are left to the caller.
 
     `start(scene)` builds the action source on the settled scene; `max_ticks` is a tick count or a function
     of the scene (e.g. the task's target duration); `operator` is logged in the episode's versions;
     `on_tick(t, command)` runs after tick t's physics and scoring. An existing `record_path` is replaced
-    (a trial is regenerated exactly from its seed)."""
+    (a trial is regenerated exactly from its seed). `scene_config` builds the scene (e.g. `domain`: the
+    target domain; `spd_sim.reconstruct` of the logged sample rebuilds it)."""
     from spd_data import SimEpisodeWriter
     from spd_sim import task_scorer, tasks
     from spd_vr._collection_session import hand_contacts
 
     t0 = time.perf_counter()
-    scene, sample = tasks.reset_task(task, seed=seed)
+    scene, sample = tasks.reset_task(task, seed=seed, config=scene_config)
     for _ in range(round(SETTLE_S * CONTROL_HZ)):
         scene.step()
     scorer = task_scorer(task, scene)

@@ -37,7 +37,7 @@ from spd_retarget import (
     wxyz_from_mat,
     wxyz_to_xyzw,
 )
-from spd_sim import FINGERTIP_SITES, WRIST_SITES, joints
+from spd_sim import FINGERTIP_SITES, WRIST_SITES, SceneConfig, joints
 from spd_sim.rates import CONTROL_HZ
 from spd_vr._trial import TrialResult, run_trial
 
@@ -225,6 +225,7 @@ def run_scripted_episode(
     max_duration_s: float | None = None,
     on_tick: Callable[[Operator, np.ndarray], None] | None = None,
     keep_failed: bool = True,
+    scene_config: SceneConfig = SceneConfig(),
 ) -> TrialResult:
     """The scored, recorded trial (`spd_vr._trial`) with the scripted operator as its source: reset `task`
     from `seed`, run its script through the retargeter for at most `max_duration_s` [s] (default: the task's
@@ -232,6 +233,7 @@ def run_scripted_episode(
 
     With `keep_failed=False` the episode file of an unsuccessful attempt is removed (a human operator would
     discard it too); the result still reports it. `on_tick(operator, command)` after each tick.
+    `scene_config` builds the scene (e.g. `SceneConfig(domain=TargetDomain())`: the target domain).
     """
     from spd_vr._scripted import script_for
 
@@ -271,6 +273,7 @@ def run_scripted_episode(
         operator="spd_vr._scripted",
         record_path=path,
         on_tick=after_tick,
+        scene_config=scene_config,
     )
     if path is not None and not keep_failed and not result.success:
         path.unlink()
