@@ -58,6 +58,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "spd_apps.cmd_demo",
         "the whole pipeline on a laptop CPU: collect, cut, render, train, eval, report",
     ),
+    "experiment": (
+        "spd_apps.cmd_experiment",
+        "the whole study (issue 19): pre-train, fine-tune vs scratch, w/c ablation, results.md; resumable",
+    ),
 }
 
 _LIBRARY_MODULES = ("spd_sim", "spd_retarget", "spd_hw", "spd_data", "spd_policy", "spd_vr", "spd_apps")

@@ -1,0 +1,571 @@
+"""`spd experiment`: the whole study of issue 19 from scratch, resumable, with progress, ending in results.md.
+
+    spd experiment run --scale smoke --out runs/smoke --task mugs_hang_mug --eval-task mugs_hang_mug
+    spd experiment run --scale cpu --out runs/study            about an hour of a 2-core box per pass
+    spd experiment run --scale paper --out runs/paper          50 trials per policy and task, published sizes
+    spd experiment report --out runs/study [--results docs/results.md]   results.md again from the run
+    spd experiment plan --scale cpu                            the stages a run would make, nothing run
+
+Stages (each a library call, the same ones `spd script`, `spd data build`, `spd render`, `spd train`,
+`spd finetune` and `spd eval` make):
+  1. pre-training set: the scripted operator on every task `spd_vr.scripted_tasks()` lists, source domain,
+     N kept episodes per task (seeds 0, 1, ...)
+  2. target sets: each evaluation task with a script, in the target domain, M kept episodes (seeds from
+     1,000,000: disjoint from pre-training); evaluation tasks without a script are skipped, said so
+  3. data: contact cuts + 30 Hz training format, then the three cameras rendered, per set
+  4. one multi-task policy pre-trained on the pre-training set
+  5. per evaluation task: fine-tuned from it, and trained from scratch on the same target set, same steps
+  6. closed-loop evaluation in the target domain (spd-vr's `evaluate_policies`: per-task timeouts, rubric
+     progress, per-stage rates, intervals; the same held-out seeds for every policy)
+  7. the w/c ablation (w in {1, 32}, c in {8, 32}) in both regimes on the first two evaluation tasks
+  8. OUT/results.md: tables, loss curves pre-trained vs scratch (PNG per task), command lines, sizes, costs
+Every stage writes under OUT and leaves OUT/stages/<stage>.json with its configuration hash; a rerun skips
+the stages finished with the same configuration and resumes the interrupted one (`spd_apps.stage_markers`).
+Scales: `spd_apps.study_plan.SCALES`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import math
+import platform
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+from spd_apps.stage_markers import StageRunner
+from spd_apps.study_plan import (
+    SCALES,
+    TARGET_SEED_BASE,
+    StudyPlan,
+    Variant,
+    accepts_scene_config,
+    get_scale,
+    make_plan,
+    target_domain,
+)
+
+ACTIONS = ("run", "report", "plan")
+STUDY_JSON = "study.json"
+"""The run's plan, domain and command line (OUT/study.json), written at every `run`."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "action", choices=ACTIONS, help="run the study, regenerate its report, or list its stages"
+    )
+    parser.add_argument("--scale", default="cpu", help=f"sizes: {', '.join(SCALES)} (default cpu)")
+    parser.add_argument("--out", default="runs/study", help="run folder (default runs/study)")
+    parser.add_argument(
+        "--task",
+        action="append",
+        default=None,
+        help="pre-training task (repeatable; default: every scripted task)",
+    )
+    parser.add_argument(
+        "--eval-task",
+        action="append",
+        default=None,
+        help="evaluation task (repeatable; default: the five of the paper that have a script)",
+    )
+    parser.add_argument(
+        "--ablation-task",
+        action="append",
+        default=None,
+        help="w/c ablation task (repeatable; default: the scale's count of the first evaluation tasks)",
+    )
+    parser.add_argument(
+        "--results", default=None, metavar="PATH", help="results markdown to write (default OUT/results.md)"
+    )
+
+
+# --- stage bodies (each returns the JSON result its marker keeps) -------------------------------------------
+
+
+def collect(task: str, wanted: int, first_seed: int, out_dir: Path, scale, scene_config: Any) -> dict:
+    """Scripted attempts of `task` from `first_seed` until `wanted` are kept or the attempt budget is spent;
+    OUT_DIR/attempts.json logs each attempt, so an interrupted collection goes on where it stopped."""
+    from spd_vr import run_scripted_episode
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log_path = out_dir / "attempts.json"
+    attempts = json.loads(log_path.read_text()) if log_path.exists() else []
+    budget = max(wanted, math.ceil(scale.attempts_factor * wanted))
+    kwargs = {} if scene_config is None else {"scene_config": scene_config}
+    while sum(a["kept"] for a in attempts) < wanted and len(attempts) < budget:
+        seed = first_seed + len(attempts)
+        r = run_scripted_episode(
+            task, seed, out_dir, keep_failed=scale.keep_failed, max_duration_s=scale.script_cap_s, **kwargs
+        )
+        kept = bool(r.path) and Path(r.path).exists()
+        attempts.append(
+            {
+                "seed": seed,
+                "success": bool(r.success),
+                "kept": kept,
+                "score": r.score,
+                "max_score": r.max_score,
+                "n_ticks": r.n_ticks,
+                "wall_s": r.wall_s,
+            }
+        )
+        log_path.write_text(json.dumps(attempts, indent=1))
+        print(
+            f"      {task} seed {seed}: score {r.score}/{r.max_score} "
+            f"{'kept' if kept else 'discarded'} ({r.wall_s:.1f} s)",
+            flush=True,
+        )
+    kept = sum(a["kept"] for a in attempts)
+    if kept < wanted:
+        print(f"      {task}: {kept} of {wanted} episodes kept after {len(attempts)} attempts", flush=True)
+    return {
+        "task": task,
+        "attempts": len(attempts),
+        "successes": sum(a["success"] for a in attempts),
+        "kept": kept,
+        "seeds": [attempts[0]["seed"], attempts[-1]["seed"]] if attempts else [],
+        "sim_s": sum(a["n_ticks"] for a in attempts) / 60.0,
+        "attempt_wall_s": sum(a["wall_s"] for a in attempts),
+        "command": shlex.join(
+            ["spd", "script", "--task", task, "--episodes", str(len(attempts)), "--seed", str(first_seed)]
+            + ["--out", str(out_dir)]
+            + (["--keep-failures"] if scale.keep_failed else [])
+        ),
+    }
+
+
+def build_and_render(episode_dirs: list[Path], dataset: Path, backend: str) -> dict:
+    """`spd data build` over the episodes of `episode_dirs`, then `spd render` of the dataset."""
+    import time
+
+    from spd_data import TrainingFormatConfig, build_training_dataset, render_dataset
+
+    paths = sorted(p for d in episode_dirs for p in d.glob("*.h5"))
+    if not paths:
+        raise RuntimeError(f"no episodes to build a dataset from in {', '.join(map(str, episode_dirs))}")
+    t0 = time.perf_counter()
+    report = build_training_dataset(paths, dataset, TrainingFormatConfig(image_stride=8))
+    build_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    image_steps = render_dataset(dataset, backend=backend, progress=False)
+    render_s = time.perf_counter() - t0
+    print(
+        f"      {len(report.written) + len(report.kept)} episodes, {len(report.invalid)} invalid, "
+        f"{report.cut_steps} contact-free steps cut, {image_steps} image steps rendered",
+        flush=True,
+    )
+    return {
+        "episodes": len(report.written) + len(report.kept),
+        "invalid": [str(p) for p in report.invalid],
+        "cut_steps": report.cut_steps,
+        "image_steps": image_steps,
+        "build_s": build_s,
+        "render_s": render_s,
+        "commands": [
+            shlex.join(["spd", "data", "build", "EPISODES", str(dataset)]),
+            shlex.join(["spd", "render", str(dataset), "--backend", backend]),
+        ],
+    }
+
+
+def model_flags(scale, variant: Variant) -> tuple[list[str], str]:
+    """`spd train` flags of the scale's model and `variant`, and a sentence naming the configuration."""
+    from spd_apps import cmd_train
+
+    options = cmd_train.build_parser("spd train", "")._option_string_actions
+    flags: list[str] = []
+    if (
+        scale.model == "experiment"
+        and "--config" in options
+        and "experiment" in (options["--config"].choices or ())
+    ):
+        flags += ["--config", "experiment"]
+        what = "PolicyConfig.experiment() (`--config experiment`)"
+    elif scale.model == "published":
+        provider = options.get("--vision-provider")
+        if provider is not None and "conv" in (provider.choices or ()):
+            flags += ["--vision-provider", "conv"]
+            what = "the published PolicyConfig() with the trainable conv encoder"
+        else:
+            what = "the published PolicyConfig() (its vision provider: needs DINOv3 weights from a user path)"
+    else:
+        flags.append("--small")
+        what = "PolicyConfig.small() (`--small`)" + (
+            "; spd-policy has no `--config experiment` yet" if scale.model == "experiment" else ""
+        )
+    chunk_flag = "--chunk-size" if "--chunk-size" in options else "--chunk"
+    flags += ["--window", str(variant.window_steps), chunk_flag, str(variant.chunk_size)]
+    return flags, what
+
+
+def train(
+    dataset: Path,
+    run_dir: Path,
+    steps: int,
+    scale,
+    variant: Variant,
+    label: str,
+    init_from: Path | None = None,
+) -> dict:
+    """`spd train` (or `spd finetune --from` with `init_from`) of the scale's model; resumes from run_dir's
+    last checkpoint. Returns the summary plus the parameter count and the command line."""
+    from spd_apps import cmd_train
+    from spd_policy import Policy, count_parameters, train_config_from_args
+
+    flags, what = model_flags(scale, variant)
+    argv = ["--dataset", str(dataset), "--run-dir", str(run_dir), "--task", label, "--steps", str(steps)]
+    argv += flags + [
+        "--log-every",
+        str(scale.log_every),
+        "--ckpt-every",
+        str(scale.ckpt_every),
+        "--seed",
+        "0",
+    ]
+    if scale.batch_size is not None:
+        argv += ["--batch-size", str(scale.batch_size)]
+    if init_from is not None:
+        argv += ["--from", str(init_from)]
+    args = cmd_train.build_parser("spd train", "").parse_args(argv + ["--quiet"])
+    summary = cmd_train.run_training(args, "finetune" if init_from is not None else "train")
+    cfg = train_config_from_args(args)
+    params = count_parameters(Policy(cfg.model))
+    print(
+        f"      {summary['steps']} steps, final loss {summary['final_loss']:.4f}, {summary['steps_per_s']:.2f} steps/s"
+    )
+    return {
+        **{k: summary[k] for k in ("run_dir", "steps", "final_loss", "steps_per_s", "loss_csv")},
+        "batch_size": cfg.batch_size,
+        "params": params,
+        "model": what,
+        "variant": variant.name,
+        "command": shlex.join(["spd", "finetune" if init_from is not None else "train", *argv]),
+    }
+
+
+def evaluate(task: str, runs: dict[str, Path], out_dir: Path, scale, domain) -> dict:
+    """spd-vr's `evaluate_policies` of the named runs on `task` in the target domain: `scale.eval_trials`
+    trials from `EVAL_SEED_BASE` (the same seeds for every policy), each the task's registered duration
+    (capped at `scale.trial_cap_s`)."""
+    from spd_hw import JointSpeedClamp
+    from spd_policy import PolicyRuntime
+    from spd_sim import tasks as task_registry
+    from spd_vr import EVAL_SEED_BASE, EvalConfig, evaluate_policies
+
+    duration_s = float(task_registry.get(task).target_duration_s)
+    if scale.trial_cap_s is not None:
+        duration_s = min(duration_s, scale.trial_cap_s)
+    kwargs = {}
+    if domain.scene_config is not None and accepts_scene_config(EvalConfig):
+        kwargs["scene_config"] = domain.scene_config
+    config = EvalConfig(trials=scale.eval_trials, seed=EVAL_SEED_BASE, duration_s=duration_s, **kwargs)
+    policies = {name: PolicyRuntime.load(run) for name, run in runs.items()}
+
+    def progress(done: int, total: int, name: str, r) -> None:
+        print(
+            f"      [{done}/{total}] {name} seed {r.seed}: best {r.stages_reached}/{r.max_score} ({r.wall_s:.1f} s)",
+            flush=True,
+        )
+
+    report = evaluate_policies(
+        policies, [task], config, clamp=JointSpeedClamp(), out_dir=out_dir, on_trial=progress
+    )
+    applied = "scene_config" in kwargs
+    domain_name = "target" if applied and domain.is_target else "source"
+    return {
+        "task": task,
+        "domain": domain.description if applied else "source domain (EvalConfig takes no scene_config yet)",
+        "duration_s": duration_s,
+        "rows": [dataclasses.asdict(r) for r in report.rows],
+        "trial_wall_s": sum(t["wall_s"] for t in report.trials),
+        "sim_s": duration_s * len(report.trials),
+        "eval_md": str(report.md_path),
+        "command": shlex.join(
+            ["spd", "eval", *[f"--policy={n}={p}" for n, p in runs.items()], "--task", task]
+            + [
+                "--trials",
+                str(scale.eval_trials),
+                "--seed",
+                str(EVAL_SEED_BASE),
+                "--duration-s",
+                f"{duration_s:g}",
+            ]
+            + ["--domain", domain_name, "--out", str(out_dir)]
+        ),
+    }
+
+
+# --- the study -------------------------------------------------------------------------------------------
+
+
+def stage_count(plan: StudyPlan) -> int:
+    n = len(plan.pretrain_tasks) + 2 * len(plan.eval_tasks) + 1
+    for v in plan.variants:
+        tasks = plan.eval_tasks if v.name == plan.variants[0].name else plan.ablation_tasks
+        n += 1 + 3 * len(tasks)
+    return n
+
+
+def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int:
+    from spd_apps.study_report import write_results
+
+    scale = plan.scale
+    domain = target_domain()
+    collect_domain_ok = accepts_scene_config(_run_scripted_episode())
+    target_config = domain.scene_config if collect_domain_ok else None
+    if domain.scene_config is not None and not collect_domain_ok:
+        note = "spd-vr's run_scripted_episode takes no scene_config yet: target sets collected in the source domain"
+    elif domain.scene_config is None:
+        note = "target sets collected and evaluated in the source domain"
+    else:
+        note = ""
+    out.mkdir(parents=True, exist_ok=True)
+    study = {
+        "scale": scale.to_dict(),
+        "pretrain_tasks": list(plan.pretrain_tasks),
+        "eval_tasks": list(plan.eval_tasks),
+        "skipped_eval_tasks": list(plan.skipped_eval_tasks),
+        "ablation_tasks": list(plan.ablation_tasks),
+        "variants": [v.name for v in plan.variants],
+        "target_domain": domain.description,
+        "domain_note": note,
+        "command": shlex.join(["spd", "experiment", *argv]),
+        "machine": f"{platform.node()}: {platform.processor() or platform.machine()}, "
+        f"{_cpu_count()} CPU cores, Python {platform.python_version()}",
+        "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
+    (out / STUDY_JSON).write_text(json.dumps(study, indent=1))
+    print(
+        f"spd experiment: scale {scale.name}, {len(plan.pretrain_tasks)} pre-training tasks, "
+        f"{len(plan.eval_tasks)} evaluation tasks, out {out}",
+        flush=True,
+    )
+    print(f"      target domain: {domain.description}", flush=True)
+    for t in plan.skipped_eval_tasks:
+        print(f"      skipped: {t} has no scripted operator yet (no target set, not evaluated)", flush=True)
+    if note:
+        print(f"      note: {note}", flush=True)
+    from spd_vr import EvalConfig
+
+    eval_domain = (
+        domain.description
+        if domain.scene_config is not None and accepts_scene_config(EvalConfig)
+        else "source"
+    )
+    stages = StageRunner(out, stage_count(plan))
+    scale_keys = {
+        "keep_failed": scale.keep_failed,
+        "attempts_factor": scale.attempts_factor,
+        "script_cap_s": scale.script_cap_s,
+    }
+
+    # 1-2: collection
+    pre_dirs = []
+    for task in plan.pretrain_tasks:
+        d = out / "episodes" / "pretrain" / task
+        cfg = {"task": task, "episodes": scale.pretrain_episodes, "seed": 0, "domain": "source", **scale_keys}
+        stages.run(
+            f"collect-pretrain-{task}",
+            cfg,
+            lambda task=task, d=d: collect(task, scale.pretrain_episodes, 0, d, scale, None),
+            title=f"{scale.pretrain_episodes} scripted episodes, source domain",
+            outputs=[d],
+        )
+        pre_dirs.append(d)
+    target_dirs = {}
+    for task in plan.eval_tasks:
+        d = out / "episodes" / "target" / task
+        cfg = {
+            "task": task,
+            "episodes": scale.target_episodes,
+            "seed": TARGET_SEED_BASE,
+            "domain": domain.description if target_config is not None else "source",
+            **scale_keys,
+        }
+        got = stages.run(
+            f"collect-target-{task}",
+            cfg,
+            lambda task=task, d=d: collect(
+                task, scale.target_episodes, TARGET_SEED_BASE, d, scale, target_config
+            ),
+            title=f"{scale.target_episodes} scripted episodes, "
+            + ("target domain" if target_config is not None else "source domain (no target domain yet)"),
+            outputs=[d],
+        )
+        if got["kept"]:
+            target_dirs[task] = d
+        else:
+            print(f"      {task}: no target episode kept: not fine-tuned or evaluated", flush=True)
+    if len(target_dirs) < len(plan.eval_tasks):  # the rest of the study runs on the tasks with target data
+        study["no_target_data"] = [t for t in plan.eval_tasks if t not in target_dirs]
+        (out / STUDY_JSON).write_text(json.dumps(study, indent=1))
+        plan = dataclasses.replace(
+            plan,
+            eval_tasks=tuple(t for t in plan.eval_tasks if t in target_dirs),
+            ablation_tasks=tuple(t for t in plan.ablation_tasks if t in target_dirs),
+        )
+        stages.total = stages.k + stage_count(plan) - len(plan.pretrain_tasks) - len(target_dirs)
+        if not plan.eval_tasks:
+            raise RuntimeError("no evaluation task has target episodes: nothing to fine-tune or evaluate")
+
+    # 3: data
+    from spd_apps.stage_markers import read_markers
+
+    def upstream(*names: str) -> dict[str, str]:
+        markers = read_markers(out)
+        return {n: markers[n]["config_hash"] for n in names if n in markers}
+
+    pre_ds = out / "datasets" / "pretrain"
+    stages.run(
+        "data-pretrain",
+        {
+            "from": upstream(*[f"collect-pretrain-{t}" for t in plan.pretrain_tasks]),
+            "backend": scale.render_backend,
+        },
+        lambda: build_and_render(pre_dirs, pre_ds, scale.render_backend),
+        title="build + render the pre-training set",
+        outputs=[pre_ds],
+    )
+    target_ds = {}
+    for task in plan.eval_tasks:
+        ds = out / "datasets" / "target" / task
+        stages.run(
+            f"data-target-{task}",
+            {"from": upstream(f"collect-target-{task}"), "backend": scale.render_backend},
+            lambda task=task, ds=ds: build_and_render([target_dirs[task]], ds, scale.render_backend),
+            title=f"build + render the {task} target set",
+            outputs=[ds],
+        )
+        target_ds[task] = ds
+
+    # 4-7: training and evaluation, the main variant on every task first, then the ablation
+    for variant in plan.variants:
+        v = variant.name
+        pre_run = out / "policies" / v / "pretrain"
+        pre_cfg = {
+            "from": upstream("data-pretrain"),
+            "steps": scale.pretrain_steps,
+            "variant": v,
+            "model": scale.model,
+            "batch_size": scale.batch_size,
+        }
+        stages.run(
+            f"pretrain-{v}",
+            pre_cfg,
+            lambda pre_run=pre_run, variant=variant: train(
+                pre_ds, pre_run, scale.pretrain_steps, scale, variant, "pretrain"
+            ),
+            title=f"pre-train one multi-task policy ({v}, {scale.pretrain_steps} steps)",
+            outputs=[pre_run],
+        )
+        tasks = plan.eval_tasks if variant == plan.variants[0] else plan.ablation_tasks
+        for task in tasks:
+            ft_run, sc_run = (
+                out / "policies" / v / f"finetune-{task}",
+                out / "policies" / v / f"scratch-{task}",
+            )
+            base = {
+                "data": upstream(f"data-target-{task}"),
+                "steps": scale.finetune_steps,
+                "variant": v,
+                "model": scale.model,
+                "batch_size": scale.batch_size,
+            }
+            stages.run(
+                f"finetune-{v}-{task}",
+                {**base, "from": upstream(f"pretrain-{v}")},
+                lambda task=task, ft_run=ft_run, pre_run=pre_run, variant=variant: train(
+                    target_ds[task], ft_run, scale.finetune_steps, scale, variant, task, init_from=pre_run
+                ),
+                title=f"fine-tune on {task} ({scale.finetune_steps} steps)",
+                outputs=[ft_run],
+            )
+            stages.run(
+                f"scratch-{v}-{task}",
+                base,
+                lambda task=task, sc_run=sc_run, variant=variant: train(
+                    target_ds[task], sc_run, scale.finetune_steps, scale, variant, task
+                ),
+                title=f"from scratch on {task} (same set, same steps)",
+                outputs=[sc_run],
+            )
+            ev_dir = out / "eval" / v / task
+            stages.run(
+                f"eval-{v}-{task}",
+                {
+                    "policies": upstream(f"finetune-{v}-{task}", f"scratch-{v}-{task}"),
+                    "trials": scale.eval_trials,
+                    "trial_cap_s": scale.trial_cap_s,
+                    "domain": eval_domain,
+                },
+                lambda task=task, ft_run=ft_run, sc_run=sc_run, ev_dir=ev_dir: evaluate(
+                    task, {"fine-tuned": ft_run, "scratch": sc_run}, ev_dir, scale, domain
+                ),
+                title=f"closed-loop evaluation on {task}, {scale.eval_trials} trials per policy",
+                outputs=[ev_dir],
+            )
+            write_results(out, results)  # partial results after every evaluation
+    path = write_results(out, results)
+    print(f"spd experiment: {len(stages.ran)} stage(s) run, {len(stages.skipped)} skipped; results in {path}")
+    return 0
+
+
+def _run_scripted_episode():
+    from spd_vr import run_scripted_episode
+
+    return run_scripted_episode
+
+
+def _cpu_count() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def print_plan(plan: StudyPlan) -> None:
+    s = plan.scale
+    print(f"scale {s.name}: {json.dumps(s.to_dict())}")
+    print(f"pre-training tasks ({len(plan.pretrain_tasks)}): {', '.join(plan.pretrain_tasks)}")
+    print(f"evaluation tasks ({len(plan.eval_tasks)}): {', '.join(plan.eval_tasks)}")
+    for t in plan.skipped_eval_tasks:
+        print(f"skipped (no script yet): {t}")
+    print(
+        f"ablation tasks: {', '.join(plan.ablation_tasks) or 'none'}; variants: {', '.join(v.name for v in plan.variants)}"
+    )
+    print(f"target domain: {target_domain().description}")
+    print(f"{stage_count(plan)} stages")
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    results = Path(args.results) if args.results else out / "results.md"
+    if args.action == "report":
+        from spd_apps.study_report import write_results
+
+        if not (out / STUDY_JSON).exists():
+            raise FileNotFoundError(
+                f"{out} holds no study ({STUDY_JSON} missing): run `spd experiment run --out {out}` first"
+            )
+        print(f"spd experiment report: {write_results(out, results)}")
+        return 0
+    plan = make_plan(get_scale(args.scale), args.task, args.eval_task, args.ablation_task)
+    if args.action == "plan":
+        print_plan(plan)
+        return 0
+    argv = ["run", "--scale", args.scale, "--out", str(out)]
+    for flag, values in (
+        ("--task", args.task),
+        ("--eval-task", args.eval_task),
+        ("--ablation-task", args.ablation_task),
+    ):
+        for v in values or []:
+            argv += [flag, v]
+    if args.results:
+        argv += ["--results", args.results]
+    rc = run_study(plan, out, results, argv)
+    sys.stdout.flush()
+    return rc
