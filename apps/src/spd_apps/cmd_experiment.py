@@ -263,7 +263,10 @@ def evaluate(task: str, runs: dict[str, Path], out_dir: Path, scale, domain) -> 
     if domain.scene_config is not None and accepts_scene_config(EvalConfig):
         kwargs["scene_config"] = domain.scene_config
     config = EvalConfig(trials=scale.eval_trials, seed=EVAL_SEED_BASE, duration_s=duration_s, **kwargs)
-    policies = {name: PolicyRuntime.load(run) for name, run in runs.items()}
+    import torch
+
+    device = "cuda" if torch.cuda.is_available() else "cpu"  # the published model wants its GPU
+    policies = {name: PolicyRuntime.load(run, device=device) for name, run in runs.items()}
 
     def progress(done: int, total: int, name: str, r) -> None:
         print(
