@@ -178,3 +178,43 @@ def test_compiled_cuda_engine_bf16_graphs_matches_the_float32_full_forward(monke
     assert _rel_error(inc, full) < 3e-2
     eager = InferenceEngine(model, compile=False)  # the same bf16 numerics without compiled regions
     assert _rel_error(inc, _run_engine(eager, batch, noise)) < 1e-2
+
+
+def test_execute_steps_a_multiple_of_the_image_period_runs_whole_chunks_open_loop():
+    """c = 32 with execute_steps 16: a chunk is denoised on every 2nd image tick and its first 16 actions
+    returned (equal to the full forward's chunks 0 and 2); the image ticks between only observe."""
+    cfg = PolicyConfig.tiny(chunk_size=32, execute_steps=16, attn_window_steps=32)
+    model = make_policy(cfg)
+    batch = SyntheticTask(cfg, 1, seed=3).batch(0)
+    noise = torch.randn(1, cfg.n_image_steps, 32, cfg.action_dim, generator=torch.Generator().manual_seed(0))
+    full = model.sample_actions(batch, noise)
+    engine = InferenceEngine(model)
+    assert engine.act_every_image_ticks == 2
+    acted = {}
+    for t in range(cfg.seq_steps):
+        s, image_tick = t // cfg.image_every_steps, t % cfg.image_every_steps == 0
+        a = engine.step(
+            batch.proprio[:, t],
+            batch.prev_action[:, t],
+            float(batch.timestamps_s[0, t]),
+            images=batch.images[:, s] if image_tick else None,
+            noise=noise[:, s] if image_tick else None,
+        )
+        if a is not None:
+            acted[t] = a
+    assert sorted(acted) == [0, 16]
+    for t, a in acted.items():
+        torch.testing.assert_close(a, full[:, t // 8, :16], rtol=_TOLERANCE, atol=_TOLERANCE)
+    engine.reset()  # a new episode acts on its first image tick again
+    assert (
+        engine.step(batch.proprio[:, 0], batch.prev_action[:, 0], 0.0, images=batch.images[:, 0]) is not None
+    )
+
+
+def test_execute_steps_between_image_periods_are_refused():
+    from spd_policy._errors import InvalidConfigError
+
+    PolicyConfig.tiny(chunk_size=32, execute_steps=16)  # a multiple of the 8-step period: fine
+    PolicyConfig.tiny(chunk_size=32, execute_steps=7)  # within one period: fine (the queue holds the last)
+    with pytest.raises(InvalidConfigError, match="image_every_steps"):
+        PolicyConfig.tiny(chunk_size=32, execute_steps=12)

@@ -210,11 +210,14 @@ def test_compiled_blocks_train_like_the_eager_model_on_gpu(tmp_path):
 
 def test_config_flag_picks_the_preset_and_the_ablation_flags_are_recorded_in_the_run_config(tmp_path):
     argv = ["--config", "experiment", "--chunk-size", "32", "--window", "1", "--run-dir", str(tmp_path)]
+    argv_open_loop = [*argv, "--execute-steps", "32"]
     cfg = train_mod.config_from_args(train_mod.build_parser().parse_args(argv))
     assert cfg.model == PolicyConfig.experiment(chunk_size=32, attn_window_steps=1)
     assert cfg.model.vision.provider == "conv" and cfg.model_preset == "experiment" and cfg.batch_size == 8
     again = TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))  # as config.json stores it
     assert again == cfg and again.model.chunk_size == 32 and again.model.attn_window_steps == 1
+    open_loop = train_mod.config_from_args(train_mod.build_parser().parse_args(argv_open_loop))
+    assert open_loop.model == PolicyConfig.experiment(chunk_size=32, attn_window_steps=1, execute_steps=32)
     # --small stays an alias of --config small, --chunk of --chunk-size
     alias = train_mod.config_from_args(train_mod.build_parser().parse_args(["--small", "--chunk", "32"]))
     assert alias.model == PolicyConfig.small(chunk_size=32) and alias.model_preset == "small"

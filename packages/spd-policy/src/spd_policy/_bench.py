@@ -3,6 +3,7 @@
     spd-policy-bench --json                  # GPU training + GPU and CPU inference (CPU inference only without CUDA)
     spd bench policy --json                  # the same through the app
     spd-policy-bench --tiny --json           # seconds-long smoke run of every code path
+    spd-policy-bench --config experiment --cpu-train --batch-size 8 --json   # the CPU study's model on the CPU
 
 What is measured (defaults):
 - training: `Trainer.train_step` (forward, backward, clip, Muon + AdamW, EMA) of the published model at
@@ -11,7 +12,8 @@ What is measured (defaults):
   (precomputed bf16 patch features).
 - MFU = model FLOPs per step / step time / peak. Model FLOPs are counted analytically
   (:func:`count_flops`): matrix products of the frozen encoder's forward (x1), and of every trainable
-  part's forward and backward (x3), attention counting only the unmasked query-key pairs. Peak: the
+  part's forward and backward (x3; the trainable conv encoder is one of them), attention counting only
+  the unmasked query-key pairs. Peak: the
   dense bf16 rate of the device's datasheet (H100 SXM and H200: 989 TFLOP/s).
 - inference: :class:`InferenceEngine` at batch 1 with CPU-side inputs, the time to return to the caller:
   per tick (two tokens appended to the cache), per chunk (three camera encodes, pooling, cache append,
@@ -38,6 +40,17 @@ from spd_policy._inference import InferenceEngine
 from spd_policy._model import Policy, PolicyConfig, count_parameters, dense_mask
 from spd_policy._synthetic import SyntheticTask
 
+CONFIGS = {
+    "published": PolicyConfig,
+    "small": PolicyConfig.small,
+    "experiment": PolicyConfig.experiment,
+    "tiny": PolicyConfig.tiny,
+}
+"""`--config` names (as `spd train --config`)."""
+CONFIG_NOTES = {
+    "published": "published (222M: ViT-B/16 + 8-block trunk + action expert)",
+    "experiment": "experiment (1.82M, all trained: conv encoder + 4-block trunk + action expert)",
+}
 PEAK_BF16_DENSE_FLOPS = {"H100": 989e12, "H200": 989e12, "A100": 312e12}
 """Datasheet dense bf16 tensor-core rates (H100 SXM 989 TFLOP/s; H200 has the same compute)."""
 
@@ -54,12 +67,19 @@ def count_flops(cfg: PolicyConfig, batch_size: int) -> dict[str, float]:
     B, D, L = batch_size, cfg.d_model, cfg.n_layer
     v = cfg.vision
     E, P = v.embed_dim, v.n_patches
+    if v.trainable:  # the conv encoder: its convolutions, forward and backward like the rest
+        from spd_policy._conv_encoder import ConvEncoder
+
+        with torch.device("meta"):
+            per_image_conv = ConvEncoder(v).flops_per_frame()
     S, K, Q, c, T = cfg.n_image_steps, cfg.n_cameras, cfg.n_pool_queries, cfg.chunk_size, cfg.seq_steps
     A = cfg.action_dim
     n_vit = P + 1 + v.n_registers
     h_vit = int(E * v.mlp_ratio)
     per_image = v.depth * (2 * n_vit * (4 * E * E + 2 * E * h_vit) + 4 * n_vit * n_vit * E)
     per_image += 2 * P * 3 * v.patch_size**2 * E
+    if v.trainable:
+        per_image = per_image_conv
     encoder = B * S * K * per_image
     per_frame_xattn = 2 * (2 * Q * D * D) + 2 * (P * E * 2 * D) + 4 * Q * P * D
     pooling = B * S * K * per_frame_xattn * (1 + len(cfg.xattn_after))
@@ -73,11 +93,11 @@ def count_flops(cfg: PolicyConfig, batch_size: int) -> dict[str, float]:
     attention = B * 4 * D * ((L - 1) * pairs_all + pairs_act)
     io = B * 2 * (2 * T * A * D + S * K * Q * D * D + 2 * n_act * A * D)
     io += B * 2 * (S * (cfg.fourier_dim * D + D * D) + c * (cfg.chunk_pos_dim * D + D * D))
-    trainable = pooling + trunk + attention + io
+    trainable = pooling + trunk + attention + io + (encoder if v.trainable else 0)
     return {
         "encoder_forward_flops": float(encoder),
         "trainable_forward_flops": float(trainable),
-        "train_step_flops": float(encoder + 3 * trainable),
+        "train_step_flops": float((0 if v.trainable else encoder) + 3 * trainable),
         "tokens_per_window": float(n_obs + n_act),
     }
 
@@ -385,7 +405,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="spd-policy-bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing")
-    p.add_argument("--tiny", action="store_true", help="tiny model: a quick smoke run of every path")
+    p.add_argument(
+        "--config",
+        choices=tuple(CONFIGS),
+        default="published",
+        help="model configuration (PolicyConfig and its class methods)",
+    )
+    p.add_argument("--tiny", action="store_true", help="= --config tiny: a quick smoke run of every path")
+    p.add_argument("--chunk-size", type=int, choices=(8, 32), default=None, help="ablation: chunk size c")
+    p.add_argument("--window", type=int, choices=(1, 32), default=None, help="ablation: window w [steps]")
+    p.add_argument(
+        "--cpu-train",
+        action="store_true",
+        help="also time the training step on the CPU (online encoder, float32, SDPA), at --batch-size",
+    )
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--train-iters", type=int, default=10)
     p.add_argument("--warmup", type=int, default=3)
@@ -414,7 +447,16 @@ def build_parser() -> argparse.ArgumentParser:
 def run(argv: list[str] | None = None) -> dict[str, Any]:
     """Run the benchmark; returns one JSON-able dict (printed unless --quiet)."""
     args = build_parser().parse_args(list(argv or []))
-    cfg_fn = PolicyConfig.tiny if args.tiny else PolicyConfig
+    preset = "tiny" if args.tiny else args.config
+    overrides = {
+        k: v
+        for k, v in (("chunk_size", args.chunk_size), ("attn_window_steps", args.window))
+        if v is not None
+    }
+
+    def cfg_fn(**kw) -> PolicyConfig:
+        return CONFIGS[preset](**{**overrides, **kw})
+
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     has_cuda = torch.cuda.is_available()
     gpu = torch.device("cuda") if has_cuda else None
@@ -424,7 +466,9 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
     result: dict[str, Any] = {
         "device": _device_name(gpu) if gpu else _device_name(torch.device("cpu")),
         "torch": torch.__version__,
-        "config": "tiny" if args.tiny else "published (222M: ViT-B/16 + 8-block trunk + action expert)",
+        "config": CONFIG_NOTES.get(preset, preset),
+        "chunk_size": cfg.chunk_size,
+        "attn_window_steps": cfg.attn_window_steps,
         "parameters": params,
         "peak_bf16_flops_per_s": peak_flops(_device_name(gpu)) if gpu else None,
         "flops": count_flops(cfg, args.batch_size),
@@ -459,6 +503,26 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
             del model
         except Exception as e:
             result["errors"][f"infer_{dev.type}"] = f"{type(e).__name__}: {e}"
+            say(traceback.format_exc())
+        save()
+    if args.cpu_train and not args.no_train:
+        say(f"[bench] training online on the CPU, batch {args.batch_size} ...")
+        try:
+            with _threads(args.cpu_threads):
+                r = bench_training(
+                    cfg_fn(),
+                    torch.device("cpu"),
+                    args.batch_size,
+                    args.train_iters,
+                    args.warmup,
+                    "online",
+                    False,
+                )
+            r["threads"] = torch.get_num_threads() if args.cpu_threads is None else args.cpu_threads
+            result["train_cpu"] = r
+            say(f"[bench]   {r['train_step_ms']['p50']:.0f} ms/step on the CPU")
+        except Exception as e:
+            result["errors"]["train_cpu"] = f"{type(e).__name__}: {e}"
             say(traceback.format_exc())
         save()
     if gpu and not args.no_train:

@@ -81,6 +81,16 @@ class ConvEncoder(nn.Module):
 
     preprocess = DinoVisionTransformer.preprocess  # centre crop to cfg.crop_hw, ImageNet normalisation
 
+    def flops_per_frame(self) -> float:
+        """Multiply-add FLOPs (2 per multiply-add) of the convolutions of one frame's forward."""
+        h, w = self.cfg.crop_hw
+        flops = 0.0
+        for conv in [m for m in self.modules() if isinstance(m, nn.Conv2d)]:
+            (k, _), (st, _), (pad, _) = conv.kernel_size, conv.stride, conv.padding
+            h, w = (h + 2 * pad - k) // st + 1, (w + 2 * pad - k) // st + 1
+            flops += 2.0 * h * w * conv.out_channels * conv.in_channels * k * k
+        return flops
+
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         """(N, 3, h, w) normalised pixels -> (N, P, E) patch tokens, P = (h // p) * (w // p), row-major."""
         x = self.proj(self.stem(pixels))  # (N, E, h // p, w // p)

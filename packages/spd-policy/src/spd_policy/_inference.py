@@ -7,7 +7,14 @@ overwritten after it has left every future query's window. Slots are masked by t
 same rule the training mask uses, so the engine reproduces a full forward pass over the same history
 (tests/test_inference.py). On image ticks (chunk boundaries) it integrates the flow ODE with
 `n_euler_steps` Euler steps, the chunk tokens attending to the cache and to each other, and emits the
-first `execute_steps` actions.
+first `execute_steps` actions of the `chunk_size` it denoised.
+
+Which actions run (the c ablation): by default (`execute_steps` = 8 = `image_every_steps`) a chunk is
+denoised on every image tick and its first 8 actions are executed, for c = 8 and for c = 32 alike
+(receding horizon: with c = 32 the last 24 predicted actions are never executed, and the policy re-plans
+every 8 steps as with c = 8). With `execute_steps` a multiple of `image_every_steps` (e.g. 32 with
+c = 32), `step` denoises only on every (execute_steps / 8)-th image tick and returns `execute_steps`
+actions, which run open loop until the next; images are still observed (cached) every 8 steps.
 
 On CUDA (defaults) the engine runs a private copy of the policy whose matrix weights are stored in
 bf16 once (autocast would cast the float32 weights again in every call; the values are the same), the
@@ -155,6 +162,9 @@ class InferenceEngine:
         flow_t = [i * (1.0 / n_steps) for i in range(n_steps)]  # the flow times of Policy.sample_actions
         self._flow_t = torch.tensor(flow_t, device=dev).view(1, n_steps)
         self._graphs: dict[str, torch.cuda.CUDAGraph] = {}
+        self.act_every_image_ticks = max(1, cfg.execute_steps // cfg.image_every_steps)
+        """`step` denoises on every this-many-th image tick (1 unless execute_steps > image_every_steps)."""
+        self._image_ticks = 0
         self._obs_layer, self._euler_step = _obs_layer, _euler_step
         if self.compile:
             self._compile()
@@ -179,6 +189,7 @@ class InferenceEngine:
         self.ptr.zero_()
         self.origin_s = None
         self._last_pos = None
+        self._image_ticks = 0
 
     @torch.no_grad()
     def refresh_weights(self) -> None:
@@ -238,9 +249,15 @@ class InferenceEngine:
         images: torch.Tensor | None = None,
         noise: torch.Tensor | None = None,
     ) -> torch.Tensor | None:
-        """One control tick; on image ticks (chunk boundaries) returns the next actions, else None."""
+        """One control tick; on image ticks that start a chunk (every image tick, or every
+        `act_every_image_ticks`-th) returns the next (B, execute_steps, A) actions, else None."""
         self.observe(proprio, prev_action, timestamp_s, images)
-        return self.act(noise) if images is not None else None
+        if images is None:
+            return None
+        self._image_ticks += 1
+        if (self._image_ticks - 1) % self.act_every_image_ticks:
+            return None
+        return self.act(noise)
 
     # --- the engine's model: a private bf16 copy, compiled regions
 

@@ -72,7 +72,9 @@ class PolicyConfig:
     fourier_sigma: float = 4.0  # std of the Fourier frequencies; t in [0, 1] so a few cycles suffice
     chunk_pos_dim: int = 256  # sinusoidal embedding of the position inside the chunk
     n_euler_steps: int = 10  # flow ODE steps at inference
-    execute_steps: int = 8  # actions emitted per chunk (= image_every_steps with the defaults)
+    # actions executed per chunk: 8 = image_every_steps re-plans on every image step (c = 32 included: its
+    # first 8 run); a multiple of it (32 with c = 32) runs that many open loop (see _inference.py)
+    execute_steps: int = 8
     input_noise_std: float = 0.03  # Gaussian noise on normalised proprio / previous actions in training
     # --- implementation
     attention_backend: str = "auto"  # "auto" (flex on CUDA, SDPA on CPU), "flex", "sdpa"
@@ -92,6 +94,11 @@ class PolicyConfig:
         if self.execute_steps > self.chunk_size:
             raise InvalidConfigError(
                 f"execute_steps={self.execute_steps} exceeds chunk_size={self.chunk_size}"
+            )
+        if self.execute_steps > self.image_every_steps and self.execute_steps % self.image_every_steps:
+            raise InvalidConfigError(
+                f"execute_steps={self.execute_steps} must be at most image_every_steps="
+                f"{self.image_every_steps} or a multiple of it (chunks start on image steps)"
             )
 
     @property

@@ -4,7 +4,8 @@
 reads the normalisation it was trained with (`norm_stats.json` in the step folder) and wraps the
 rolling-KV-cache :class:`spd_policy._inference.InferenceEngine` (batch 1). `step` normalises the measured
 joints and the previous command, steps the engine and returns the next `execute_steps` actions in radians
-on image steps (every `image_every_steps`-th step since the reset), else None.
+on the image steps that start a chunk (every `image_every_steps`-th step since the reset; with
+`execute_steps` a multiple of it, every `execute_steps`-th), else None.
 
     runtime = PolicyRuntime.load("runs/pre")
     runtime.reset()

@@ -533,7 +533,14 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
         type=int,
         choices=(8, 32),
         default=None,
-        help="action chunk size c (ablation); 8 actions of each chunk are executed either way",
+        help="action chunk size c (ablation); the first --execute-steps of each chunk are executed",
+    )
+    p.add_argument(
+        "--execute-steps",
+        type=int,
+        default=None,
+        help="actions executed per chunk (default 8: re-plan on every image step; 32 with --chunk-size 32: "
+        "whole chunks open loop)",
     )
     p.add_argument("--encoder-mode", choices=ENCODER_MODES, default="online")
     p.add_argument(
@@ -604,6 +611,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         model_kw["attn_window_steps"] = args.window
     if args.chunk is not None:
         model_kw["chunk_size"] = args.chunk
+    if getattr(args, "execute_steps", None) is not None:
+        model_kw["execute_steps"] = args.execute_steps
     preset = _model_preset(args)
     model = {
         "published": PolicyConfig,
