@@ -3,8 +3,12 @@
     spd train --dataset runs/demo/dataset --small --steps 200 --run-dir runs/small
     spd train --synthetic --tiny --steps 200 --run-dir runs/tiny        CPU smoke run, no data
     spd train --dataset DATA --run-dir runs/pre                          the published 222M configuration
+    spd train --dataset DATA --config experiment --chunk-size 32 --window 1 --run-dir runs/exp
+                                     the CPU study's 1.82M model (trainable conv encoder), one w/c variant
 
-Every spd-policy training flag applies (below); `--dataset` feeds spd-data's window loader
+`--config {published,small,experiment,tiny}` picks the model (`--small` = `--config small`); `--chunk-size`
+{8, 32}, `--window` {1, 32} and `--execute-steps` are the ablation switches; all of them land in the run's
+`config.json` (`model_preset`, `model`). Every spd-policy training flag applies (below); `--dataset` feeds spd-data's window loader
 (`spd_data.policy_source`: windows of the model's `seq_steps`), whose normalisation statistics the
 checkpoints carry (`norm_stats.json`), so that `spd deploy`, `spd eval` and `spd serve` normalise exactly as
 training did. With `--dataset`, the training augmentations run on every batch on the training device
