@@ -162,7 +162,6 @@ SIZE_CHANGES: tuple[SizeChange, ...] = (
     SizeChange(r"bottle_\d+/radius_m", -1, "bottle body radius (half-width) [m], per shape"),
     SizeChange(r"bottle_\d+/body_height_m", +1, "bottle body height [m], per shape"),
     SizeChange(r"bottle_\d+/neck_height_m", +1, "bottle neck height [m]"),
-    SizeChange(r"bin/wall_height_m", -1, "bin wall height [m]"),
     SizeChange(r"block_\d+/edge_m", -1, "letter block edge [m]"),
     SizeChange(r"spelling/edge_m", -1, "letter block edge, shared set [m]"),
 )
