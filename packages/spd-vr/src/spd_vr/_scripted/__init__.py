@@ -11,6 +11,7 @@ from __future__ import annotations
 from spd_vr._errors import UnknownScriptedTask
 from spd_vr._scripted.bottles import bottles_toss
 from spd_vr._scripted.bottles_more import bottle_on_mark
+from spd_vr._scripted.dishes import rack_dishes
 from spd_vr._scripted.jenga import jenga_push
 from spd_vr._scripted.mugs import mug_lift
 from spd_vr._scripted.mugs_more import mug_across
@@ -20,6 +21,7 @@ from spd_vr._scripted.spelling import spelling_first_letter
 SCRIPTS: dict[str, Script] = {
     "bottles_stand_on_mark": bottle_on_mark,
     "bottles_toss_in_bin": bottles_toss,
+    "dishes_rack_dishes": rack_dishes,
     "jenga_tower_extract": jenga_push,
     "mugs_hang_mug": mug_lift,
     "mugs_move_across": mug_across,

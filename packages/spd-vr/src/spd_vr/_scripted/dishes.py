@@ -1,0 +1,227 @@
+"""Dishes: lift the plates off the table (plate racking's first stage, per plate).
+
+An operator script (see `spd_vr._scripted.operator`): a generator yielding once per 60 Hz tick. It looks at
+the scene (object poses from the sim), chooses with its own randomness (`op.rng`, from the episode seed) and
+moves its hands; only wrist poses and hand keypoints leave it, through the retargeter.
+
+A plate lies flat (4-6 mm thick, rim edge 4-17 mm above the table) and weighs 0.2-0.6 kg: no fingertip gets
+under it from above, a fingertip pressing its rim does not tip it (it needs 1.2-2.3x the plate's weight at the
+very edge), and a squeeze of the rim edges between both hands' fingertips slides up over the rim. What works
+is the hook of `hook_lift`: one hand's curled fingers come in at the table under the plate's outer rim edge
+while the other hand's index fingertip holds the opposite rim down as a stop, and the hook raises its edge
+on an arc about that stop, so the plate stands up on its far edge.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Generator, Iterator
+
+import numpy as np
+
+from spd_vr._scripted.mugs import tips_shape
+from spd_vr._scripted.operator import Operator, hand_shape, rot_axis
+
+
+@dataclasses.dataclass(frozen=True)
+class PlateView:
+    """What the operator knows about a plate: body name, sizes [m] and rim angle [rad] (from the task sample)."""
+
+    body: str
+    radius_m: float
+    well_radius_m: float
+    thickness_m: float
+    rim_angle_rad: float
+
+    @property
+    def rim_rise_m(self) -> float:
+        """Height of the rim's outer edge above the well's top face [m]."""
+        return (self.radius_m - self.well_radius_m) * float(np.tan(self.rim_angle_rad))
+
+    def rim_top_z_m(self, radial_m: float) -> float:
+        """Height of the rim's top face [m] at `radial_m` from the centre, plate lying flat."""
+        return self.thickness_m + max(0.0, radial_m - self.well_radius_m) * float(np.tan(self.rim_angle_rad))
+
+
+def plate_view(op: Operator, body: str) -> PlateView:
+    v = op.scene.sample.values
+    r = float(v[f"{body}/radius_m"])
+    return PlateView(
+        body,
+        r,
+        r * float(v[f"{body}/well_fraction"]),
+        float(v[f"{body}/thickness_m"]),
+        float(v[f"{body}/rim_angle_rad"]),
+    )
+
+
+def fingers_down_frame(inward_xy: np.ndarray, tilt_rad: float = 0.0) -> np.ndarray:
+    """Wrist orientation: fingers pointing down, palm facing `inward_xy` (horizontal); with `tilt_rad` the
+    fingertips swing out away from it (the palm turns down towards the plate, the curled fingers scoop in)."""
+    x = np.array([inward_xy[0], inward_xy[1], 0.0])
+    x /= np.linalg.norm(x)
+    z = np.array([0.0, 0.0, -1.0])
+    R = np.stack([x, np.cross(z, x), z], axis=1)
+    return rot_axis(R[:, 1], -tilt_rad) @ R
+
+
+def palm_down_frame(yaw_rad: float, pitch_rad: float = 0.0) -> np.ndarray:
+    """Wrist orientation: palm down (wrist x = world -z), fingers at world yaw `yaw_rad`, pitched `pitch_rad`
+    down."""
+    x = np.array([0.0, 0.0, -1.0])
+    z = np.array([np.cos(yaw_rad), np.sin(yaw_rad), 0.0])
+    R = np.stack([x, np.cross(z, x), z], axis=1)
+    return rot_axis(R[:, 1], pitch_rad) @ R
+
+
+HOOK_TIPS_M = np.array(
+    [
+        [0.05, 0.01, 0.105],  # thumb, beside the index (y mirrored per side)
+        [0.045, 0.025, 0.15],
+        [0.045, 0.0, 0.15],
+        [0.045, -0.022, 0.15],
+        [0.045, -0.043, 0.15],
+    ]
+)
+"""Fingertips (thumb..pinky) of the hook in the right hand's wrist frame [m]: fingers curled volar."""
+
+
+def hook_tips(side: str, open_m: float = 0.0, thumb_up_m: float = 0.0) -> np.ndarray:
+    """(5, 3) hook fingertips in `side`'s wrist frame; fingers `open_m` less curled, thumb `thumb_up_m` back."""
+    t = HOOK_TIPS_M.copy()
+    t[:, 1] *= 1.0 if side == "right" else -1.0
+    t[1:, 0] -= open_m
+    t[0, 2] -= thumb_up_m
+    return t
+
+
+@dataclasses.dataclass(frozen=True)
+class HookTry:
+    """One hook lift, drawn per attempt from the operator's seed."""
+
+    hook_in_m: float
+    """How far inside the rim edge the hook's fingertips go, at the table."""
+    hook_z_m: float
+    """Height of the hook's target point (between the index and middle fingertips) as it comes in under the
+    rim: about the rim's rise, 7-14 mm."""
+    stop_in_m: float
+    """The stop's index fingertip this far inside the opposite rim edge."""
+    arc_rad: float
+    """The hook's arc about the stop (pi/2: the edge straight above the stop)."""
+    arc_s: float
+    """Duration of the arc [s]."""
+
+
+LIFTED_M = 0.05
+"""The plate's centre of mass rose this far: lifted (the rubric's `LIFT_HEIGHT_M`)."""
+MAX_ATTEMPTS = 4
+RIM_TIE_M = 0.002
+"""Rim heights [m] within about this of each other count as equal when choosing the first plate."""
+
+
+def com_z_m(op: Operator, body: str) -> float:
+    import mujoco
+
+    i = mujoco.mj_name2id(op.scene.model, mujoco.mjtObj.mjOBJ_BODY, body)
+    return float(op.scene.data.xipos[i, 2])
+
+
+def rack_dishes(op: Operator) -> Iterator[None]:
+    """Lift each plate in turn with `hook_lift` (rubric stage "lifted", one point per plate), retrying a
+    plate that stayed down with a fresh hook. Which plate goes first and every hook's depth, height, arc and
+    speed come from the seed; the hook is the plate's own-side hand (the other one cannot reach across), the
+    stop is the other hand. Racking (standing the plate in a slot) is not reached yet."""
+    rng = op.rng
+    speed = float(rng.uniform(0.9, 1.15))
+    plates = [o.body for o in op.scene.objects if o.free and o.body.startswith("plate_")]
+    # The plate with the higher rim first (the hook gets under it more surely); near-equal rims: either.
+    rise = {p: plate_view(op, p).rim_rise_m for p in plates}
+    order = sorted(rng.permutation(plates), key=lambda p: -round(rise[p] / RIM_TIE_M))
+    z0 = {p: com_z_m(op, p) for p in plates}
+    queue = list(order)  # a plate that stayed down goes to the back of the queue
+    for _ in range(MAX_ATTEMPTS):
+        if not queue:
+            break
+        body = queue.pop(0)
+        plate = plate_view(op, body)
+        hook = HookTry(
+            hook_in_m=float(rng.uniform(0.015, 0.03)),
+            hook_z_m=float(np.clip(plate.rim_rise_m + rng.uniform(-0.002, 0.003), 0.007, 0.014)),
+            stop_in_m=float(rng.uniform(0.008, 0.014)),
+            arc_rad=float(np.radians(rng.uniform(105.0, 115.0))),
+            arc_s=float(rng.uniform(5.0, 6.0)),
+        )
+        up = yield from hook_lift(op, plate, hook, speed, z0[body])
+        yield from let_go(op, speed)
+        if not up:
+            queue.append(body)
+
+
+def hook_lift(
+    op: Operator, plate: PlateView, hook: HookTry, speed: float, z0_m: float
+) -> Generator[None, None, bool]:
+    """Tip `plate` up on its far edge: the stop's index fingertip holds the rim nearest the midline down, the
+    hook's curled fingers come in at the table under the outer rim and raise it on an arc about the stop.
+    Returns whether the plate's centre of mass rose `LIFTED_M` above `z0_m` (the operator sees it stand up)."""
+    c, _ = op.body_pose(plate.body)
+    hooker = "left" if c[1] > 0 else "right"
+    stopper = "right" if hooker == "left" else "left"
+    out = np.array([0.0, np.sign(c[1]) or 1.0, 0.0])  # from the plate's centre to the hooked edge
+    point = hand_shape(stopper, rest=1.0, index=0.0, thumb=0.9)
+    yield from op.move(stopper, 0.5 * speed, shape=point)
+    op.set_point(stopper, op.point_offset(stopper, op.fingertip(stopper, "index")))
+    op.servo[stopper] = True
+    # (A stop fingertip on the table outside the rim instead held the plate less well: 1 lift in 6 seeds
+    # against 3 in 6, first attempts.)
+    p_stop = c - out * (plate.radius_m - hook.stop_in_m)
+    z_stop = plate.rim_top_z_m(plate.radius_m - hook.stop_in_m) - 0.015  # pressing into the rim
+    R_stop = palm_down_frame(float(np.arctan2(out[1], out[0])), pitch_rad=0.7)
+    R_hook = fingers_down_frame(-out, tilt_rad=0.3)
+    edge = c + out * plate.radius_m
+    tips_open = hook_tips(hooker, open_m=0.03, thumb_up_m=0.04)
+    yield from op.move(hooker, 0.5 * speed, shape=tips_shape(hooker, tips_open))
+    op.set_point(hooker, np.mean(tips_open[1:3], axis=0))
+    op.servo[hooker] = True
+    yield from op.move_both(
+        {
+            stopper: (p_stop + [0.0, 0.0, 0.05], R_stop, None),
+            hooker: (edge + out * 0.02 + [0.0, 0.0, 0.10], R_hook, None),
+        },
+        1.5 * speed,
+    )
+    yield from op.move(stopper, 0.8 * speed, p_world_m=np.r_[p_stop[:2], z_stop])
+    yield from op.wait(0.5)
+    yield from op.move(hooker, 1.0 * speed, p_world_m=edge + out * 0.02 + [0.0, 0.0, hook.hook_z_m])
+    yield from op.move(hooker, 0.8 * speed, p_world_m=edge - out * hook.hook_in_m + [0.0, 0.0, hook.hook_z_m])
+    yield from op.move(hooker, 0.6 * speed, shape=tips_shape(hooker, hook_tips(hooker)))
+    yield from op.wait(0.3)
+    # The hooked edge goes round the stop (the plate stands up on its far edge); the hand keeps its orientation
+    # (turning it with the plate lets the rim slip off the fingertips).
+    pivot = c - out * plate.radius_m + [0.0, 0.0, 0.005]
+    axis = np.cross(out, [0.0, 0.0, 1.0])
+    p0 = op.target[hooker].p_world_m.copy()
+    n = 10
+    for k in range(1, n + 1):
+        goal = pivot + rot_axis(axis, hook.arc_rad * k / n) @ (p0 - pivot)
+        yield from op.move(hooker, hook.arc_s / n * speed, p_world_m=goal)
+    yield from op.wait(0.5)
+    return com_z_m(op, plate.body) > z0_m + LIFTED_M
+
+
+def let_go(op: Operator, speed: float) -> Iterator[None]:
+    """Open both hands, raise them and bring them back to their home poses."""
+    for s in op.target:
+        op.servo[s] = False
+        op.correction[s] = np.zeros(3)
+    opened = {s: hand_shape(s, rest=0.0, thumb=0.2) for s in op.target}
+    yield from op.move_both({s: (None, None, opened[s]) for s in op.target}, 0.5 * speed)
+    yield from op.move_both(
+        {s: (op.target[s].p_world_m + [0.0, 0.0, 0.08], None, None) for s in op.target}, 0.8 * speed
+    )
+    for s in op.target:
+        op.set_point(s, np.zeros(3))
+    home = op.home
+    yield from op.move_both(
+        {s: (home[s].p_world_m, home[s].R_world, home[s].shape) for s in op.target}, 1.2 * speed
+    )
+    yield from op.wait(0.3)
