@@ -7,7 +7,7 @@ Pre-training data is collected in the source domain (`SceneConfig.domain = None`
 at scene build time, every visual and geometric property the real robot would see differently:
 
 - object dimensions (`SIZE_CHANGES`): drawn at and beyond one edge of their source range instead of inside
-  it (larger mugs with a deeper, thicker handle; cups with more taper; plates with a wider well, steeper
+  it (narrower, squatter mugs with a deeper, taller, thicker handle; cups with more taper; plates with a wider well, steeper
   rim and larger radius; slimmer, taller bottles; smaller letter blocks; longer, thicker, narrower bricks);
 - object and table colours (`TARGET_PALETTES`, a palette per object family, none within
   `MIN_PALETTE_DISTANCE` of its source palette), the objects' specular highlights, and a wood-plank
@@ -147,7 +147,7 @@ class SizeChange:
 
 
 SIZE_CHANGES: tuple[SizeChange, ...] = (
-    SizeChange(r"mug_\d+/radius_m", +1, "mug outer radius [m]"),
+    SizeChange(r"mug_\d+/radius_m", -1, "mug outer radius [m] (narrower mugs)"),
     SizeChange(r"mug_\d+/height_m", -1, "mug height [m] (squatter mugs)"),
     SizeChange(r"mug_\d+/handle_reach_m", +1, "mug handle inside depth [m]"),
     SizeChange(r"mug_\d+/handle_half_height_fraction", +1, "mug handle inside half-height / mug height"),
