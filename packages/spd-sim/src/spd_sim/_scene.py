@@ -202,7 +202,8 @@ def compile_scene(
     add_table(spec, sampler)
     add_robot(spec, config.robot)
     domain = scene_domain(config.domain, sampler)
-    objects = builder(spec, sampler if domain is None else TargetSampler(sampler, domain), dict(options or {}))
+    builder_sampler = sampler if domain is None else TargetSampler(sampler, domain)
+    objects = builder(spec, builder_sampler, dict(options or {}))
     if domain is not None:
         apply_target_domain(spec, sampler, objects, domain)
     apply_physics_options(spec, config.physics)
