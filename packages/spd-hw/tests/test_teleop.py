@@ -16,10 +16,10 @@ import json
 import signal
 import time
 
-import h5py
 import numpy as np
 import pytest
 
+import spd_data
 from spd_hw import _messages as messages
 from spd_hw import _wire as wire
 from spd_hw._messages import Safety, SimFault
@@ -69,14 +69,24 @@ def run(tmp_path_factory):
             assert elapsed < PHASE_TIMEOUT_S, f"timed out waiting for {what}"
             time.sleep(0.02)
 
-    streams = ("command", "left_arm", "right_arm", "left_hand", "right_hand", "cam_top", "cam_left_wrist",
-               "cam_right_wrist")
+    streams = (
+        "command",
+        "left_arm",
+        "right_arm",
+        "left_hand",
+        "right_hand",
+        "cam_top",
+        "cam_left_wrist",
+        "cam_right_wrist",
+    )
     raw = fuzz._publisher()
 
     def send_malformed():
         raw.send_multipart([b"command", b"{not json", b""])
         raw.send_multipart(wire.encode("command", 0, time.monotonic_ns(), {"q_rad": np.zeros(3)}))
-        raw.send_multipart(wire.encode("command", 0, time.monotonic_ns(), {"q_rad": np.zeros(56, np.float32)}))
+        raw.send_multipart(
+            wire.encode("command", 0, time.monotonic_ns(), {"q_rad": np.zeros(56, np.float32)})
+        )
         hdr = {
             "v": 1,
             "topic": "command",
@@ -103,7 +113,9 @@ def run(tmp_path_factory):
 
     try:
         # Normal teleop: enough of every stream for the rate and tracking tests.
-        wait(3.0, lambda: samples("left_arm") >= 120 and min(samples(s) for s in streams) >= 6, "normal teleop")
+        wait(
+            3.0, lambda: samples("left_arm") >= 120 and min(samples(s) for s in streams) >= 6, "normal teleop"
+        )
         marks["faults_on"] = time.monotonic_ns()
         marks["left_arm_at_faults_on"] = samples("left_arm")
         fuzz.publish_msg(SimFault.make("garbage_frames", True), topic=SimFault.topic("left"))
@@ -147,8 +159,12 @@ def run(tmp_path_factory):
 
 
 def _stream(ep, name):
-    with h5py.File(ep / f"{name}.h5", "r") as f:
-        return {k: f[k][:] for k in f}
+    """The recorded rows of one stream (below `n_rows`, as spd-data reads them: the first episode's files
+    were left open by a SIGKILL, so datasets may be allocated past the file's recorded end); the crash-safety
+    promise is that no row below `n_rows` is lost."""
+    st = spd_data.read_real_stream(ep / f"{name}.h5", expect_stream=name)
+    assert st.lost_rows == 0, (ep.name, name, st.lost_rows)
+    return {"t_ns": st.t_ns, **st.data}
 
 
 def test_two_episodes_were_recorded_and_the_first_survived_the_recorder_kill(run):
@@ -170,7 +186,6 @@ def test_episode_metadata_names_operator_task_calibration_and_versions(run):
 
 
 def test_spd_data_reads_both_episodes(run):
-    spd_data = pytest.importorskip("spd_data")
     first, second = run["episodes"]
     ep1 = spd_data.read_real_episode(first, allow_incomplete=True)
     ep2 = spd_data.read_real_episode(second)
