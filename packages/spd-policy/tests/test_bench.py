@@ -29,3 +29,19 @@ def test_peak_flops_are_known_for_hopper_cards():
     assert bench.peak_flops("NVIDIA H100 80GB HBM3") == 989e12
     assert bench.peak_flops("NVIDIA H200") == 989e12
     assert bench.peak_flops("cpu") is None
+
+
+def test_the_trainable_conv_encoder_counts_forward_and_backward_in_the_experiment_step():
+    f = bench.count_flops(PolicyConfig.experiment(), 8)
+    # per 168 x 224 frame: 5x5/4 conv 3->16 at 42 x 56, 7x7/7 16->64, 3x3 64->64 and 1x1 64->64 at 6 x 8
+    per_frame = 2 * (42 * 56 * 16 * 3 * 25 + 48 * 64 * 16 * 49 + 48 * 64 * 64 * 9 + 48 * 64 * 64)
+    assert f["encoder_forward_flops"] == pytest.approx(8 * 8 * 3 * per_frame, rel=1e-6)
+    assert f["train_step_flops"] == pytest.approx(3 * f["trainable_forward_flops"], rel=1e-9)
+    assert f["trainable_forward_flops"] > f["encoder_forward_flops"]  # the encoder is part of it
+
+
+def test_cpu_train_times_the_training_step_of_the_chosen_config(capsys):
+    argv = ["--tiny", "--quiet", "--cpu-train", "--batch-size", "2", "--train-iters", "1", "--warmup", "0"]
+    result = bench.run([*argv, "--chunk-size", "32", "--cpu-infer-chunks", "1", "--cpu-threads", "1"])
+    assert result["errors"] == {} and result["chunk_size"] == 32
+    assert result["train_cpu"]["train_step_ms"]["n"] == 1 and result["train_cpu"]["batch_size"] == 2

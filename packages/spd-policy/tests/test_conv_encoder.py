@@ -230,3 +230,18 @@ def test_experiment_ablation_trains_a_step_and_runs_an_inference_step(window, ch
     actions = engine.step(batch.proprio[:, 0], batch.prev_action[:, 0], 0.0, images=batch.images[:, 0])
     # c = 32 predicts 32 actions per chunk; the first execute_steps = 8 run before the next image step
     assert actions.shape == (1, cfg.execute_steps, 56) == (1, 8, 56) and torch.isfinite(actions).all()
+
+
+def test_a_runtime_with_whole_chunks_open_loop_returns_actions_only_when_a_chunk_starts():
+    cfg = _tiny_conv_cfg(chunk_size=32, execute_steps=16)
+    runtime = PolicyRuntime(make_policy(cfg), Normalization.identity(cfg.action_dim))
+    runtime.reset()
+    h, w = cfg.image_hw
+    images = np.zeros((cfg.n_cameras, h, w, 3), dtype=np.uint8)
+    q = np.zeros(cfg.action_dim)
+    returned = {}
+    for k in range(cfg.seq_steps):
+        out = runtime.step(q, q, k / cfg.rate_hz, images if runtime.is_image_step() else None)
+        if out is not None:
+            returned[k] = out.shape
+    assert returned == {0: (16, 56), 16: (16, 56)}  # image steps 8 and 24 only observe
