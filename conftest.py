@@ -34,6 +34,28 @@ CHROMIUM_ARGS = [
 ]
 
 
+BROWSER_TIMEOUT_MS = 180_000
+"""Every Playwright wait of a page (navigation, selectors, functions, clicks, screenshots): far above what an
+idle box needs (seconds), so a loaded 2-core box (Chromium's software GL beside the simulation) makes a browser
+test slower, never a failure. Pages come from the `browser` fixture with this default; tests pass no timeout."""
+
+
+class _Browser:
+    """The Playwright Browser, with `new_page` giving pages whose waits default to `BROWSER_TIMEOUT_MS`."""
+
+    def __init__(self, browser):
+        self._browser = browser
+
+    def new_page(self, **kwargs):
+        page = self._browser.new_page(**kwargs)
+        page.set_default_timeout(BROWSER_TIMEOUT_MS)
+        page.set_default_navigation_timeout(BROWSER_TIMEOUT_MS)
+        return page
+
+    def __getattr__(self, name):
+        return getattr(self._browser, name)
+
+
 def chromium_path() -> str | None:
     for name in ("chromium", "chromium-browser"):
         path = shutil.which(name)
@@ -57,7 +79,7 @@ def browser():
 
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS, headless=True)
-        yield b
+        yield _Browser(b)
         b.close()
 
 

@@ -215,7 +215,6 @@ def test_webxr_page_shows_the_colours_and_textures_mujoco_renders(browser, retar
             "window.spdVr.state.meshesReceived === window.spdVr.state.bodies && "
             "window.spdVr.state.texturesReceived === window.spdVr.state.textures && "
             "window.spdVr.state.posesReceived > 3",
-            timeout=60_000,
         )
         page.evaluate(
             f"window.spdVr.setView({CAMERA_POSITION_M.tolist()}, {CAMERA_TARGET_M.tolist()}, {FOVY_DEG})"
@@ -227,7 +226,7 @@ def test_webxr_page_shows_the_colours_and_textures_mujoco_renders(browser, retar
             "document.getElementById('enter-vr') && (document.getElementById('enter-vr').style.display='none')"
         )
         n = page.evaluate("window.spdVr.state.rendered")
-        page.wait_for_function(f"window.spdVr.state.rendered > {n + 3}", timeout=30_000)
+        page.wait_for_function(f"window.spdVr.state.rendered > {n + 3}")
         shot = _png(page.screenshot(path=str(tmp_path / f"{scene_name}_webxr.png")))
         scene = server.sim.collection.scene
         mj_rgb, mj_geom = _mujoco_render(scene, tmp_path, scene_name)
@@ -254,8 +253,8 @@ def test_viser_view_shows_the_colours_and_textures_mujoco_renders(browser, free_
     try:
         view = SceneView(server, scene.model, show_cameras=False)
         view.update(scene.data)
-        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load", timeout=60_000)
-        page.wait_for_selector("canvas", timeout=60_000)
+        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load")
+        page.wait_for_selector("canvas")
         deadline = time.monotonic() + 30
         while not server.get_clients():
             assert time.monotonic() < deadline, "the page never connected"

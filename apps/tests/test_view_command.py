@@ -41,8 +41,8 @@ def test_spd_view_serves_the_jenga_scene(browser, free_port):
         html = _wait_for_http(f"http://127.0.0.1:{free_port}/", proc)
         assert "<html" in html.lower()
         page = browser.new_page(viewport={"width": 800, "height": 600})
-        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load", timeout=60_000)
-        page.wait_for_selector("canvas", timeout=60_000)
+        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load")
+        page.wait_for_selector("canvas")
         time.sleep(6)
         import cv2
 

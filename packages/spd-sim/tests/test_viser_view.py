@@ -52,8 +52,8 @@ def test_viser_page_renders_the_scene_in_chromium(browser, free_port, tmp_path):
     try:
         assert ready.wait(60)
         page = browser.new_page(viewport={"width": 960, "height": 640})
-        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load", timeout=60_000)
-        page.wait_for_selector("canvas", timeout=60_000)
+        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load")
+        page.wait_for_selector("canvas")
         time.sleep(6)  # meshes arrive over the WebSocket; SwiftShader draws them
         png = page.screenshot(path=str(tmp_path / "viser.png"))
         empty = browser.new_page(viewport={"width": 960, "height": 640})

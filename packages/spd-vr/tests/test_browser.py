@@ -65,20 +65,18 @@ def test_page_enters_the_emulated_immersive_session_and_its_hands_drive_the_robo
     page.wait_for_function(
         "window.spdVr && window.spdVr.state.scene && "
         "window.spdVr.state.meshesReceived === window.spdVr.state.bodies && window.spdVr.state.posesReceived > 5",
-        timeout=60_000,
     )
-    page.wait_for_selector("#enter-vr:not([disabled])", timeout=30_000)
+    page.wait_for_selector("#enter-vr:not([disabled])")
     page.click("#enter-vr")  # a real click: requestSession needs user activation
     page.wait_for_function(
         "window.spdVr.state.xrSession && window.spdVr.state.xrFrames > 10 && window.spdVr.state.handsSent > 10",
-        timeout=60_000,
     )
     s = _state(page)
     assert s["lastHandFlags"] == 7  # head + both hands, 25 joints each
     assert s["rendered"] > 10 and s["canDrive"] and not errors
     page.evaluate("window.__iwer.quaternion.set(-0.3827, 0, 0, 0.9239)")  # look 45 degrees down
     n = s["rendered"]
-    page.wait_for_function(f"window.spdVr.state.rendered > {n + 10}", timeout=30_000)
+    page.wait_for_function(f"window.spdVr.state.rendered > {n + 10}")
     assert _drawn_fraction(page.screenshot()) > 0.2  # the XR views show the table and the robot
 
     deadline = time.monotonic() + 30
@@ -118,7 +116,6 @@ def test_desktop_fallback_renders_the_scene_read_only(browser, make_server):
     page.wait_for_function(
         "window.spdVr && window.spdVr.state.scene && window.spdVr.state.posesReceived > 5 && "
         "window.spdVr.state.rendered > 5",
-        timeout=60_000,
     )
     s = _state(page)
     assert not s["canDrive"] and not s["xrSession"] and s["handsSent"] == 0
@@ -149,14 +146,13 @@ def test_page_reconnects_and_reloads_the_scene_after_a_server_restart(browser, r
     page = browser.new_page(viewport={"width": 320, "height": 200})
     try:
         page.goto(server.url)
-        page.wait_for_function("window.spdVr && window.spdVr.state.posesReceived > 5", timeout=60_000)
+        page.wait_for_function("window.spdVr && window.spdVr.state.posesReceived > 5")
         server.stop()
-        page.wait_for_function("!window.spdVr.state.connected", timeout=30_000)
+        page.wait_for_function("!window.spdVr.state.connected")
         server = serve()
         page.wait_for_function(
             "window.spdVr.state.connections === 2 && window.spdVr.state.connected && "
             "window.spdVr.state.meshesReceived === window.spdVr.state.bodies && window.spdVr.state.posesReceived > 5",
-            timeout=60_000,
         )
     finally:
         page.close()
@@ -185,9 +181,9 @@ def test_with_a_headset_driving_the_debug_view_gizmos_do_not_until_handed_over(
         _wait(lambda: server.sim.active_source == "gizmos", "no headset: the gizmos should drive")
         page.add_init_script(iwer_script)
         page.goto(server.url)
-        page.wait_for_selector("#enter-vr:not([disabled])", timeout=60_000)
+        page.wait_for_selector("#enter-vr:not([disabled])")
         page.click("#enter-vr")
-        page.wait_for_function("window.spdVr.state.handsSent > 10", timeout=60_000)
+        page.wait_for_function("window.spdVr.state.handsSent > 10")
         _wait(lambda: server.sim.active_source == "headset", "the headset never took control")
         # Gizmo frames keep coming (60 Hz) but none is applied while the headset drives.
         sent, dropped = debug.frames_sent, server.sim.frames_dropped["gizmos"]
@@ -207,10 +203,10 @@ def test_with_a_headset_driving_the_debug_view_gizmos_do_not_until_handed_over(
             time.sleep(0.03)
         _wait(lambda: scene.data.site_xpos[site][2] - p0[2] > 0.08, "the wrist did not follow the headset")
         # The debug view (in the browser) says who drives; its button hands control to the gizmos.
-        viser_page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load", timeout=60_000)
-        viser_page.get_by_text("Driving: the headset").wait_for(timeout=60_000)
+        viser_page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load")
+        viser_page.get_by_text("Driving: the headset").wait_for()
         viser_page.screenshot(path=str(tmp_path / "debug_view_headset.png"))
-        viser_page.get_by_role("button", name=HAND_OVER_LABELS["gizmos"]).click(force=True, timeout=60_000)
+        viser_page.get_by_role("button", name=HAND_OVER_LABELS["gizmos"]).click(force=True)
         _wait(
             lambda: server.sim.active_source == "gizmos",
             "the hand-over button did not give the gizmos control",
@@ -218,9 +214,9 @@ def test_with_a_headset_driving_the_debug_view_gizmos_do_not_until_handed_over(
         _wait(
             lambda: server.sim.hand_seq_applied >= HEADSET_SEQ_BASE, "no gizmo frame applied after hand-over"
         )
-        viser_page.get_by_text("Driving: the gizmos").wait_for(timeout=30_000)
+        viser_page.get_by_text("Driving: the gizmos").wait_for()
         viser_page.screenshot(path=str(tmp_path / "debug_view_gizmos.png"))
-        viser_page.get_by_role("button", name=HAND_OVER_LABELS["headset"]).click(force=True, timeout=60_000)
+        viser_page.get_by_role("button", name=HAND_OVER_LABELS["headset"]).click(force=True)
         _wait(lambda: server.sim.active_source == "headset", "control did not go back to the headset")
         page.screenshot(path=str(tmp_path / "headset.png"))
     finally:

@@ -57,13 +57,13 @@ def test_scrubbing_in_the_browser_updates_cameras_info_and_plot_cursor(
     page = browser.new_page(viewport={"width": 1000, "height": 900})
     try:
         assert ready.wait(120), "the episode viewer never came up"
-        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load", timeout=60_000)
-        page.get_by_text("tick 0 /").wait_for(timeout=60_000)
+        page.goto(f"http://127.0.0.1:{free_port}/", wait_until="load")
+        page.get_by_text("tick 0 /").wait_for()
         page.screenshot(path=str(tmp_path / "episode_tick0.png"))
-        page.get_by_role("slider").first.wait_for(timeout=60_000)
+        page.get_by_role("slider").first.wait_for()
         page.evaluate("document.querySelector('[role=slider]').focus()")
         page.keyboard.press("End")  # the last tick, chosen in the browser
-        page.get_by_text(f"tick {_n_ticks(path) - 1} /").wait_for(timeout=60_000)
+        page.get_by_text(f"tick {_n_ticks(path) - 1} /").wait_for()
         page.screenshot(path=str(tmp_path / "episode_last_tick.png"))
     finally:
         page.close()
