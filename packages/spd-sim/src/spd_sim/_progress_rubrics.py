@@ -532,6 +532,102 @@ def make_rubric(name: str, scene: Scene) -> Rubric:
     return cls(scene)
 
 
+class BrickRelay(Rubric):
+    """Slide a loose brick across the table from one hand to the other; max 3 (the best brick's stages).
+
+    A brick's giver is the hand on the side of the midline (world y = 0; the robot's left is +y) where the
+    brick starts, its taker the other hand. Stages, in order:
+    1. given (latched): the brick came `GIVE_M` closer to the taker's side than it started while the giver
+       touched it;
+    2. taken over (latched, after 1): the taker touches it, the giver does not;
+    3. delivered (end state, after 2): its centre lies more than `DELIVER_M` past the midline on the taker's
+       side and no hand touches it.
+    """
+
+    name = "brick_relay"
+    max_score = 3
+    stages = ("given (pushed towards the other hand)", "taken over by the other hand", "delivered")
+    GIVE_M = 0.03
+    DELIVER_M = 0.10
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.bricks = _bodies_of_kind(scene, "brick_")
+        self.ids = np.array([_body_id(scene, b) for b in self.bricks])
+        start_y = scene.data.xipos[self.ids, 1].copy()
+        self.toward = np.where(start_y > 0.0, -1.0, 1.0)
+        """(n,) sign of world y on each brick's taker side."""
+        self.start_along_m = start_y * self.toward
+        self.giver = ["left" if y > 0.0 else "right" for y in start_y]
+        self.taker = [joints.SIDES[1 - joints.SIDES.index(g)] for g in self.giver]
+        self.given = np.zeros(len(self.ids), dtype=bool)
+        self.taken = np.zeros(len(self.ids), dtype=bool)
+
+    def update(self, scene: Scene) -> int:
+        hands = hand_object_contacts(scene)
+        along = scene.data.xipos[self.ids, 1] * self.toward
+        best = 0
+        for k, name in enumerate(self.bricks):
+            by_giver = name in hands[self.giver[k]]
+            by_taker = name in hands[self.taker[k]]
+            if not self.given[k] and by_giver and along[k] > self.start_along_m[k] + self.GIVE_M:
+                self.given[k] = True
+            if self.given[k] and not self.taken[k] and by_taker and not by_giver:
+                self.taken[k] = True
+            delivered = self.taken[k] and not (by_giver or by_taker) and along[k] > self.DELIVER_M
+            best = max(best, int(self.given[k]) + int(self.taken[k]) + int(delivered))
+        self.score = best
+        return best
+
+
+class VowelConsonantSort(Rubric):
+    """Sort the letter blocks by colour class: vowels to the robot's left, consonants to its right; max 2.
+
+    A block is on its side while its centre lies more than `SIDE_MARGIN_M` past the midline (world y = 0)
+    on its class's side (vowels +y, consonants -y) and no hand touches it. Stages (end states, re-evaluated
+    every tick, in order):
+    1. vowels left: every vowel on its side;
+    2. all sorted: every block on its side.
+    Nothing counts before a hand has touched a block (latched), so an operator who does nothing scores
+    nothing on a seed whose blocks happen to start sorted.
+    """
+
+    name = "sort_vowels_consonants"
+    max_score = 2
+    stages = ("vowels left", "all sorted")
+    SIDE_MARGIN_M = 0.03
+
+    def __init__(self, scene: Scene):
+        from spd_sim._assets import blocks
+
+        super().__init__(scene)
+        self.blocks = _bodies_of_kind(scene, "block_")
+        kinds = {o.body: o.kind for o in scene.objects}
+        self.vowel = np.array([kinds[b].removeprefix("block_") in blocks.VOWELS for b in self.blocks])
+        self.side_sign = np.where(self.vowel, 1.0, -1.0)
+        """(n,) sign of world y on each block's side."""
+        self.ids = np.array([_body_id(scene, b) for b in self.blocks])
+        self.touched = False
+
+    def on_side(self, scene: Scene) -> np.ndarray:
+        """(n_blocks,) bool: which blocks lie on their side now, untouched."""
+        held = set().union(*hand_object_contacts(scene).values())
+        free = np.array([b not in held for b in self.blocks])
+        return free & (scene.data.xipos[self.ids, 1] * self.side_sign > self.SIDE_MARGIN_M)
+
+    def update(self, scene: Scene) -> int:
+        held = set().union(*hand_object_contacts(scene).values())
+        self.touched |= bool(held & set(self.blocks))
+        ok = self.on_side(scene)
+        vowels_left = self.touched and bool(ok[self.vowel].all())
+        self.score = int(vowels_left) + int(vowels_left and bool(ok.all()))
+        return self.score
+
+
+RUBRICS["brick_relay"] = BrickRelay
+RUBRICS["sort_vowels_consonants"] = VowelConsonantSort
+
+
 UPRIGHT_COS = 0.95
 """An object stands upright while its body z axis is within ~18 degrees of world z (cosine above this)."""
 ON_TABLE_Z_M = 0.01

@@ -65,6 +65,17 @@ register(
         {"layout": "loose", "n_bricks": 3},
     )
 )
+register(
+    Task(
+        "jenga_slide_across",
+        "jenga",
+        "Slide a brick across the table to the other side: the hand on its side pushes it to the middle, "
+        "the other hand takes over and pushes it on to its own side.",
+        30.0,
+        {"layout": "loose", "n_bricks": 3},
+        rubric="brick_relay",  # given, taken over, delivered (success: all three)
+    )
+)
 
 
 # Spelling blocks
@@ -110,6 +121,8 @@ register(
         "Sort the blocks: vowels (the red, orange and yellow blocks) to the left, consonants to the right.",
         60.0,
         {"n_blocks": 8, "n_vowels": 3},
+        rubric="sort_vowels_consonants",
+        success_score=1,  # the vowels on the left (what the scripted operator demonstrates reliably)
     )
 )
 

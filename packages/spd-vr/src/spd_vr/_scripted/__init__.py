@@ -13,18 +13,22 @@ from spd_vr._scripted.bottles import bottles_toss
 from spd_vr._scripted.bottles_more import bottle_on_mark
 from spd_vr._scripted.dishes import rack_dishes
 from spd_vr._scripted.jenga import jenga_push
+from spd_vr._scripted.jenga_more import jenga_slide_across
 from spd_vr._scripted.mugs import mug_lift
 from spd_vr._scripted.mugs_more import mug_across
 from spd_vr._scripted.operator import Operator, Script, hand_shape, run_scripted_episode
 from spd_vr._scripted.spelling import spelling_first_letter
+from spd_vr._scripted.spelling_more import spelling_sort
 
 SCRIPTS: dict[str, Script] = {
     "bottles_stand_on_mark": bottle_on_mark,
     "bottles_toss_in_bin": bottles_toss,
     "dishes_rack_dishes": rack_dishes,
+    "jenga_slide_across": jenga_slide_across,
     "jenga_tower_extract": jenga_push,
     "mugs_hang_mug": mug_lift,
     "mugs_move_across": mug_across,
+    "spelling_blocks_sort_vowels_consonants": spelling_sort,
     "spelling_blocks_spelling": spelling_first_letter,
 }
 """Task name -> operator script."""

@@ -124,11 +124,12 @@ def _slide_onto(
     speed: float,
     done_m: float | None = None,
     dorsal: bool | None = None,
+    rotation=pusher_rotation,
 ) -> Iterator[None]:
     """Push `body` until its centre is within `done_m` (default `cfg.done_m`) of `target_xy_m`, up to
     `cfg.max_pushes` pushes: each sets the flat hand down behind the block (the side away from the target),
     pushes (`_push_to`), backs off and lifts; returns the last push's `dorsal` choice. `side`'s point is
-    servoed and the hand flat already."""
+    servoed and the hand flat already. `rotation` (`pusher_rotation`'s signature) orients the hand."""
     done_m = cfg.done_m if done_m is None else done_m
     z_tip = np.array([0.0, 0.0, cfg.tip_z_m])
     for attempt in range(cfg.max_pushes):
@@ -138,7 +139,7 @@ def _slide_onto(
         if dist < done_m:
             break
         u = d / dist
-        R, dorsal = pusher_rotation(side, p_block, u, cfg, dorsal)
+        R, dorsal = rotation(side, p_block, u, cfg, dorsal)
         behind = np.array([*(p_block - u * (edge_m / 2 + cfg.gap_m)), 0.0]) + z_tip
         yield from op.move(
             side,
