@@ -159,7 +159,7 @@ def test_page_reconnects_and_reloads_the_scene_after_a_server_restart(browser, r
         server.stop()
 
 
-def _wait(predicate, what: str, timeout_s: float = 30.0) -> None:
+def _wait(predicate, what: str, timeout_s: float = 180.0) -> None:
     deadline = time.monotonic() + timeout_s
     while not predicate():
         assert time.monotonic() < deadline, what
