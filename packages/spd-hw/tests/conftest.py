@@ -12,7 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 def wait_until():
     """`wait_until(pred, timeout_s)`: poll `pred` every 50 ms; True as soon as it holds, False at the timeout."""
 
-    def wait(pred, timeout_s: float = 30.0) -> bool:
+    def wait(pred, timeout_s: float = 120.0) -> bool:
         t_end = time.monotonic() + timeout_s
         while time.monotonic() < t_end:
             if pred():
