@@ -187,7 +187,7 @@ def _data_table(study: dict, markers: dict) -> list[str]:
             rate = f"{r['successes']}/{r['attempts']}" if r["attempts"] else "-"
             seeds = f"{r['seeds'][0]}..{r['seeds'][1]}" if r["seeds"] else "-"
             lines.append(
-                f"| {kind} | {task} | {domain if kind == 'target' else 'source'} | {r['kept']} / {r['attempts']} | {rate} | {seeds} |"
+                f"| {kind} | {task} | {'source' if kind == 'pretrain' or domain == 'source' else 'target'} | {r['kept']} / {r['attempts']} | {rate} | {seeds} |"
             )
     return lines
 
