@@ -164,18 +164,20 @@ class PolicyConfig:
 
     @classmethod
     def experiment(cls, **overrides) -> PolicyConfig:
-        """The CPU study's configuration (issue 19): 2.0 M parameters, all trained, at the real camera
+        """The CPU study's configuration (issue 19): 1.82 M parameters, all trained, at the real camera
         resolution (`IMAGE_HW`, 168 x 224, no crop) with the trainable convolutional encoder.
 
-        - Vision: `VisionConfig(provider="conv")`, two stride-2 convs (32, 64 channels) and a stride-7
-          patchify conv to 64-wide tokens: a 6 x 8 grid, 48 patch tokens per frame (0.23 M parameters).
-          DINOv3 weights cannot be downloaded here, so the encoder learns from the policy loss.
+        - Vision: `VisionConfig(provider="conv")`: a stride-4 conv to 16 channels, a stride-7 patchify
+          conv to 64-wide tokens, a 3x3 conv on the 6 x 8 grid and a 1x1 projection: 48 patch tokens per
+          frame (0.09 M parameters; `spd_policy._conv_encoder`). DINOv3 weights cannot be downloaded here,
+          so the encoder learns from the policy loss.
         - Sequence: 64 steps (2.1 s at 30 Hz, 8 image steps) with the published window of 32 steps, so
           the later half of every window sees a full 32-step history; chunks of 8 (c = 32 via
           `chunk_size=32`: targets past the window's end are left out of the loss).
         - Trunk: 4 blocks of width 128, 4 heads (both streams), one Perceiver-IO re-attention (after
           block 2), 10 Euler steps at inference as published.
-        The ablation: `experiment(chunk_size=32)`, `experiment(attn_window_steps=1)`. Parameter counts,
+        The ablation: `experiment(chunk_size=32)`, `experiment(attn_window_steps=1)` (`execute_steps=32`
+        with c = 32 executes whole chunks open loop; by default the first 8 of each run). Parameter counts,
         CPU step times and inference times are in the README ("Experiment configuration").
         """
         kw = dict(

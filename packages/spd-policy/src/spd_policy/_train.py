@@ -521,7 +521,7 @@ def build_parser(prog: str = "spd-policy-train") -> argparse.ArgumentParser:
         choices=MODEL_PRESETS,
         default=None,
         help="model configuration: published (222M, frozen DINOv3; the default), small (0.54M, CPU demos), "
-        "experiment (2.0M with the trainable conv encoder: the CPU study), tiny (tests)",
+        "experiment (1.82M with the trainable conv encoder: the CPU study), tiny (tests)",
     )
     p.add_argument(
         "--window", type=int, choices=(1, 32), default=None, help="attention window w [steps] (ablation)"
