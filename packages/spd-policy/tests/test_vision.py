@@ -188,3 +188,34 @@ def test_rope_leaves_the_class_and_register_tokens_unrotated():
     y = F.scaled_dot_product_attention(rot(q), rot(k), v)
     ref = attn.proj(y.transpose(1, 2).reshape(B, N, C))
     torch.testing.assert_close(out, ref, rtol=1e-6, atol=1e-6)
+
+
+def test_a_policy_trains_on_stand_in_dinov3_weights_from_a_user_path_and_keeps_them_frozen(tmp_path):
+    """The published path with a small stand-in: weights from `VisionConfig.checkpoint_path` (the user's
+    file; `--vision-checkpoint`), unchanged by training, left out of the policy checkpoint and read from
+    the path again when the checkpoint is loaded."""
+    from safetensors.torch import load_file
+
+    from spd_policy._checkpoint import latest_checkpoint, load_policy
+    from spd_policy._model import PolicyConfig
+    from spd_policy._train import TrainConfig, Trainer
+
+    cfg = _tiny()
+    src = _randomised(cfg, seed=3)
+    path = tmp_path / "dinov3_stand_in.safetensors"
+    save_file({k: v.contiguous() for k, v in src.state_dict().items()}, str(path))
+    vision = VisionConfig(**{**cfg.__dict__, "checkpoint_path": str(path)})
+    run = tmp_path / "run"
+    trainer = Trainer(
+        TrainConfig(
+            run_dir=str(run), steps=2, batch_size=2, quiet=True, model=PolicyConfig.tiny(vision=vision)
+        )
+    )
+    trainer.run()
+    expected = src.state_dict()
+    for n, v in trainer.model.encoder.state_dict().items():
+        assert torch.equal(v, expected[n]), n
+    saved = load_file(str(latest_checkpoint(run) / "model.safetensors"))
+    assert saved and not any(k.startswith("encoder.") for k in saved)
+    for n, v in load_policy(run).encoder.state_dict().items():
+        assert torch.equal(v, expected[n]), n
