@@ -40,6 +40,7 @@ def test_registry_names_every_evaluation_rubric():
         "jenga",
         "mug_across",
         "mug_hanging",
+        "plate_placing",
         "plate_racking",
         "spelling_first_letter",
         "spelling_word",

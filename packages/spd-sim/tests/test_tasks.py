@@ -45,6 +45,7 @@ EVALUATION_RUBRICS = {
     "bottles_stand_on_mark": "bottle_on_mark",
     "bottles_toss_in_bin": "bottles_in_bin",
     "cups_pyramid": "cup_stacking",
+    "dishes_plate_dishes": "plate_placing",
     "dishes_rack_dishes": "plate_racking",
     "jenga_tower_extract": "jenga",
     "mugs_hang_mug": "mug_hanging",

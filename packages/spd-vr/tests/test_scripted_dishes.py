@@ -11,6 +11,8 @@ SEED = 1
 """A draw whose first hook lifts its plate (seeds 0-19: see apps/README)."""
 FIRST_ATTEMPT_S = 14.0
 """Long enough for the first hook lift (approach, hook, arc) and not for a second one."""
+TAKE_OUT_S = 6.0
+"""`dishes_plate_dishes`: long enough for the first claw to lift its plate out of the rack, not to lay it."""
 
 
 def test_the_first_hook_lift_raises_a_plate_and_records_a_valid_episode(tmp_path):
@@ -25,6 +27,13 @@ def test_the_first_hook_lift_raises_a_plate_and_records_a_valid_episode(tmp_path
     ep = read_sim_episode(result.path)
     assert ep.n_ticks == result.n_ticks
     assert np.asarray(ep.contact).any(axis=0).all()  # both hands touched the plate: the stop and the hook
+
+
+def test_the_edge_claw_takes_a_plate_out_of_the_rack():
+    from spd_vr._scripted import run_scripted_episode
+
+    result = run_scripted_episode("dishes_plate_dishes", 0, None, max_duration_s=TAKE_OUT_S)
+    assert result.stages_reached >= 1, result  # the first plate came up out of its slot
 
 
 @pytest.mark.parametrize("inward", [(0.0, 1.0), (0.0, -1.0), (0.6, 0.8)])

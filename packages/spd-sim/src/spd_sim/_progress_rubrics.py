@@ -731,3 +731,56 @@ class BottleOnMark(Rubric):
 
 RUBRICS["mug_across"] = MugAcross
 RUBRICS["bottle_on_mark"] = BottleOnMark
+
+
+PLATE_FLAT_COS = 0.9
+"""A plate lies flat while its normal is within ~26 degrees of vertical (either face up) ..."""
+PLATE_ON_TABLE_Z_M = 0.03
+"""... with its centre of mass below this (on the table, not on the other plate or the rack)."""
+
+
+class PlatePlacing(Rubric):
+    """Take the plates out of the dish rack and lay them flat on the table, one in front of each hand; max 2
+    per plate.
+
+    Per plate: +1 once lifted (latched: its centre of mass `LIFT_HEIGHT_M` above the start), then +1 while it
+    lies flat on the table (`PLATE_FLAT_COS`, `PLATE_ON_TABLE_Z_M`), off the rack's floor, released, in front
+    of a hand: on one side of the midline (world y = 0; +y is the robot's left). At most one laid plate counts
+    per side, so two plates laid on one side score one "laid" point.
+    """
+
+    name = "plate_placing"
+
+    def __init__(self, scene: Scene):
+        super().__init__(scene)
+        self.plates = _bodies_of_kind(scene, "plate_")
+        self.ids = [_body_id(scene, p) for p in self.plates]
+        self.max_score = 2 * len(self.plates)
+        self.rack = _body_id(scene, dishes.RACK_NAME)
+        self.start_z_m = np.array([scene.data.xipos[i, 2] for i in self.ids])
+        self.lifted = np.zeros(len(self.plates), dtype=bool)
+        floor = scene.model.geom(f"{dishes.RACK_NAME}_floor")
+        self.rack_half_xy_m = np.array(floor.size[:2])
+
+    def laid(self, scene: Scene) -> np.ndarray:
+        """(n_plates,) bool: lying flat on the table off the rack, touched by no hand."""
+        held = set().union(*hand_object_contacts(scene).values())
+        d = scene.data
+        out = np.zeros(len(self.plates), dtype=bool)
+        for k, (name, i) in enumerate(zip(self.plates, self.ids, strict=True)):
+            p = _in_frame(scene, self.rack, d.xipos[i])
+            on_rack = abs(p[0]) < self.rack_half_xy_m[0] and abs(p[1]) < self.rack_half_xy_m[1]
+            flat = abs(d.xmat[i, 8]) > PLATE_FLAT_COS and d.xipos[i, 2] < PLATE_ON_TABLE_Z_M
+            out[k] = flat and not on_rack and name not in held
+        return out
+
+    def update(self, scene: Scene) -> int:
+        z = np.array([scene.data.xipos[i, 2] for i in self.ids])
+        self.lifted |= z > self.start_z_m + LIFT_HEIGHT_M
+        laid = self.lifted & self.laid(scene)
+        sides = {bool(scene.data.xipos[i, 1] >= 0.0) for i, ok in zip(self.ids, laid, strict=True) if ok}
+        self.score = int(self.lifted.sum()) + len(sides)
+        return self.score
+
+
+RUBRICS["plate_placing"] = PlatePlacing

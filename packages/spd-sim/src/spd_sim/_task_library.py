@@ -157,6 +157,7 @@ register(
         60.0,
         {"layout": "table", "n_plates": 2},
         rubric="plate_racking",
+        success_score=1,  # a plate lifted: the scripted operator tips plates up, it does not rack them yet
     )
 )
 register(
@@ -166,6 +167,7 @@ register(
         "Take the plates out of the dish rack and lay them flat on the table, one in front of each hand.",
         60.0,
         {"layout": "racked", "n_plates": 2},
+        rubric="plate_placing",
     )
 )
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from spd_vr._errors import UnknownScriptedTask
 from spd_vr._scripted.bottles import bottles_toss
 from spd_vr._scripted.bottles_more import bottle_on_mark
-from spd_vr._scripted.dishes import rack_dishes
+from spd_vr._scripted.dishes import plate_dishes, rack_dishes
 from spd_vr._scripted.jenga import jenga_push
 from spd_vr._scripted.jenga_more import jenga_slide_across
 from spd_vr._scripted.mugs import mug_lift
@@ -23,6 +23,7 @@ from spd_vr._scripted.spelling_more import spelling_sort
 SCRIPTS: dict[str, Script] = {
     "bottles_stand_on_mark": bottle_on_mark,
     "bottles_toss_in_bin": bottles_toss,
+    "dishes_plate_dishes": plate_dishes,
     "dishes_rack_dishes": rack_dishes,
     "jenga_slide_across": jenga_slide_across,
     "jenga_tower_extract": jenga_push,

@@ -225,3 +225,117 @@ def let_go(op: Operator, speed: float) -> Iterator[None]:
         {s: (home[s].p_world_m, home[s].R_world, home[s].shape) for s in op.target}, 1.2 * speed
     )
     yield from op.wait(0.3)
+
+
+def plate_depth_m(plate: PlateView) -> float:
+    """Overall depth of the plate along its normal [m] (underside to the rim's top edge)."""
+    return plate.thickness_m + plate.rim_rise_m + plate.thickness_m * float(np.cos(plate.rim_angle_rad)) / 2
+
+
+@dataclasses.dataclass(frozen=True)
+class EdgeClaw:
+    """A claw on a standing plate's top edge: the palm above it, the fingers over it down the far face, the
+    thumb on the near face, both `depth_m` below the edge (world coordinates)."""
+
+    side: str
+    top_m: np.ndarray
+    """(3,) the plate's top edge, on its mid-plane."""
+    fingers_dir: np.ndarray
+    """(3,) horizontal unit vector from the near face to the far face (the fingers point along it)."""
+    radius_m: float
+    half_depth_m: float
+    finger_depth_m: float = 0.035
+    thumb_depth_m: float = 0.03
+
+    @property
+    def lateral_dir(self) -> np.ndarray:
+        return np.cross(np.array([0.0, 0.0, 1.0]), self.fingers_dir)
+
+    def wrist(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,), orientation (3, 3)) of the wrist: palm down, knuckles just above the edge."""
+        f = self.fingers_dir
+        R = palm_down_frame(float(np.arctan2(f[1], f[0])))
+        knuckle_in_wrist = np.array([0.02, 0.0, 0.09])
+        knuckle_world = self.top_m + np.array([0.0, 0.0, 0.012]) - f * (0.105 - 0.09)
+        return knuckle_world - R @ knuckle_in_wrist, R
+
+    def shape(self, squeeze_m: float, open_m: float = 0.0) -> np.ndarray:
+        """Keypoints with the fingertips `squeeze_m` inside the faces (or `open_m` outside them)."""
+        p_wrist, R = self.wrist()
+        mirror = 1.0 if self.side == "right" else -1.0
+        gap = self.half_depth_m + open_m - squeeze_m
+        down = np.array([0.0, 0.0, -1.0])
+        tips = np.zeros((5, 3))
+        ty = 0.02 * mirror
+        tips[0] = self.top_m - self.fingers_dir * gap + down * self.thumb_depth_m
+        for k, y in enumerate(FINGER_Y_M):
+            y = mirror * y
+            sag = self.radius_m - np.sqrt(max(self.radius_m**2 - y**2, 1e-6))  # the edge drops sideways
+            tips[1 + k] = (
+                self.top_m
+                + self.fingers_dir * gap
+                + down * (self.finger_depth_m + sag)
+                + self.lateral_dir * y
+            )
+        tips[0] = tips[0] + self.lateral_dir * ty
+        return tips_shape(self.side, (tips - p_wrist) @ R)
+
+
+FINGER_Y_M = (0.025, 0.0, -0.022, -0.043)
+"""Lateral position (wrist frame y, right hand) of the index..pinky fingertips."""
+
+
+def edge_claw(op: Operator, plate: PlateView, side: str) -> EdgeClaw:
+    """The claw of `side` on `plate` standing in the rack, its fingers towards the robot's midline side."""
+    p, R = op.body_pose(plate.body)
+    normal = R[:, 2]
+    depth = plate_depth_m(plate)
+    # The highest point of the mid-plane's circle (the plate may lean against the pins).
+    up = np.array([0.0, 0.0, 1.0]) - normal[2] * normal
+    top = p + normal * (depth / 2) + plate.radius_m * up / np.linalg.norm(up)
+    n = np.array([normal[0], normal[1], 0.0])
+    n /= np.linalg.norm(n)
+    towards_mid = np.array([0.0, -1.0 if side == "left" else 1.0, 0.0])
+    f = n if float(np.dot(n, towards_mid)) > 0 else -n
+    return EdgeClaw(side, top, f, plate.radius_m, depth / 2)
+
+
+def plate_dishes(op: Operator) -> Iterator[None]:
+    """Take each plate out of the rack in a claw on its top edge and lay it flat in front of the hand."""
+    rng = op.rng
+    speed = float(rng.uniform(0.9, 1.15))
+    plates = [o.body for o in op.scene.objects if o.free and o.body.startswith("plate_")]
+    ys = {b: op.body_pose(b)[0][1] for b in plates}
+    order = list(rng.permutation(plates))
+    for body in order:
+        others = [b for b in plates if b != body]
+        side = "left" if all(ys[body] >= ys[o] for o in others) else "right"
+        yield from take_out_and_lay(op, plate_view(op, body), side, speed)
+
+
+def take_out_and_lay(op: Operator, plate: PlateView, side: str, speed: float) -> Iterator[None]:
+    claw = edge_claw(op, plate, side)
+    p_wrist, R = claw.wrist()
+    op.set_point(side, np.zeros(3))
+    op.servo[side] = True
+    yield from op.move(
+        side, 1.6 * speed, p_world_m=p_wrist + [0.0, 0.0, 0.06], R_world=R, shape=claw.shape(0.0, 0.03)
+    )
+    yield from op.move(side, 0.8 * speed, p_world_m=p_wrist)
+    yield from op.wait(0.4)
+    yield from op.move(side, 0.6 * speed, shape=claw.shape(0.012))
+    yield from op.wait(0.3)
+    yield from op.move(side, 1.2 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.12])
+    out = 1.0 if side == "left" else -1.0
+    spot = np.array([0.30, 0.19 * out, 0.0])
+    p_plate, _ = op.body_pose(plate.body)
+    carry = op.target[side].p_world_m + (spot - p_plate) * [1.0, 1.0, 0.0]
+    yield from op.move(side, 1.8 * speed, p_world_m=carry)
+    p_plate, _ = op.body_pose(plate.body)
+    bottom_z = p_plate[2] - plate.radius_m
+    yield from op.move(side, 1.0 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.012 - bottom_z])
+    yield from op.move(side, 0.5 * speed, shape=claw.shape(0.0, 0.03))
+    yield from op.move(side, 0.8 * speed, p_world_m=op.target[side].p_world_m + [0.0, 0.0, 0.08])
+    op.servo[side] = False
+    home = op.home[side]
+    yield from op.move(side, 1.2 * speed, p_world_m=home.p_world_m, R_world=home.R_world, shape=home.shape)
