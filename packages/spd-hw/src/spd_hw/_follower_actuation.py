@@ -20,8 +20,9 @@ weight (no gravcomp), and each arm is driven by what drives the real one (`spd_h
     motor     every 480 Hz physics step, each motor applies its last received command at its own (exact)
               encoder reading: kp (p - q) + kd (v - dq) + tau_ff clamped to +-T_MAX of its model
               (`mit_torque_nm`, the DM emulator's law; DM4340 28 Nm on J1-J4, DM4310 10 Nm on J5-J6).
-So a command reaches the motors 0-8 ms after `set_command` (the follower and servo phases), the follower
-reads state 0-4 ms old, and the reference never moves faster than `FollowerConfig.max_speed_rad_s`.
+So a command reaches the motors at the next servo cycle, 0-4 ms after `set_command` (each 60 Hz tick starts on
+a follower tick; on the robot the loops are not aligned: up to 8.3 + 4 ms), the follower reads state 0-4 ms
+old, and the reference never moves faster than `FollowerConfig.max_speed_rad_s`.
 Not modelled: the watchdog and fail-safe (no faults in sim), CAN bus load and loss, thread jitter (the
 schedule is fixed by the physics step count, so a run is deterministic), position wrap (the arm's joint
 range is far inside +-P_MAX = 12.5 rad).
