@@ -147,6 +147,27 @@ def _ablation_table(study: dict, markers: dict) -> list[str]:
     return lines
 
 
+def _variant_configs(markers: dict) -> list[str]:
+    """What each variant's model was, read from its pre-trained checkpoint (window, chunk, executed actions)."""
+    lines = []
+    for name, m in markers.items():
+        if not name.startswith("pretrain-"):
+            continue
+        from spd_policy import CheckpointError, resolve_checkpoint
+
+        try:
+            path = resolve_checkpoint(m["result"]["run_dir"]) / "config.json"
+            model = json.loads(path.read_text())["train"]["model"]
+        except (OSError, LookupError, ValueError, CheckpointError):  # a run folder moved or cleaned: no line
+            continue
+        lines.append(
+            f"* `{name.removeprefix('pretrain-')}`: attention window {model['attn_window_steps']} steps, chunks of "
+            f"{model['chunk_size']} actions of which {model.get('execute_steps', '?')} are executed before the "
+            f"next denoising, {model['seq_steps']}-step training windows."
+        )
+    return lines
+
+
 def _reading(study: dict, markers: dict, main: str) -> list[str]:
     lines = []
     for task in study["eval_tasks"]:
@@ -356,7 +377,7 @@ def write_results(out: str | Path, results: str | Path | None = None) -> Path:
         "Progress mean ± SE [95 % interval], in %, per regime and task.",
         "",
     ]
-    lines += _ablation_table(study, markers)
+    lines += _ablation_table(study, markers) + [""] + _variant_configs(markers)
     lines += ["", "## Fine-tuning loss: pre-trained vs from scratch", ""]
     for task in study["eval_tasks"]:
         ft = markers.get(f"finetune-{main}-{task}")
