@@ -134,6 +134,7 @@ def collect(task: str, wanted: int, first_seed: int, out_dir: Path, scale, scene
             ["spd", "script", "--task", task, "--episodes", str(len(attempts)), "--seed", str(first_seed)]
             + ["--out", str(out_dir)]
             + (["--keep-failures"] if scale.keep_failed else [])
+            + ([] if scene_config is None else ["--domain", "target"])
         ),
     }
 

@@ -412,13 +412,21 @@ def write_results(out: str | Path, results: str | Path | None = None) -> Path:
         study["command"],
         "```",
         "",
-        "Each stage, as the equivalent single command (OUT-relative paths as run):",
+        "Each stage, as the equivalent single command (paths as run). `--domain target` of `spd script` and "
+        "`spd eval` is `spd_apps.scene_domain`'s target domain; the study's target domain is the one named at "
+        f"the top ({study['target_domain']}), so where that adds an actuation the single commands lack it.",
         "",
         "```",
     ]
     for name, m in markers.items():
         r = m["result"]
         for cmd in r.get("commands", [r["command"]] if "command" in r else []):
+            if (
+                name.startswith("collect-target-")
+                and m["config"]["domain"] != "source"
+                and "--domain" not in cmd
+            ):
+                cmd += " --domain target"  # markers written before the command named the domain
             lines.append(f"# {name}\n{cmd}")
     lines += ["```", ""]
     done = set(markers)
