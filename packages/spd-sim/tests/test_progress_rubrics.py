@@ -36,12 +36,14 @@ def test_registry_names_every_evaluation_rubric():
     assert sorted(RUBRICS) == [
         "bottle_on_mark",
         "bottles_in_bin",
+        "brick_relay",
         "cup_stacking",
         "jenga",
         "mug_across",
         "mug_hanging",
         "plate_placing",
         "plate_racking",
+        "sort_vowels_consonants",
         "spelling_first_letter",
         "spelling_word",
     ]

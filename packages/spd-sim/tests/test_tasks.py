@@ -29,6 +29,7 @@ DATASET_TASKS = {
         "jenga_handover_l2r",
         "jenga_handover_r2l",
         "jenga_hollow_tower",
+        "jenga_slide_across",
         "jenga_tower",
         "jenga_tower_extract",
     ],
@@ -47,9 +48,11 @@ EVALUATION_RUBRICS = {
     "cups_pyramid": "cup_stacking",
     "dishes_plate_dishes": "plate_placing",
     "dishes_rack_dishes": "plate_racking",
+    "jenga_slide_across": "brick_relay",
     "jenga_tower_extract": "jenga",
     "mugs_hang_mug": "mug_hanging",
     "mugs_move_across": "mug_across",
+    "spelling_blocks_sort_vowels_consonants": "sort_vowels_consonants",
     "spelling_blocks_spelling": "spelling_first_letter",  # scores the first step (the scripted operator's)
 }
 MODEL_FIELDS = (
