@@ -33,8 +33,8 @@ def test_actuation_names_map_to_scene_configs_and_bad_names_list_the_choices():
     from spd_apps.scene_actuation import with_actuation
 
     assert with_actuation(SceneConfig(), "servo") == SceneConfig()
-    follower = with_actuation(SceneConfig(), "follower").actuation
-    assert follower.func is FollowerActuation  # FollowerActuation.factory(): a partial over the class
+    assert with_actuation(SceneConfig(), "follower").actuation is FollowerActuation
+    assert with_actuation(SceneConfig(), "follower") == with_actuation(SceneConfig(), "follower")
     with pytest.raises(ValueError, match="servo, follower"):
         with_actuation(SceneConfig(), "ideal")
 
@@ -64,7 +64,7 @@ def test_spd_script_actuation_follower_builds_every_episode_on_the_follower(monk
         ["--task", "mugs_hang_mug", "--episodes", "2", "--no-record", "--quiet", "--actuation", "follower"]
     )
     assert cmd_script.run(args) == 0
-    assert len(configs) == 2 and all(c.actuation.func is FollowerActuation for c in configs)
+    assert len(configs) == 2 and all(c.actuation is FollowerActuation for c in configs)
 
 
 def test_spd_eval_actuation_follower_runs_its_trials_on_the_follower(monkeypatch, tmp_path):

@@ -36,4 +36,6 @@ def with_actuation(scene_config, actuation: str):
         return dataclasses.replace(scene_config, actuation=None)
     from spd_hw import FollowerActuation
 
-    return dataclasses.replace(scene_config, actuation=FollowerActuation.factory())
+    # The class itself is the factory of the default configuration (`scene -> FollowerActuation`): configs
+    # built twice compare equal and pickle by name.
+    return dataclasses.replace(scene_config, actuation=FollowerActuation)
