@@ -180,6 +180,7 @@ register(
         45.0,
         {"layout": "nested", "stacks": [3, 3]},
         rubric="cup_stacking",
+        success_score=4,  # 4 of 8, e.g. a nest apart and the bottom row (what the scripted operator reaches)
     )
 )
 register(
