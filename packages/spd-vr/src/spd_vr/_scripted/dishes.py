@@ -110,6 +110,8 @@ class HookTry:
     """The hook's arc about the stop (pi/2: the edge straight above the stop)."""
     arc_s: float
     """Duration of the arc [s]."""
+    scoop: float
+    """The hook turns against the plate by this fraction of the arc: its fingertips swing in under it."""
 
 
 LIFTED_M = 0.05
@@ -150,6 +152,7 @@ def rack_dishes(op: Operator) -> Iterator[None]:
             stop_in_m=float(rng.uniform(0.008, 0.014)),
             arc_rad=float(np.radians(rng.uniform(105.0, 115.0))),
             arc_s=float(rng.uniform(5.0, 6.0)),
+            scoop=float(rng.uniform(0.35, 0.7)),
         )
         up = yield from hook_lift(op, plate, hook, speed, z0[body])
         yield from let_go(op, speed)
@@ -195,15 +198,19 @@ def hook_lift(
     yield from op.move(hooker, 0.8 * speed, p_world_m=edge - out * hook.hook_in_m + [0.0, 0.0, hook.hook_z_m])
     yield from op.move(hooker, 0.6 * speed, shape=tips_shape(hooker, hook_tips(hooker)))
     yield from op.wait(0.3)
-    # The hooked edge goes round the stop (the plate stands up on its far edge); the hand keeps its orientation
-    # (turning it with the plate lets the rim slip off the fingertips).
+    # The hooked edge goes round the stop (the plate stands up on its far edge) while the fingertips swing in
+    # under the plate (`scoop`): turning the hand with the plate lets the rim slip off the fingertips, and a
+    # hand that keeps its orientation loses big plates at ~33 degrees (held-out seeds 21-23).
     pivot = c - out * plate.radius_m + [0.0, 0.0, 0.005]
     axis = np.cross(out, [0.0, 0.0, 1.0])
     p0 = op.target[hooker].p_world_m.copy()
     n = 10
+    R0 = op.target[hooker].R_world.copy()
     for k in range(1, n + 1):
-        goal = pivot + rot_axis(axis, hook.arc_rad * k / n) @ (p0 - pivot)
-        yield from op.move(hooker, hook.arc_s / n * speed, p_world_m=goal)
+        phi = hook.arc_rad * k / n
+        goal = pivot + rot_axis(axis, phi) @ (p0 - pivot)
+        R = rot_axis(axis, -hook.scoop * phi) @ R0
+        yield from op.move(hooker, hook.arc_s / n * speed, p_world_m=goal, R_world=R)
     yield from op.wait(0.5)
     return com_z_m(op, plate.body) > z0_m + LIFTED_M
 
