@@ -1,4 +1,5 @@
-"""Dishes: lift the plates off the table (plate racking's first stage, per plate).
+"""Dishes: lift the plates off the table (`rack_dishes`: plate racking's first stage, per plate), and take
+them out of the rack and lay them flat in front of the hands (`plate_dishes`).
 
 An operator script (see `spd_vr._scripted.operator`): a generator yielding once per 60 Hz tick. It looks at
 the scene (object poses from the sim), chooses with its own randomness (`op.rng`, from the episode seed) and
@@ -9,7 +10,13 @@ under it from above, a fingertip pressing its rim does not tip it (it needs 1.2-
 very edge), and a squeeze of the rim edges between both hands' fingertips slides up over the rim. What works
 is the hook of `hook_lift`: one hand's curled fingers come in at the table under the plate's outer rim edge
 while the other hand's index fingertip holds the opposite rim down as a stop, and the hook raises its edge
-on an arc about that stop, so the plate stands up on its far edge.
+on an arc about that stop, so the plate stands up on its far edge. Standing it in a rack slot from there
+needs a second grasp (on the raised edge) that this script does not make yet.
+
+A plate standing in the rack is easy to hold: `plate_dishes` takes its top edge in a claw (`EdgeClaw`: palm
+above the edge, index to pinky down the far face, thumb on the near face), lifts it out over the pins,
+carries it to the hand's side of the table, lowers its bottom edge to just above the table and opens; the
+plate falls flat.
 """
 
 from __future__ import annotations
@@ -308,7 +315,9 @@ def edge_claw(op: Operator, plate: PlateView, side: str) -> EdgeClaw:
 
 
 def plate_dishes(op: Operator) -> Iterator[None]:
-    """Take each plate out of the rack in a claw on its top edge and lay it flat in front of the hand."""
+    """Take each plate out of the rack in a claw on its top edge (`EdgeClaw`) and lay it flat in front of the
+    hand: the plate further left goes to the left hand, the other to the right; the order of the plates and
+    the speed come from the seed."""
     rng = op.rng
     speed = float(rng.uniform(0.9, 1.15))
     plates = [o.body for o in op.scene.objects if o.free and o.body.startswith("plate_")]
