@@ -49,6 +49,8 @@ def _difference(a: dict, b: dict) -> tuple[float, float, float] | None:
         return None
     d = a["progress"]["value"] - b["progress"]["value"]
     se = math.hypot(a["progress"]["se"], b["progress"]["se"])
+    if se == 0:  # every trial of both scored the same (e.g. all 0): the normal interval says nothing
+        return None
     return d, d - Z_95 * se, d + Z_95 * se
 
 
@@ -177,7 +179,11 @@ def _reading(study: dict, markers: dict, main: str) -> list[str]:
         diff = _difference(rows["fine-tuned"], rows["scratch"])
         n = rows["fine-tuned"]["trials"]
         if diff is None:
-            lines.append(f"* {task}: {n} trial(s) per policy: no interval, too small to tell.")
+            same = rows["fine-tuned"]["progress"]["value"], rows["scratch"]["progress"]["value"]
+            lines.append(
+                f"* {task}: {n} trial(s) per policy, progress {100 * same[0]:.0f} % vs {100 * same[1]:.0f} % with no "
+                "spread (every trial the same score, or one trial): no interval; the protocol cannot tell."
+            )
             continue
         d, lo, hi = (100 * x for x in diff)
         if lo > 0:
