@@ -196,6 +196,21 @@ def _reading(study: dict, markers: dict, main: str) -> list[str]:
         lines.append(
             f"* {task}: fine-tuned minus scratch {d:+.0f} points of progress [{lo:+.0f}, {hi:+.0f}]: {verdict}{small}."
         )
+    for task in study["eval_tasks"]:
+        ft, sc = markers.get(f"finetune-{main}-{task}"), markers.get(f"scratch-{main}-{task}")
+        if ft is None or sc is None:
+            continue
+        first_last = []
+        for m in (ft, sc):
+            with Path(m["result"]["loss_csv"]).open() as f:
+                losses = [float(r["loss"]) for r in csv.DictReader(f)]
+            first_last.append((losses[0], losses[-1]) if losses else (math.nan, math.nan))
+        (f0, f1), (s0, s1) = first_last
+        lower = "lower" if f0 < s0 and f1 < s1 else "not lower at both ends"
+        lines.append(
+            f"* {task} training loss, pre-trained vs scratch: first logged {f0:.3f} vs {s0:.3f}, last {f1:.3f} vs "
+            f"{s1:.3f} ({lower}; on the target set itself, one seed)."
+        )
     return lines or ["* No evaluation has finished yet."]
 
 
