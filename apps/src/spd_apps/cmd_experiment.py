@@ -134,7 +134,7 @@ def collect(task: str, wanted: int, first_seed: int, out_dir: Path, scale, scene
             ["spd", "script", "--task", task, "--episodes", str(len(attempts)), "--seed", str(first_seed)]
             + ["--out", str(out_dir)]
             + (["--keep-failures"] if scale.keep_failed else [])
-            + ([] if scene_config is None else ["--domain", "target"])
+            + ([] if scene_config is None else scene_flags(scene_config))
         ),
     }
 
@@ -248,6 +248,15 @@ def train(
     }
 
 
+def scene_flags(scene_config) -> list[str]:
+    """The `spd script` / `spd eval` flags of a target-domain `SceneConfig`: `--domain target`, and
+    `--actuation follower` when its arms run on the follower (the study's target domain)."""
+    flags = ["--domain", "target"]
+    if getattr(scene_config, "actuation", None) is not None:
+        flags += ["--actuation", "follower"]
+    return flags
+
+
 def evaluate(task: str, runs: dict[str, Path], out_dir: Path, scale, domain) -> dict:
     """spd-vr's `evaluate_policies` of the named runs on `task` in the target domain: `scale.eval_trials`
     trials from `EVAL_SEED_BASE` (the same seeds for every policy), each the task's registered duration
@@ -298,7 +307,8 @@ def evaluate(task: str, runs: dict[str, Path], out_dir: Path, scale, domain) -> 
                 "--duration-s",
                 f"{duration_s:g}",
             ]
-            + ["--domain", domain_name, "--out", str(out_dir)]
+            + (scene_flags(domain.scene_config) if domain_name == "target" else ["--domain", "source"])
+            + ["--out", str(out_dir)]
         ),
     }
 

@@ -433,9 +433,9 @@ def write_results(out: str | Path, results: str | Path | None = None) -> Path:
         study["command"],
         "```",
         "",
-        "Each stage, as the equivalent single command (paths as run). `--domain target` of `spd script` and "
-        "`spd eval` is `spd_apps.scene_domain`'s target domain; the study's target domain is the one named at "
-        f"the top ({study['target_domain']}), so where that adds an actuation the single commands lack it.",
+        "Each stage, as the equivalent single command (paths as run). `--domain target --actuation follower` "
+        "of `spd script` and `spd eval` is the study's target domain named at the top "
+        f"({study['target_domain']}).",
         "",
         "```",
     ]
@@ -448,6 +448,12 @@ def write_results(out: str | Path, results: str | Path | None = None) -> Path:
                 and "--domain" not in cmd
             ):
                 cmd += " --domain target"  # markers written before the command named the domain
+            if (
+                "--domain target" in cmd
+                and "--actuation" not in cmd
+                and "actuation" in study["target_domain"]
+            ):
+                cmd += " --actuation follower"  # markers written before the command named the actuation
             lines.append(f"# {name}\n{cmd}")
     lines += ["```", ""]
     done = set(markers)
