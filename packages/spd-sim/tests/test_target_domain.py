@@ -35,22 +35,40 @@ DOMAIN = TargetDomain()
 
 
 def model_digest(model: mujoco.MjModel) -> str:
-    """sha256 of the whole compiled model (mj_saveModel's bytes)."""
-    buf = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
-    mujoco.mj_saveModel(model, None, buf)
-    return hashlib.sha256(buf.tobytes()).hexdigest()
+    """sha256 over every numeric array of the compiled model and its options, by attribute name; names and
+    file paths are left out (the menagerie's location differs between machines, and mj_saveModel's bytes
+    carry it)."""
+    h = hashlib.sha256()
+    for name in sorted(dir(model)):
+        if (
+            name.startswith(("_", "name_"))
+            or "path" in name
+            or name in ("names", "text_data", "text_adr", "text_size")
+        ):
+            continue
+        value = getattr(model, name)
+        if isinstance(value, np.ndarray) and value.dtype.kind in "biuf":
+            h.update(name.encode())
+            h.update(np.ascontiguousarray(value).tobytes())
+    for name in sorted(dir(model.opt)):
+        value = getattr(model.opt, name)
+        if not name.startswith("_") and isinstance(value, (int, float, np.ndarray)):
+            h.update(name.encode())
+            h.update(np.asarray(value).tobytes())
+    return h.hexdigest()
 
 
-# Digests of the source domain before the target domain existed (commit 02a877d, MuJoCo 4.0.1): model bytes
-# and initial qpos. A change here changes every pre-training scene; re-pin only if that is what you meant.
+# Digests of the source domain before the target domain existed (commit 02a877d, MuJoCo 4.0.1; the same digests
+# with the menagerie at two different paths): model arrays and initial qpos. A change here changes every
+# pre-training scene; re-pin only if that is what you meant.
 PINNED_MUJOCO = "4.0.1"
 PINNED_SOURCE = {
     ("jenga_tower_extract", 3): (
-        "5dfba9ec6fa4c6108babcdbbd480f2e00e7b29ece76b90588b54213fe6d538df",
+        "e877f10287dc46a9084e82907f4c9505cb2a11a8877b866e37a8f780da394744",
         "0eee51f61ef3d8895d2b0aebbe1127942e45e54f8071bf95e73ef63811bd5fa3",
     ),
     ("mugs_hang_mug", 1): (
-        "1a86365d80e075717933b534fc9811c3b2b50d85ed486aecce3460dc25f98cf1",
+        "c7b57536c1a165ffe42c35672b144e25abb6d281f25d77b2d17b848fbc10aea8",
         "a757384a16bbe49fad3a240f732c6fa824e8eb4af2f61d0de19f30726edcdf7b",
     ),
 }
