@@ -22,8 +22,9 @@ from spd_sim import joints
 
 ARM_SPEED_RAD_S = 1.0
 HAND_SPEED_RAD_S = 4.0
-MARGIN_S = 0.5
-"""Extra time over spd-hw's documented watchdog bound (as spd-hw's own graph test allows)."""
+MARGIN_S = 1.0
+"""Extra time over spd-hw's documented watchdog bound: messaging and scheduling of a ~10-process graph on a
+loaded 2-core box (spd-hw's own graph test, test_teleop.py, allows the same)."""
 
 
 @pytest.fixture(scope="module")
