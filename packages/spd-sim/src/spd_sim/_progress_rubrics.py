@@ -119,10 +119,9 @@ class BottlesInBin(Rubric):
         return self.score
 
 
-class PlateRacking(Rubric):
-    """Per plate: +1 once lifted (latched), then +1 while it stands in the rack, released; max 2 per plate."""
-
-    name = "plate_racking"
+class _PlateRubric(Rubric):
+    """What the dishes rubrics share: the plates, the rack, and each plate's latched lift (its centre of mass
+    `LIFT_HEIGHT_M` above its start); max 2 per plate."""
 
     def __init__(self, scene: Scene):
         super().__init__(scene)
@@ -134,6 +133,18 @@ class PlateRacking(Rubric):
         self.lifted = np.zeros(len(self.plates), dtype=bool)
         floor = scene.model.geom(f"{dishes.RACK_NAME}_floor")
         self.rack_half_xy_m = np.array(floor.size[:2])
+
+    def update_lifted(self, scene: Scene) -> np.ndarray:
+        """Latch and return (n_plates,) bool: lifted at some tick so far."""
+        z = np.array([scene.data.xipos[i, 2] for i in self.ids])
+        self.lifted |= z > self.start_z_m + LIFT_HEIGHT_M
+        return self.lifted
+
+
+class PlateRacking(_PlateRubric):
+    """Per plate: +1 once lifted (latched), then +1 while it stands in the rack, released; max 2 per plate."""
+
+    name = "plate_racking"
 
     def racked(self, scene: Scene) -> np.ndarray:
         """(n_plates,) bool: standing (normal within 30 degrees of horizontal) between the rack's pin rows,
@@ -149,9 +160,8 @@ class PlateRacking(Rubric):
         return out
 
     def update(self, scene: Scene) -> int:
-        z = np.array([scene.data.xipos[i, 2] for i in self.ids])
-        self.lifted |= z > self.start_z_m + LIFT_HEIGHT_M
-        self.score = int(self.lifted.sum() + (self.lifted & self.racked(scene)).sum())
+        lifted = self.update_lifted(scene)
+        self.score = int(lifted.sum() + (lifted & self.racked(scene)).sum())
         return self.score
 
 
@@ -512,26 +522,6 @@ class SpellingWord(Rubric):
         return score
 
 
-RUBRICS: dict[str, type[Rubric]] = {
-    "bottles_in_bin": BottlesInBin,
-    "cup_stacking": CupStacking,
-    "jenga": JengaExtract,
-    "mug_hanging": MugHanging,
-    "plate_racking": PlateRacking,
-    "spelling_first_letter": SpellingFirstLetter,
-    "spelling_word": SpellingWord,
-}
-
-
-def make_rubric(name: str, scene: Scene) -> Rubric:
-    """The rubric `name` for `scene`, which must be at its initial state (the rubric records it)."""
-    try:
-        cls = RUBRICS[name]
-    except KeyError:
-        raise UnknownNameError("rubric", name, RUBRICS) from None
-    return cls(scene)
-
-
 class BrickRelay(Rubric):
     """Slide a loose brick across the table from one hand to the other; max 3 (the best brick's stages).
 
@@ -622,10 +612,6 @@ class VowelConsonantSort(Rubric):
         vowels_left = self.touched and bool(ok[self.vowel].all())
         self.score = int(vowels_left) + int(vowels_left and bool(ok.all()))
         return self.score
-
-
-RUBRICS["brick_relay"] = BrickRelay
-RUBRICS["sort_vowels_consonants"] = VowelConsonantSort
 
 
 UPRIGHT_COS = 0.95
@@ -729,17 +715,13 @@ class BottleOnMark(Rubric):
         return best
 
 
-RUBRICS["mug_across"] = MugAcross
-RUBRICS["bottle_on_mark"] = BottleOnMark
-
-
 PLATE_FLAT_COS = 0.9
 """A plate lies flat while its normal is within ~26 degrees of vertical (either face up) ..."""
 PLATE_ON_TABLE_Z_M = 0.03
 """... with its centre of mass below this (on the table, not on the other plate or the rack)."""
 
 
-class PlatePlacing(Rubric):
+class PlatePlacing(_PlateRubric):
     """Take the plates out of the dish rack and lay them flat on the table, one in front of each hand; max 2
     per plate.
 
@@ -750,17 +732,6 @@ class PlatePlacing(Rubric):
     """
 
     name = "plate_placing"
-
-    def __init__(self, scene: Scene):
-        super().__init__(scene)
-        self.plates = _bodies_of_kind(scene, "plate_")
-        self.ids = [_body_id(scene, p) for p in self.plates]
-        self.max_score = 2 * len(self.plates)
-        self.rack = _body_id(scene, dishes.RACK_NAME)
-        self.start_z_m = np.array([scene.data.xipos[i, 2] for i in self.ids])
-        self.lifted = np.zeros(len(self.plates), dtype=bool)
-        floor = scene.model.geom(f"{dishes.RACK_NAME}_floor")
-        self.rack_half_xy_m = np.array(floor.size[:2])
 
     def laid(self, scene: Scene) -> np.ndarray:
         """(n_plates,) bool: lying flat on the table off the rack, touched by no hand."""
@@ -775,12 +746,32 @@ class PlatePlacing(Rubric):
         return out
 
     def update(self, scene: Scene) -> int:
-        z = np.array([scene.data.xipos[i, 2] for i in self.ids])
-        self.lifted |= z > self.start_z_m + LIFT_HEIGHT_M
-        laid = self.lifted & self.laid(scene)
+        laid = self.update_lifted(scene) & self.laid(scene)
         sides = {bool(scene.data.xipos[i, 1] >= 0.0) for i, ok in zip(self.ids, laid, strict=True) if ok}
         self.score = int(self.lifted.sum()) + len(sides)
         return self.score
 
 
-RUBRICS["plate_placing"] = PlatePlacing
+RUBRICS: dict[str, type[Rubric]] = {
+    "bottle_on_mark": BottleOnMark,
+    "bottles_in_bin": BottlesInBin,
+    "brick_relay": BrickRelay,
+    "cup_stacking": CupStacking,
+    "jenga": JengaExtract,
+    "mug_across": MugAcross,
+    "mug_hanging": MugHanging,
+    "plate_placing": PlatePlacing,
+    "plate_racking": PlateRacking,
+    "sort_vowels_consonants": VowelConsonantSort,
+    "spelling_first_letter": SpellingFirstLetter,
+    "spelling_word": SpellingWord,
+}
+
+
+def make_rubric(name: str, scene: Scene) -> Rubric:
+    """The rubric `name` for `scene`, which must be at its initial state (the rubric records it)."""
+    try:
+        cls = RUBRICS[name]
+    except KeyError:
+        raise UnknownNameError("rubric", name, RUBRICS) from None
+    return cls(scene)
