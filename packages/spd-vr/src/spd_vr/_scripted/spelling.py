@@ -233,18 +233,7 @@ def spelling_word(op: Operator, cfg: WordConfig | None = None) -> Iterator[None]
     rubric = SpellingWord(op.scene)
     rng = op.rng
     speed = float(rng.uniform(0.9, 1.2))
-    active: str | None = None
-
-    def take(side: str) -> Iterator[None]:
-        nonlocal active
-        if active == side:
-            return
-        if active is not None:
-            yield from _clear(op, active, speed)
-        yield from op.move(side, 0.5 * speed, shape=hand_shape(side, rest=0.0, thumb=0.6))
-        op.set_point(side, op.point_offset(side, op.fingertip(side, "middle")))
-        op.servo[side] = True
-        active = side
+    hand = PushingHand(op, speed)
 
     todo = list(range(len(rubric.word)))
     placed: list[np.ndarray] = []
@@ -260,18 +249,17 @@ def spelling_word(op: Operator, cfg: WordConfig | None = None) -> Iterator[None]
             continue
         if _direct(p_block, slot, placed[:-1], edge, cfg):
             mid_y = 0.5 * (p_block[1] + slot[1])
-            yield from take("left" if mid_y > 0.0 else "right")
-            yield from _slide_onto(op, active, body, edge, slot, cfg.push, speed, done_m=cfg.done_m)
+            yield from hand.take("left" if mid_y > 0.0 else "right")
+            yield from _slide_onto(op, hand.side, body, edge, slot, cfg.push, speed, done_m=cfg.done_m)
             continue
         across = -1.0 if p_block[0] < slot[0] else 1.0
         stage = slot + np.array([across * cfg.stage_m, 0.0])
         mid_y = 0.5 * (p_block[1] + stage[1])
-        yield from take("left" if mid_y > 0.0 else "right")
-        yield from _slide_onto(op, active, body, edge, stage, cfg.push, speed, done_m=cfg.stage_done_m)
-        yield from take("left" if slot[1] > 0.0 else "right")
-        yield from _slide_onto(op, active, body, edge, slot, cfg.push, speed, done_m=cfg.done_m)
-    if active is not None:
-        yield from _clear(op, active, speed)
+        yield from hand.take("left" if mid_y > 0.0 else "right")
+        yield from _slide_onto(op, hand.side, body, edge, stage, cfg.push, speed, done_m=cfg.stage_done_m)
+        yield from hand.take("left" if slot[1] > 0.0 else "right")
+        yield from _slide_onto(op, hand.side, body, edge, slot, cfg.push, speed, done_m=cfg.done_m)
+    yield from hand.release()
     yield from op.wait(0.5)
 
 
@@ -314,6 +302,30 @@ def _clear_of(
         if float(np.linalg.norm(a_xy_m + t * ab - p)) < clearance_m:
             return False
     return True
+
+
+class PushingHand:
+    """The one hand that pushes blocks (the word scripts push with one hand at a time): `take(side)` clears
+    the other hand away first, then readies `side` (flat fingers, thumb in, the servo on the middle
+    fingertip); `release()` clears the active hand at the end."""
+
+    def __init__(self, op: Operator, speed: float):
+        self.op, self.speed = op, speed
+        self.side: str | None = None
+
+    def take(self, side: str) -> Iterator[None]:
+        if self.side == side:
+            return
+        if self.side is not None:
+            yield from _clear(self.op, self.side, self.speed)
+        yield from self.op.move(side, 0.5 * self.speed, shape=hand_shape(side, rest=0.0, thumb=0.6))
+        self.op.set_point(side, self.op.point_offset(side, self.op.fingertip(side, "middle")))
+        self.op.servo[side] = True
+        self.side = side
+
+    def release(self) -> Iterator[None]:
+        if self.side is not None:
+            yield from _clear(self.op, self.side, self.speed)
 
 
 def _clear(op: Operator, side: str, speed: float) -> Iterator[None]:

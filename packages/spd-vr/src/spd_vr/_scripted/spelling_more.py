@@ -14,8 +14,8 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from spd_vr._scripted.operator import Operator, hand_shape
-from spd_vr._scripted.spelling import PushConfig, _clear, _slide_onto
+from spd_vr._scripted.operator import Operator
+from spd_vr._scripted.spelling import PushConfig, PushingHand, _slide_onto
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,7 +57,7 @@ def spelling_sort(op: Operator, cfg: SortConfig | None = None) -> Iterator[None]
     strategy = ("nearest", "farthest", "shuffled")[int(rng.integers(0, 3))]
     edge = {b: float(op.scene.sample.values[f"{b}/edge_m"]) for b in rubric.blocks}
     sign = dict(zip(rubric.blocks, rubric.side_sign, strict=True))
-    active: str | None = None
+    hand = PushingHand(op, speed)
 
     def xy(b: str) -> np.ndarray:
         return op.body_pose(b)[0][:2]
@@ -65,17 +65,6 @@ def spelling_sort(op: Operator, cfg: SortConfig | None = None) -> Iterator[None]
     def wrong() -> list[str]:
         limit = rubric.SIDE_MARGIN_M + cfg.slack_m
         return [b for b in rubric.blocks if xy(b)[1] * sign[b] <= limit]
-
-    def take(side: str) -> Iterator[None]:
-        nonlocal active
-        if active == side:
-            return
-        if active is not None:
-            yield from _clear(op, active, speed)
-        yield from op.move(side, 0.5 * speed, shape=hand_shape(side, rest=0.0, thumb=0.6))
-        op.set_point(side, op.point_offset(side, op.fingertip(side, "middle")))
-        op.servo[side] = True
-        active = side
 
     for _ in range(cfg.max_moves):
         todo = wrong()
@@ -91,10 +80,9 @@ def spelling_sort(op: Operator, cfg: SortConfig | None = None) -> Iterator[None]
             body = todo[int(rng.integers(0, len(todo)))]
         target = free_target(op, body, sign[body] * float(rng.uniform(*cfg.target_y_m)), rubric.blocks, cfg)
         mid_y = 0.5 * (xy(body)[1] + target[1])
-        yield from take("left" if mid_y > 0.0 else "right")
-        yield from _slide_onto(op, active, body, edge[body], target, cfg.push, speed, done_m=cfg.done_m)
-    if active is not None:
-        yield from _clear(op, active, speed)
+        yield from hand.take("left" if mid_y > 0.0 else "right")
+        yield from _slide_onto(op, hand.side, body, edge[body], target, cfg.push, speed, done_m=cfg.done_m)
+    yield from hand.release()
     yield from op.wait(0.5)
 
 
