@@ -21,6 +21,26 @@ def make_policy(cfg: PolicyConfig, seed: int = 0) -> Policy:
     return model.eval()
 
 
+def replay_through_engine(engine, batch, noise) -> dict[int, torch.Tensor]:
+    """Step `engine` through batch 0's whole window as a robot would (proprio and previous action every
+    step, images and chunk noise (B, n_image_steps, chunk, A) on image steps); step t -> the actions it
+    returned (steps that returned None are left out)."""
+    cfg = engine.model.cfg
+    acted = {}
+    for t in range(cfg.seq_steps):
+        s, image_tick = t // cfg.image_every_steps, t % cfg.image_every_steps == 0
+        a = engine.step(
+            batch.proprio[:, t],
+            batch.prev_action[:, t],
+            float(batch.timestamps_s[0, t]),
+            images=batch.images[:, s] if image_tick else None,
+            noise=noise[:, s] if image_tick else None,
+        )
+        if a is not None:
+            acted[t] = a
+    return acted
+
+
 @pytest.fixture
 def tiny_cfg() -> PolicyConfig:
     return PolicyConfig.tiny()

@@ -23,7 +23,7 @@ from spd_policy._synthetic import SyntheticTask
 from spd_policy._train import TrainConfig, Trainer
 from spd_policy._vision import VisionConfig, build_encoder
 
-from .conftest import make_policy
+from .conftest import make_policy, replay_through_engine
 
 _TINY_CONV = VisionConfig(
     provider="conv", patch_size=8, embed_dim=32, crop_hw=(16, 32), conv_channels=(8,), conv_strides=(2,)
@@ -179,18 +179,7 @@ def test_a_conv_checkpoint_runs_as_a_runtime_and_matches_the_full_forward(tmp_pa
     noise = torch.randn(1, cfg.n_image_steps, cfg.chunk_size, cfg.action_dim)
     full = model.sample_actions(batch, noise)[:, :, : cfg.execute_steps]
     engine = InferenceEngine(model)
-    got = []
-    for t in range(cfg.seq_steps):
-        s, image_tick = t // cfg.image_every_steps, t % cfg.image_every_steps == 0
-        a = engine.step(
-            batch.proprio[:, t],
-            batch.prev_action[:, t],
-            float(batch.timestamps_s[0, t]),
-            images=batch.images[:, s] if image_tick else None,
-            noise=noise[:, s] if image_tick else None,
-        )
-        if a is not None:
-            got.append(a)
+    got = list(replay_through_engine(engine, batch, noise).values())
     torch.testing.assert_close(torch.stack(got, dim=1), full, rtol=1e-4, atol=1e-4)
 
 

@@ -5,7 +5,7 @@ from spd_policy._inference import InferenceEngine
 from spd_policy._model import PolicyConfig
 from spd_policy._synthetic import SyntheticTask
 
-from .conftest import make_policy
+from .conftest import make_policy, replay_through_engine
 
 # float32 on CPU; the engine sums attention over cache slots in another order than the full pass
 _TOLERANCE = 1e-4
@@ -190,18 +190,7 @@ def test_execute_steps_a_multiple_of_the_image_period_runs_whole_chunks_open_loo
     full = model.sample_actions(batch, noise)
     engine = InferenceEngine(model)
     assert engine.act_every_image_ticks == 2
-    acted = {}
-    for t in range(cfg.seq_steps):
-        s, image_tick = t // cfg.image_every_steps, t % cfg.image_every_steps == 0
-        a = engine.step(
-            batch.proprio[:, t],
-            batch.prev_action[:, t],
-            float(batch.timestamps_s[0, t]),
-            images=batch.images[:, s] if image_tick else None,
-            noise=noise[:, s] if image_tick else None,
-        )
-        if a is not None:
-            acted[t] = a
+    acted = replay_through_engine(engine, batch, noise)
     assert sorted(acted) == [0, 16]
     for t, a in acted.items():
         torch.testing.assert_close(a, full[:, t // 8, :16], rtol=_TOLERANCE, atol=_TOLERANCE)
