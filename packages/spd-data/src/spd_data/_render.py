@@ -589,9 +589,15 @@ def render_dataset(
     shard: tuple[int, int] = (0, 1),
     workers: int | None = None,
     reference: bool = True,
+    processes: int = 1,
 ) -> int:
     """Render images and masks of every sim episode in `dataset` not rendered yet; returns the image steps
     rendered (each one frame per camera).
+
+    `processes` > 1 splits the unrendered episodes over that many processes (spawned; each its own
+    renderer, e.g. its own EGL context, `MUJOCO_GL` inherited; `build_model` must pickle), episode k to
+    process k mod n, each with its share of the `workers` compression threads, then rebuilds the index
+    once: the same files as one process (tested), on every core of a many-core machine.
 
     Episodes that share a scene model (hash of the compiled model) are rendered together: their unrendered
     image steps are packed `nworld` per batch, one per Warp world, across episode boundaries (the CPU
@@ -616,10 +622,19 @@ def render_dataset(
     k_shard, n_shard = shard
     if not (n_shard >= 1 and 0 <= k_shard < n_shard):
         raise ValueError(f"shard must be (k, n) with 0 <= k < n, got {shard}")
+    if processes < 1:
+        raise InvalidConfigError(f"processes must be >= 1 (1: render in this process), got {processes}")
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     root = Path(dataset)
     entries, _ = read_index(root)
     todo = [e for e in entries if e.source_kind == "sim" and not e.rendered][k_shard::n_shard]
+    if processes > 1 and len(todo) > 1:
+        if max_frames is not None or n_shard != 1:
+            raise InvalidConfigError("processes > 1 renders whole datasets: give no max_frames or shard")
+        n = min(processes, len(todo))
+        return _render_in_processes(
+            root, build_model, backend, nworld, [device] * n, max(1, workers // n), reference, progress
+        )
     # group by scene model so that one renderer (one set of Warp worlds) serves many episodes
     groups: dict[str, tuple[Any, list[tuple[EpisodeEntry, Any]]]] = {}
     total = 0
@@ -690,8 +705,33 @@ def render_dataset(
     return done
 
 
+def _render_in_processes(
+    dataset: Path,
+    build_model: Callable[[dict[str, Any]], Any],
+    backend: str,
+    nworld: int,
+    devices: list[str | None],
+    workers: int,
+    reference: bool,
+    progress: bool,
+) -> int:
+    """One spawned process per entry of `devices`, process k rendering shard (k, n) of the unrendered
+    episodes with `workers` compression threads (shard 0 shows progress); then one index rebuild."""
+    import multiprocessing as mp
+
+    n = len(devices)
+    jobs = [
+        (str(dataset), build_model, backend, nworld, d, k, n, workers, reference, progress and k == 0)
+        for k, d in enumerate(devices)
+    ]
+    with mp.get_context("spawn").Pool(n) as pool:
+        frames = sum(pool.map(_render_shard, jobs))
+    rebuild_index(dataset)
+    return frames
+
+
 def _render_shard(args: tuple) -> int:
-    dataset, build_model, backend, nworld, device, k, n, workers, reference = args
+    dataset, build_model, backend, nworld, device, k, n, workers, reference, progress = args
     return render_dataset(
         dataset,
         build_model,
@@ -699,7 +739,7 @@ def _render_shard(args: tuple) -> int:
         nworld=nworld,
         device=device,
         shard=(k, n),
-        progress=k == 0,
+        progress=progress,
         workers=workers,
         reference=reference,
     )
@@ -717,17 +757,9 @@ def render_dataset_sharded(
     """`render_dataset` split over several devices ("cuda:0", "cuda:1", ...): one process per device,
     each rendering the episodes of its shard (shard 0 shows progress) with its share of the cores for
     compression, then one index rebuild. Returns the image steps rendered in all."""
-    import multiprocessing as mp
-
     if not devices:
         raise ValueError("render_dataset_sharded needs at least one device")
-    n = len(devices)
-    workers = max(1, (os.cpu_count() or 1) // n)
-    jobs = [
-        (str(dataset), build_model, backend, nworld, d, k, n, workers, reference)
-        for k, d in enumerate(devices)
-    ]
-    with mp.get_context("spawn").Pool(n) as pool:
-        frames = sum(pool.map(_render_shard, jobs))
-    rebuild_index(dataset)
-    return frames
+    workers = max(1, (os.cpu_count() or 1) // len(devices))
+    return _render_in_processes(
+        Path(dataset), build_model, backend, nworld, list(devices), workers, reference, True
+    )

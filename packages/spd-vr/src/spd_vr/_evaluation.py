@@ -18,6 +18,11 @@ max score, with its standard error and normal 95 % interval; the rate of reachin
 (stage i reached = best score >= i) with Wilson intervals (`spd_vr._eval_statistics`). Files: `eval.csv`,
 `eval.md`, `stages.png` (success and progress with 95 % error bars, and the stage rates, one bar per policy),
 `trials.json`. The plot needs the `plot` extra (matplotlib); the tables do not.
+
+Parallel: `evaluate_policies(..., workers=16)` spreads the trials over 16 spawned processes; give each
+policy as a factory there (`{"ft": functools.partial(PolicyRuntime.load, "runs/ft")}`), built once per
+worker. A policy with `new_session(seed=...)` (spd-policy's runtime) runs every trial in a fresh session
+seeded with the trial's seed, serial or not, so the rows and trials.json equal the serial run's (tested).
 """
 
 from __future__ import annotations
@@ -267,47 +272,129 @@ def plot_eval(rows: list[EvalRow], path: str | Path) -> Path:
     return path
 
 
+PolicySource = ClosedLoopPolicy | Callable[[], ClosedLoopPolicy]
+"""A policy, or a zero-argument callable that builds one (e.g. `functools.partial(PolicyRuntime.load, run)`):
+what `evaluate_policies` takes per name. A value with a `step` method is the policy itself."""
+
+
+def _built(policy: PolicySource) -> ClosedLoopPolicy:
+    return policy() if callable(policy) and not hasattr(policy, "step") else policy
+
+
+def _trial_session(policy: ClosedLoopPolicy, seed: int) -> ClosedLoopPolicy:
+    """The policy trial `seed` runs: a fresh session seeded with the trial's seed when the policy has
+    `new_session(seed=...)` (spd-policy's `PolicyRuntime`: its own KV cache and noise generator), so a
+    trial's outcome depends on its seed alone, not on the trials run before it (the parallel evaluation
+    equals the serial one); else the policy itself, reset by the closed loop."""
+    new_session = getattr(policy, "new_session", None)
+    return new_session(seed=seed) if callable(new_session) else policy
+
+
+def _one_trial(
+    policy: ClosedLoopPolicy,
+    task: str,
+    seed: int,
+    duration_s: float,
+    record_path: Path | None,
+    clamp: CommandFilter,
+    scene_config: SceneConfig,
+) -> TrialResult:
+    return rollout(
+        _trial_session(policy, seed),
+        task,
+        seed,
+        clamp=clamp,
+        duration_s=duration_s,
+        record_path=record_path,
+        scene_config=scene_config,
+    )
+
+
+_WORKER: dict = {}
+"""A worker process's policies (built on first use), clamp and scene config (`_start_worker`)."""
+
+
+def _start_worker(policies: dict, clamp: CommandFilter, scene_config: SceneConfig, threads: int) -> None:
+    import os
+
+    # before a policy factory imports torch: the cores are shared by the workers
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+    _WORKER.update(sources=policies, built={}, clamp=clamp, scene_config=scene_config)
+
+
+def _worker_trial(
+    name: str, task: str, seed: int, duration_s: float, record_path: Path | None
+) -> TrialResult:
+    built = _WORKER["built"]
+    if name not in built:
+        built[name] = _built(_WORKER["sources"][name])
+    return _one_trial(
+        built[name], task, seed, duration_s, record_path, _WORKER["clamp"], _WORKER["scene_config"]
+    )
+
+
+def _cpu_count() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 def evaluate_policies(
-    policies: dict[str, ClosedLoopPolicy],
+    policies: dict[str, PolicySource],
     tasks: list[str],
     config: EvalConfig,
     *,
     clamp: CommandFilter,
     out_dir: str | Path,
     on_trial: Callable[[int, int, str, TrialResult], None] | None = None,
+    workers: int = 1,
 ) -> EvalReport:
     """`config.trials` rollouts per policy and task; writes eval.csv, eval.md, stages.png, trials.json (and
     the rollouts with `config.record`) to `out_dir`. `on_trial(done, total, policy_name, result)` after
-    each trial. Unknown task names raise spd-sim's `UnknownNameError` (listing the tasks) before any trial."""
+    each trial. Unknown task names raise spd-sim's `UnknownNameError` (listing the tasks) before any trial.
+
+    `policies` maps a name to a policy or to a zero-argument callable building one (`PolicySource`).
+    `workers` > 1 runs the trials in that many spawned processes (each builds every policy it needs once;
+    policies, factories, `clamp` and `config.scene_config` must pickle: give factories for models); the
+    rows, trials.json and its order are those of the serial run (each trial depends on its seed alone,
+    `_trial_session`), `on_trial` is called here in the parent as trials finish (`done` counts them)."""
     if not policies:
         raise InvalidConfigError("evaluate_policies needs at least one policy (name -> policy)")
     if not tasks:
         raise InvalidConfigError("evaluate_policies needs at least one task")
+    if not (isinstance(workers, int) and workers >= 1):
+        raise InvalidConfigError(
+            f"workers must be a positive number of processes (1: this one), got {workers!r}"
+        )
     durations = {task: config.trial_duration_s(task) for task in tasks}
     out = Path(out_dir)
-    rows, raw = [], []
-    total = len(policies) * len(tasks) * config.trials
-    done = 0
-    for name, policy in policies.items():
+    jobs = []  # (policy name, task, seed, record path) in the serial order
+    for name in policies:
         for task in tasks:
-            results = []
             for seed in config.seeds():
                 rec = out / "rollouts" / f"{name}_{task}_seed{seed:04d}.h5" if config.record else None
-                r = rollout(
-                    policy,
-                    task,
-                    seed,
-                    clamp=clamp,
-                    duration_s=durations[task],
-                    record_path=rec,
-                    scene_config=config.scene_config,
-                )
-                results.append(r)
-                raw.append({"policy": name, **dataclasses.asdict(r)})
-                done += 1
-                if on_trial is not None:
-                    on_trial(done, total, name, r)
-            rows.append(eval_row(name, task, results, duration_s=durations[task]))
+                jobs.append((name, task, seed, rec))
+    total = len(jobs)
+    results: dict[int, TrialResult] = {}
+    if workers == 1:
+        built: dict[str, ClosedLoopPolicy] = {}
+        for j, (name, task, seed, rec) in enumerate(jobs):
+            if name not in built:
+                built[name] = _built(policies[name])
+            r = _one_trial(built[name], task, seed, durations[task], rec, clamp, config.scene_config)
+            results[j] = r
+            if on_trial is not None:
+                on_trial(j + 1, total, name, r)
+    else:
+        results = _trials_in_processes(
+            jobs, durations, policies, clamp, config.scene_config, workers, on_trial
+        )
+    rows, raw = [], []
+    for name in policies:
+        for task in tasks:
+            trial_results = [results[j] for j, job in enumerate(jobs) if job[:2] == (name, task)]
+            raw += [{"policy": name, **dataclasses.asdict(r)} for r in trial_results]
+            rows.append(eval_row(name, task, trial_results, duration_s=durations[task]))
     csv_path, md_path = write_table(rows, out)
     try:
         png = plot_eval(rows, out / "stages.png")
@@ -316,3 +403,41 @@ def evaluate_policies(
         png = None
     (out / "trials.json").write_text(json.dumps(raw, indent=2))
     return EvalReport(rows, raw, csv_path, md_path, png)
+
+
+def _trials_in_processes(
+    jobs: list[tuple[str, str, int, Path | None]],
+    durations: dict[str, float],
+    policies: dict[str, PolicySource],
+    clamp: CommandFilter,
+    scene_config: SceneConfig,
+    workers: int,
+    on_trial: Callable[[int, int, str, TrialResult], None] | None,
+) -> dict[int, TrialResult]:
+    """The trials `jobs` in `workers` spawned processes; job index -> result."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    n = min(workers, len(jobs))
+    results: dict[int, TrialResult] = {}
+    with ProcessPoolExecutor(
+        n,
+        mp_context=mp.get_context("spawn"),
+        initializer=_start_worker,
+        initargs=(dict(policies), clamp, scene_config, max(1, _cpu_count() // n)),
+    ) as pool:
+        futures = {
+            pool.submit(_worker_trial, name, task, seed, durations[task], rec): j
+            for j, (name, task, seed, rec) in enumerate(jobs)
+        }
+        try:
+            for future in as_completed(futures):
+                j = futures[future]
+                results[j] = future.result()
+                if on_trial is not None:
+                    on_trial(len(results), len(jobs), jobs[j][0], results[j])
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+    return results
