@@ -5,6 +5,8 @@
     spd experiment run --scale paper --out runs/paper          50 trials per policy and task, published sizes
     spd experiment report --out runs/study [--results docs/results.md]   results.md again from the run
     spd experiment plan --scale cpu                            the stages a run would make, nothing run
+    spd experiment run --scale device --workers auto --until data --out runs/gpu   a part, then resume
+    spd experiment run --scale device --set eval_trials=30 ...  a scale resized (any StudyScale field)
 
 Stages (each a library call, the same ones `spd script`, `spd data build`, `spd render`, `spd train`,
 `spd finetune` and `spd eval` make):
@@ -22,6 +24,15 @@ Stages (each a library call, the same ones `spd script`, `spd data build`, `spd 
 Every stage writes under OUT and leaves OUT/stages/<stage>.json with its configuration hash; a rerun skips
 the stages finished with the same configuration and resumes the interrupted one (`spd_apps.stage_markers`).
 Scales: `spd_apps.study_plan.SCALES`.
+
+`--workers N` (default 1: one stage and one trial at a time, in this process; `auto` or 0: every core of
+the affinity mask) runs the independent stages side by side in spawned processes (`spd_apps.process_pool`):
+every collection stage at once, each set rendered by N processes (spd-data's `render_dataset(processes=)`),
+a variant's fine-tune and from-scratch trainings after its pre-training (on CUDA they share the GPU), and
+each evaluation's trials over N processes (spd-vr's `evaluate_policies(workers=)`, the serial results);
+the parent writes every marker and prints every progress line. `--until PHASE` (collect, data, train,
+eval) stops after that phase's stages; the next run resumes from the markers. Paths in markers are
+relative to OUT, so a run folder can move between machines between such parts.
 """
 
 from __future__ import annotations
@@ -29,15 +40,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import functools
 import json
 import math
+import os
 import platform
 import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
-from spd_apps.stage_markers import StageRunner
+from spd_apps.process_pool import cpu_count, parse_workers
+from spd_apps.stage_markers import Stage, StageRunner
 from spd_apps.study_plan import (
     SCALES,
     TARGET_SEED_BASE,
@@ -46,10 +60,13 @@ from spd_apps.study_plan import (
     accepts_scene_config,
     get_scale,
     make_plan,
+    resize_scale,
     target_domain,
 )
 
 ACTIONS = ("run", "report", "plan")
+PHASES = ("collect", "data", "train", "eval")
+"""`--until` choices, in the order the study runs them."""
 STUDY_JSON = "study.json"
 """The run's plan, domain and command line (OUT/study.json), written at every `run`."""
 
@@ -81,14 +98,50 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--results", default=None, metavar="PATH", help="results markdown to write (default OUT/results.md)"
     )
+    parser.add_argument(
+        "--workers",
+        type=_workers_arg,
+        default=1,
+        metavar="N",
+        help="processes side by side: collection and training stages, render and evaluation processes "
+        "(default 1; auto or 0: every core of this machine's affinity mask)",
+    )
+    parser.add_argument(
+        "--until",
+        choices=PHASES,
+        default=None,
+        help="stop after this phase's stages (a later run resumes from the markers)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=None,
+        metavar="FIELD=VALUE",
+        help="resize the scale: any StudyScale field, e.g. --set eval_trials=30 (repeatable)",
+    )
+
+
+def _workers_arg(value: str) -> int:
+    try:
+        return parse_workers(value)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _rel(path: str | Path, root: Path) -> str:
+    """`path` relative to the run folder `root` (POSIX), as markers record it: the folder can move."""
+    return Path(os.path.relpath(Path(path), root)).as_posix()
 
 
 # --- stage bodies (each returns the JSON result its marker keeps) -------------------------------------------
 
 
-def collect(task: str, wanted: int, first_seed: int, out_dir: Path, scale, scene_config: Any) -> dict:
+def collect(
+    task: str, wanted: int, first_seed: int, out_dir: Path, scale, scene_config: Any, root: Path
+) -> dict:
     """Scripted attempts of `task` from `first_seed` until `wanted` are kept or the attempt budget is spent;
-    OUT_DIR/attempts.json logs each attempt, so an interrupted collection goes on where it stopped."""
+    OUT_DIR/attempts.json logs each attempt, so an interrupted collection goes on where it stopped. Paths
+    in the result are relative to the run folder `root`."""
     from spd_vr import run_scripted_episode
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -132,15 +185,18 @@ def collect(task: str, wanted: int, first_seed: int, out_dir: Path, scale, scene
         "attempt_wall_s": sum(a["wall_s"] for a in attempts),
         "command": shlex.join(
             ["spd", "script", "--task", task, "--episodes", str(len(attempts)), "--seed", str(first_seed)]
-            + ["--out", str(out_dir)]
+            + ["--out", _rel(out_dir, root)]
             + (["--keep-failures"] if scale.keep_failed else [])
             + ([] if scene_config is None else scene_flags(scene_config))
         ),
     }
 
 
-def build_and_render(episode_dirs: list[Path], dataset: Path, backend: str) -> dict:
-    """`spd data build` over the episodes of `episode_dirs`, then `spd render` of the dataset."""
+def build_and_render(
+    episode_dirs: list[Path], dataset: Path, backend: str, root: Path, processes: int = 1
+) -> dict:
+    """`spd data build` over the episodes of `episode_dirs`, then `spd render` of the dataset in
+    `processes` processes; paths in the result are relative to the run folder `root`."""
     import time
 
     from spd_data import TrainingFormatConfig, build_training_dataset, render_dataset
@@ -152,7 +208,7 @@ def build_and_render(episode_dirs: list[Path], dataset: Path, backend: str) -> d
     report = build_training_dataset(paths, dataset, TrainingFormatConfig(image_stride=8))
     build_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    image_steps = render_dataset(dataset, backend=backend, progress=False)
+    image_steps = render_dataset(dataset, backend=backend, progress=False, processes=processes)
     render_s = time.perf_counter() - t0
     print(
         f"      {len(report.written) + len(report.kept)} episodes, {len(report.invalid)} invalid, "
@@ -161,14 +217,14 @@ def build_and_render(episode_dirs: list[Path], dataset: Path, backend: str) -> d
     )
     return {
         "episodes": len(report.written) + len(report.kept),
-        "invalid": [str(p) for p in report.invalid],
+        "invalid": [_rel(p, root) for p in report.invalid],
         "cut_steps": report.cut_steps,
         "image_steps": image_steps,
         "build_s": build_s,
         "render_s": render_s,
         "commands": [
-            shlex.join(["spd", "data", "build", "EPISODES", str(dataset)]),
-            shlex.join(["spd", "render", str(dataset), "--backend", backend]),
+            shlex.join(["spd", "data", "build", "EPISODES", _rel(dataset, root)]),
+            shlex.join(["spd", "render", _rel(dataset, root), "--backend", backend]),
         ],
     }
 
@@ -211,27 +267,28 @@ def train(
     variant: Variant,
     label: str,
     init_from: Path | None = None,
+    root: Path | None = None,
 ) -> dict:
     """`spd train` (or `spd finetune --from` with `init_from`) of the scale's model; resumes from run_dir's
-    last checkpoint. Returns the summary plus the parameter count and the command line."""
+    last checkpoint. Returns the summary plus the parameter count and the command line; its paths are
+    relative to the run folder `root` (default: the run folder's parent's parent, OUT)."""
     from spd_apps import cmd_train
     from spd_policy import Policy, count_parameters, train_config_from_args
 
+    root = Path(root) if root is not None else Path(run_dir).parents[2]
     flags, what = model_flags(scale, variant)
-    argv = ["--dataset", str(dataset), "--run-dir", str(run_dir), "--task", label, "--steps", str(steps)]
-    argv += flags + [
-        "--log-every",
-        str(scale.log_every),
-        "--ckpt-every",
-        str(scale.ckpt_every),
-        "--seed",
-        "0",
-    ]
-    if scale.batch_size is not None:
-        argv += ["--batch-size", str(scale.batch_size)]
-    if init_from is not None:
-        argv += ["--from", str(init_from)]
-    args = cmd_train.build_parser("spd train", "").parse_args(argv + ["--quiet"])
+
+    def argv_with(path) -> list[str]:
+        argv = ["--dataset", path(dataset), "--run-dir", path(run_dir), "--task", label]
+        argv += ["--steps", str(steps), *flags, "--log-every", str(scale.log_every)]
+        argv += ["--ckpt-every", str(scale.ckpt_every), "--seed", "0"]
+        if scale.batch_size is not None:
+            argv += ["--batch-size", str(scale.batch_size)]
+        if init_from is not None:
+            argv += ["--from", path(init_from)]
+        return argv
+
+    args = cmd_train.build_parser("spd train", "").parse_args(argv_with(str) + ["--quiet"])
     summary = cmd_train.run_training(args, "finetune" if init_from is not None else "train")
     cfg = train_config_from_args(args)
     params = count_parameters(Policy(cfg.model))
@@ -239,12 +296,16 @@ def train(
         f"      {summary['steps']} steps, final loss {summary['final_loss']:.4f}, {summary['steps_per_s']:.2f} steps/s"
     )
     return {
-        **{k: summary[k] for k in ("run_dir", "steps", "final_loss", "steps_per_s", "loss_csv")},
+        **{k: summary[k] for k in ("steps", "final_loss", "steps_per_s")},
+        "run_dir": _rel(summary["run_dir"], root),
+        "loss_csv": _rel(summary["loss_csv"], root),
         "batch_size": cfg.batch_size,
         "params": params,
         "model": what,
         "variant": variant.name,
-        "command": shlex.join(["spd", "finetune" if init_from is not None else "train", *argv]),
+        "command": shlex.join(
+            ["spd", "finetune" if init_from is not None else "train", *argv_with(lambda p: _rel(p, root))]
+        ),
     }
 
 
@@ -257,10 +318,13 @@ def scene_flags(scene_config) -> list[str]:
     return flags
 
 
-def evaluate(task: str, runs: dict[str, Path], out_dir: Path, scale, domain) -> dict:
+def evaluate(
+    task: str, runs: dict[str, Path], out_dir: Path, scale, domain, root: Path, workers: int = 1
+) -> dict:
     """spd-vr's `evaluate_policies` of the named runs on `task` in the target domain: `scale.eval_trials`
     trials from `EVAL_SEED_BASE` (the same seeds for every policy), each the task's registered duration
-    (capped at `scale.trial_cap_s`)."""
+    (capped at `scale.trial_cap_s`), spread over `workers` processes (each loads the policies once); paths
+    in the result are relative to the run folder `root`."""
     from spd_hw import JointSpeedClamp
     from spd_policy import PolicyRuntime
     from spd_sim import tasks as task_registry
@@ -276,7 +340,7 @@ def evaluate(task: str, runs: dict[str, Path], out_dir: Path, scale, domain) -> 
     import torch
 
     device = "cuda" if torch.cuda.is_available() else "cpu"  # the published model wants its GPU
-    policies = {name: PolicyRuntime.load(run, device=device) for name, run in runs.items()}
+    policies = {name: functools.partial(PolicyRuntime.load, run, device=device) for name, run in runs.items()}
 
     def progress(done: int, total: int, name: str, r) -> None:
         print(
@@ -285,7 +349,13 @@ def evaluate(task: str, runs: dict[str, Path], out_dir: Path, scale, domain) -> 
         )
 
     report = evaluate_policies(
-        policies, [task], config, clamp=JointSpeedClamp(), out_dir=out_dir, on_trial=progress
+        policies,
+        [task],
+        config,
+        clamp=JointSpeedClamp(),
+        out_dir=out_dir,
+        on_trial=progress,
+        workers=workers,
     )
     applied = "scene_config" in kwargs
     domain_name = "target" if applied and domain.is_target else "source"
@@ -296,9 +366,9 @@ def evaluate(task: str, runs: dict[str, Path], out_dir: Path, scale, domain) -> 
         "rows": [dataclasses.asdict(r) for r in report.rows],
         "trial_wall_s": sum(t["wall_s"] for t in report.trials),
         "sim_s": duration_s * len(report.trials),
-        "eval_md": str(report.md_path),
+        "eval_md": _rel(report.md_path, root),
         "command": shlex.join(
-            ["spd", "eval", *[f"--policy={n}={p}" for n, p in runs.items()], "--task", task]
+            ["spd", "eval", *[f"--policy={n}={_rel(p, root)}" for n, p in runs.items()], "--task", task]
             + [
                 "--trials",
                 str(scale.eval_trials),
@@ -308,7 +378,7 @@ def evaluate(task: str, runs: dict[str, Path], out_dir: Path, scale, domain) -> 
                 f"{duration_s:g}",
             ]
             + (scene_flags(domain.scene_config) if domain_name == "target" else ["--domain", "source"])
-            + ["--out", str(out_dir)]
+            + ["--out", _rel(out_dir, root)]
         ),
     }
 
@@ -324,7 +394,17 @@ def stage_count(plan: StudyPlan) -> int:
     return n
 
 
-def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int:
+def run_study(
+    plan: StudyPlan,
+    out: Path,
+    results: Path,
+    argv: list[str],
+    *,
+    workers: int = 1,
+    until: str | None = None,
+) -> int:
+    """The study (module docstring) in OUT, `workers` processes side by side, stopping after the phase
+    `until` (None: every phase)."""
     from spd_apps.study_report import write_results
 
     scale = plan.scale
@@ -348,8 +428,9 @@ def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int
         "target_domain": domain.description,
         "domain_note": note,
         "command": shlex.join(["spd", "experiment", *argv]),
+        "workers": workers,
         "machine": f"{platform.node()}: {platform.processor() or platform.machine()}, "
-        f"{_cpu_count()} CPU cores, Python {platform.python_version()}",
+        f"{cpu_count()} CPU cores, Python {platform.python_version()}",
         "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
     (out / STUDY_JSON).write_text(json.dumps(study, indent=1))
@@ -377,39 +458,51 @@ def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int
         "script_cap_s": scale.script_cap_s,
     }
 
-    # 1-2: collection
-    pre_dirs = []
-    for task in plan.pretrain_tasks:
-        d = out / "episodes" / "pretrain" / task
-        cfg = {"task": task, "episodes": scale.pretrain_episodes, "seed": 0, "domain": "source", **scale_keys}
-        stages.run(
+    def stop_after(phase: str) -> int | None:
+        if until != phase:
+            return None
+        path = write_results(out, results)
+        print(
+            f"spd experiment: stopped after the {phase} stages (--until {phase}): {len(stages.ran)} stage(s) "
+            f"run, {len(stages.skipped)} skipped; partial results in {path}; rerun to go on"
+        )
+        return 0
+
+    # 1-2: collection, every set at once with --workers
+    pre_dirs = [out / "episodes" / "pretrain" / task for task in plan.pretrain_tasks]
+    target_all = {task: out / "episodes" / "target" / task for task in plan.eval_tasks}
+    collect_stages = [
+        Stage(
             f"collect-pretrain-{task}",
-            cfg,
-            lambda task=task, d=d: collect(task, scale.pretrain_episodes, 0, d, scale, None),
-            title=f"{scale.pretrain_episodes} scripted episodes, source domain",
-            outputs=[d],
+            {"task": task, "episodes": scale.pretrain_episodes, "seed": 0, "domain": "source", **scale_keys},
+            functools.partial(collect, task, scale.pretrain_episodes, 0, d, scale, None, out),
+            f"{scale.pretrain_episodes} scripted episodes, source domain",
+            (d,),
         )
-        pre_dirs.append(d)
-    target_dirs = {}
-    for task in plan.eval_tasks:
-        d = out / "episodes" / "target" / task
-        cfg = {
-            "task": task,
-            "episodes": scale.target_episodes,
-            "seed": TARGET_SEED_BASE,
-            "domain": domain.description if target_config is not None else "source",
-            **scale_keys,
-        }
-        got = stages.run(
+        for task, d in zip(plan.pretrain_tasks, pre_dirs, strict=True)
+    ]
+    collect_stages += [
+        Stage(
             f"collect-target-{task}",
-            cfg,
-            lambda task=task, d=d: collect(
-                task, scale.target_episodes, TARGET_SEED_BASE, d, scale, target_config
+            {
+                "task": task,
+                "episodes": scale.target_episodes,
+                "seed": TARGET_SEED_BASE,
+                "domain": domain.description if target_config is not None else "source",
+                **scale_keys,
+            },
+            functools.partial(
+                collect, task, scale.target_episodes, TARGET_SEED_BASE, d, scale, target_config, out
             ),
-            title=f"{scale.target_episodes} scripted episodes, "
+            f"{scale.target_episodes} scripted episodes, "
             + ("target domain" if target_config is not None else "source domain (no target domain yet)"),
-            outputs=[d],
+            (d,),
         )
+        for task, d in target_all.items()
+    ]
+    collected = stages.run_all(collect_stages, workers)
+    target_dirs = {}
+    for (task, d), got in zip(target_all.items(), collected[len(pre_dirs) :], strict=True):
         if got["kept"]:
             target_dirs[task] = d
         else:
@@ -425,8 +518,10 @@ def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int
         stages.total = stages.k + stage_count(plan) - len(plan.pretrain_tasks) - len(target_dirs)
         if not plan.eval_tasks:
             raise RuntimeError("no evaluation task has target episodes: nothing to fine-tune or evaluate")
+    if (rc := stop_after("collect")) is not None:
+        return rc
 
-    # 3: data
+    # 3: data, one set after the other, each rendered by `workers` processes
     from spd_apps.stage_markers import read_markers
 
     def upstream(*names: str) -> dict[str, str]:
@@ -440,7 +535,7 @@ def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int
             "from": upstream(*[f"collect-pretrain-{t}" for t in plan.pretrain_tasks]),
             "backend": scale.render_backend,
         },
-        lambda: build_and_render(pre_dirs, pre_ds, scale.render_backend),
+        lambda: build_and_render(pre_dirs, pre_ds, scale.render_backend, out, workers),
         title="build + render the pre-training set",
         outputs=[pre_ds],
     )
@@ -450,13 +545,18 @@ def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int
         stages.run(
             f"data-target-{task}",
             {"from": upstream(f"collect-target-{task}"), "backend": scale.render_backend},
-            lambda task=task, ds=ds: build_and_render([target_dirs[task]], ds, scale.render_backend),
+            lambda task=task, ds=ds: build_and_render(
+                [target_dirs[task]], ds, scale.render_backend, out, workers
+            ),
             title=f"build + render the {task} target set",
             outputs=[ds],
         )
         target_ds[task] = ds
+    if (rc := stop_after("data")) is not None:
+        return rc
 
-    # 4-7: training and evaluation, the main variant on every task first, then the ablation
+    # 4-7: per variant (the main one on every task first, then the ablation): pre-training, then its
+    # fine-tune and from-scratch trainings side by side, then the evaluations (trials side by side)
     for variant in plan.variants:
         v = variant.name
         pre_run = out / "policies" / v / "pretrain"
@@ -471,12 +571,13 @@ def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int
             f"pretrain-{v}",
             pre_cfg,
             lambda pre_run=pre_run, variant=variant: train(
-                pre_ds, pre_run, scale.pretrain_steps, scale, variant, "pretrain"
+                pre_ds, pre_run, scale.pretrain_steps, scale, variant, "pretrain", root=out
             ),
             title=f"pre-train one multi-task policy ({v}, {scale.pretrain_steps} steps)",
             outputs=[pre_run],
         )
         tasks = plan.eval_tasks if variant == plan.variants[0] else plan.ablation_tasks
+        training = []
         for task in tasks:
             ft_run, sc_run = (
                 out / "policies" / v / f"finetune-{task}",
@@ -489,24 +590,33 @@ def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int
                 "model": scale.model,
                 "batch_size": scale.batch_size,
             }
-            stages.run(
-                f"finetune-{v}-{task}",
-                {**base, "from": upstream(f"pretrain-{v}")},
-                lambda task=task, ft_run=ft_run, pre_run=pre_run, variant=variant: train(
-                    target_ds[task], ft_run, scale.finetune_steps, scale, variant, task, init_from=pre_run
+            steps = scale.finetune_steps
+            training += [
+                Stage(
+                    f"finetune-{v}-{task}",
+                    {**base, "from": upstream(f"pretrain-{v}")},
+                    functools.partial(
+                        train, target_ds[task], ft_run, steps, scale, variant, task, pre_run, out
+                    ),
+                    f"fine-tune on {task} ({steps} steps)",
+                    (ft_run,),
                 ),
-                title=f"fine-tune on {task} ({scale.finetune_steps} steps)",
-                outputs=[ft_run],
-            )
-            stages.run(
-                f"scratch-{v}-{task}",
-                base,
-                lambda task=task, sc_run=sc_run, variant=variant: train(
-                    target_ds[task], sc_run, scale.finetune_steps, scale, variant, task
+                Stage(
+                    f"scratch-{v}-{task}",
+                    base,
+                    functools.partial(train, target_ds[task], sc_run, steps, scale, variant, task, None, out),
+                    f"from scratch on {task} (same set, same steps)",
+                    (sc_run,),
                 ),
-                title=f"from scratch on {task} (same set, same steps)",
-                outputs=[sc_run],
-            )
+            ]
+        stages.run_all(training, workers)
+        if until == "train":
+            continue
+        for task in tasks:
+            runs = {
+                "fine-tuned": out / "policies" / v / f"finetune-{task}",
+                "scratch": out / "policies" / v / f"scratch-{task}",
+            }
             ev_dir = out / "eval" / v / task
             stages.run(
                 f"eval-{v}-{task}",
@@ -516,13 +626,15 @@ def run_study(plan: StudyPlan, out: Path, results: Path, argv: list[str]) -> int
                     "trial_cap_s": scale.trial_cap_s,
                     "domain": eval_domain,
                 },
-                lambda task=task, ft_run=ft_run, sc_run=sc_run, ev_dir=ev_dir: evaluate(
-                    task, {"fine-tuned": ft_run, "scratch": sc_run}, ev_dir, scale, domain
+                lambda task=task, runs=runs, ev_dir=ev_dir: evaluate(
+                    task, runs, ev_dir, scale, domain, out, workers
                 ),
                 title=f"closed-loop evaluation on {task}, {scale.eval_trials} trials per policy",
                 outputs=[ev_dir],
             )
             write_results(out, results)  # partial results after every evaluation
+    if (rc := stop_after("train")) is not None:
+        return rc
     path = write_results(out, results)
     print(f"spd experiment: {len(stages.ran)} stage(s) run, {len(stages.skipped)} skipped; results in {path}")
     return 0
@@ -532,12 +644,6 @@ def _run_scripted_episode():
     from spd_vr import run_scripted_episode
 
     return run_scripted_episode
-
-
-def _cpu_count() -> int:
-    import os
-
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def print_plan(plan: StudyPlan) -> None:
@@ -566,12 +672,14 @@ def run(args: argparse.Namespace) -> int:
             )
         print(f"spd experiment report: {write_results(out, results)}")
         return 0
-    plan = make_plan(get_scale(args.scale), args.task, args.eval_task, args.ablation_task)
+    scale = resize_scale(get_scale(args.scale), args.set or [])
+    plan = make_plan(scale, args.task, args.eval_task, args.ablation_task)
     if args.action == "plan":
         print_plan(plan)
         return 0
     argv = ["run", "--scale", args.scale, "--out", str(out)]
     for flag, values in (
+        ("--set", args.set),
         ("--task", args.task),
         ("--eval-task", args.eval_task),
         ("--ablation-task", args.ablation_task),
@@ -580,6 +688,8 @@ def run(args: argparse.Namespace) -> int:
             argv += [flag, v]
     if args.results:
         argv += ["--results", args.results]
-    rc = run_study(plan, out, results, argv)
+    if args.workers != 1:
+        argv += ["--workers", str(args.workers)]
+    rc = run_study(plan, out, results, argv, workers=args.workers, until=args.until)  # argv: no --until
     sys.stdout.flush()
     return rc

@@ -38,6 +38,15 @@ def _success(row: dict) -> str:
     return f"{row['successes']}/{row['trials']} [{100 * s['low']:.0f}, {100 * s['high']:.0f}]"
 
 
+def in_run(out: Path, path: str) -> Path:
+    """A path a marker records, on this machine: relative to the run folder `out` (what markers write), or
+    absolute / relative to the working directory as markers of earlier versions wrote it."""
+    p = Path(path)
+    if p.is_absolute() or (not (out / p).exists() and p.exists()):
+        return p
+    return out / p
+
+
 def _rows(marker: dict | None) -> dict[str, dict]:
     """policy name -> EvalRow dict of an eval stage marker (empty when the stage has not finished)."""
     return {} if marker is None else {r["policy"]: r for r in marker["result"]["rows"]}
@@ -149,7 +158,7 @@ def _ablation_table(study: dict, markers: dict) -> list[str]:
     return lines
 
 
-def _variant_configs(markers: dict) -> list[str]:
+def _variant_configs(out: Path, markers: dict) -> list[str]:
     """What each variant's model was, read from its pre-trained checkpoint (window, chunk, executed actions)."""
     lines = []
     for name, m in markers.items():
@@ -158,7 +167,7 @@ def _variant_configs(markers: dict) -> list[str]:
         from spd_policy import CheckpointError, resolve_checkpoint
 
         try:
-            path = resolve_checkpoint(m["result"]["run_dir"]) / "config.json"
+            path = resolve_checkpoint(in_run(out, m["result"]["run_dir"])) / "config.json"
             model = json.loads(path.read_text())["train"]["model"]
         except (OSError, LookupError, ValueError, CheckpointError):  # a run folder moved or cleaned: no line
             continue
@@ -170,7 +179,7 @@ def _variant_configs(markers: dict) -> list[str]:
     return lines
 
 
-def _reading(study: dict, markers: dict, main: str) -> list[str]:
+def _reading(out: Path, study: dict, markers: dict, main: str) -> list[str]:
     lines = []
     for task in study["eval_tasks"]:
         rows = _rows(markers.get(f"eval-{main}-{task}"))
@@ -202,7 +211,7 @@ def _reading(study: dict, markers: dict, main: str) -> list[str]:
             continue
         first_last = []
         for m in (ft, sc):
-            with Path(m["result"]["loss_csv"]).open() as f:
+            with in_run(out, m["result"]["loss_csv"]).open() as f:
                 losses = [float(r["loss"]) for r in csv.DictReader(f)]
             first_last.append((losses[0], losses[-1]) if losses else (math.nan, math.nan))
         (f0, f1), (s0, s1) = first_last
@@ -398,7 +407,7 @@ def write_results(out: str | Path, results: str | Path | None = None) -> Path:
         "Progress mean ± SE [95 % interval], in %, per regime and task.",
         "",
     ]
-    lines += _ablation_table(study, markers) + [""] + _variant_configs(markers)
+    lines += _ablation_table(study, markers) + [""] + _variant_configs(out, markers)
     lines += ["", "## Fine-tuning loss: pre-trained vs from scratch", ""]
     for task in study["eval_tasks"]:
         ft = markers.get(f"finetune-{main}-{task}")
@@ -408,8 +417,8 @@ def write_results(out: str | Path, results: str | Path | None = None) -> Path:
             continue
         png = plot_losses(
             {
-                "pre-trained + fine-tuned": Path(ft["result"]["loss_csv"]),
-                "from scratch": Path(sc["result"]["loss_csv"]),
+                "pre-trained + fine-tuned": in_run(out, ft["result"]["loss_csv"]),
+                "from scratch": in_run(out, sc["result"]["loss_csv"]),
             },
             f"{task}: training loss ({main})",
             fig_dir / f"loss_{task}.png",
@@ -418,7 +427,7 @@ def write_results(out: str | Path, results: str | Path | None = None) -> Path:
             lines.append(f"* {task}: matplotlib missing, no figure (loss.csv: {ft['result']['loss_csv']})")
         else:
             lines.append(f"![{task} loss]({png.relative_to(results.parent).as_posix()})")
-    lines += ["", "## Reading", ""] + _reading(study, markers, main)
+    lines += ["", "## Reading", ""] + _reading(out, study, markers, main)
     lines += ["", "## Data", ""] + _data_table(study, markers)
     lines += ["", "## Model size, steps, wall time", ""] + _training_table(markers)
     cost_lines, extrapolation = _costs(study, markers)
@@ -433,7 +442,8 @@ def write_results(out: str | Path, results: str | Path | None = None) -> Path:
         study["command"],
         "```",
         "",
-        "Each stage, as the equivalent single command (paths as run). `--domain target --actuation follower` "
+        "Each stage, as the equivalent single command (paths relative to the run folder: run them from "
+        "inside it; markers of earlier versions: paths as run). `--domain target --actuation follower` "
         "of `spd script` and `spd eval` is the study's target domain named at the top "
         f"({study['target_domain']}).",
         "",
