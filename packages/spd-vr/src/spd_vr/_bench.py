@@ -16,8 +16,10 @@ standing in for the headset: it streams synthetic hand frames at 60 Hz and reads
     pose_rate_hz             pose frames received per second;  ticks_late: ticks that overran their slot
                              while the client streamed
     hand_contact_fraction    pose frames (after the first second) whose contact flags show a hand touching an
-                             object: the stand-in headset's right hand pushes one object (`PushOperator`; a
-                             Jenga tower's middle brick), as `spd bench sim`'s push motion; `--no-push`: the
+                             object: the stand-in headset's right hand pushes one object
+                             (`spd_vr._push_operator.PushOperator`: a Jenga tower's middle brick from the
+                             side; tall objects from the side at mid-height; flat ones pressed from above and
+                             slid), servoing its fingertip by the POSES it receives; `--no-push`: the
                              synthetic operator's hands in the air. Jenga: one entry per task layout
 The sim thread runs under SCHED_FIFO priority 10 as in `spd collect` (`--rt-priority 0`: normal scheduling;
 see `SimLoopConfig.realtime_priority`).
@@ -41,82 +43,12 @@ from spd_sim import scene_names, tasks
 from spd_vr._collection_session import Collection, CollectionConfig
 from spd_vr._hand_stream import synthetic_message
 from spd_vr._messages import MsgType, PoseFlags, PosesMessage
+from spd_vr._push_operator import PushOperator
 from spd_vr._server import ServerConfig, SimServer
 from spd_vr._sim_loop import SimLoop, SimLoopConfig
 
-PUSH_DEPTH_M = 0.035
-"""The pushing index fingertip goes this far past the pushed object's near side."""
 WARMUP_S = 1.0
 """Client time left out of the contact figure (the first second: start-up, as for the tick times)."""
-
-
-class PushOperator:
-    """A stand-in headset whose right hand pushes one object of the task's scene, as the sim bench's push.
-
-    Builds the server's scene (same task and seed), then streams both wrists at world poses: the first frames
-    at the robot's home wrist poses (so the retargeter's clutch maps them onto the robot as they are), then
-    the right hand, pointing, brings its index fingertip behind the pushed object (a Jenga tower's middle
-    brick of layer 8 along its length; otherwise the free object nearest the objects' centroid, away from
-    the robot) and pushes it `PUSH_DEPTH_M` past its near side; the left hand stays home.
-    """
-
-    def __init__(self, task: str, seed: int):
-        from spd_sim import FINGERTIP_SITES, WRIST_SITES
-        from spd_vr._scripted.operator import hand_shape
-
-        scene, _ = tasks.reset_task(task, seed)
-        m, d = scene.model, scene.data
-        self.home = {}
-        for side in ("left", "right"):
-            site = m.site(WRIST_SITES[side]).id
-            self.home[side] = (d.site_xpos[site].copy(), d.site_xmat[site].reshape(3, 3).copy())
-        tip = d.site_xpos[m.site(FINGERTIP_SITES["right"][1]).id] - self.home["right"][0]
-        free = [o.body for o in scene.objects if o.free]
-        ids = [m.body(b).id for b in free]
-        if len(free) == 54 and "brick_25" in free:  # the Jenga tower
-            body = "brick_25"
-            axis = d.xmat[m.body(body).id].reshape(3, 3)[:, 0].copy()
-        else:
-            pos = d.xpos[ids]
-            body = free[int(np.argmin(np.linalg.norm(pos - pos.mean(axis=0), axis=1)))]
-            axis = np.array([1.0, 0.0, 0.0])
-        axis[2] = 0.0
-        axis /= np.linalg.norm(axis)
-        axis = axis if axis[0] >= 0 else -axis
-        bid = m.body(body).id
-        geoms = np.flatnonzero(m.geom_bodyid == bid)
-        half = max(
-            float(np.abs(d.geom_xpos[g] - d.xpos[bid]) @ np.abs(axis) + m.geom_rbound[g]) for g in geoms
-        )
-        centre = d.xpos[bid].copy()
-        centre[2] = max(centre[2] - 0.002, 0.012)
-        near = centre - axis * min(half, 0.04)
-        # (time [s], right wrist position [m]): the fingertip's waypoints less its offset at home.
-        self.path = [
-            (0.5, self.home["right"][0]),
-            (2.0, near - 0.06 * axis + np.array([0.0, 0.0, 0.06]) - tip),
-            (2.8, near - 0.02 * axis - tip),
-            (5.5, near + PUSH_DEPTH_M * axis - tip),
-        ]
-        self.shapes = {
-            "left": hand_shape("left", rest=0.0),
-            "right": hand_shape("right", rest=1.0, index=0.0, thumb=0.9),
-        }
-
-    def message(self, seq: int, t_s: float):
-        from spd_vr._hand_stream import message_from_wrists_world
-
-        p = self.path[0][1]
-        for (t_a, p_a), (t_b, p_b) in zip(self.path, self.path[1:], strict=False):
-            if t_s >= t_b:
-                p = p_b
-            elif t_s > t_a:
-                a = (t_s - t_a) / (t_b - t_a)
-                a = a**3 * (10 - 15 * a + 6 * a * a)  # minimum jerk
-                p = (1 - a) * p_a + a * p_b
-                break
-        wrists = {"left": self.home["left"], "right": (p, self.home["right"][1])}
-        return message_from_wrists_world(seq, t_s, wrists, self.shapes)
 
 
 def _client(url: str, duration_s: float, result: dict, task: str | None = None, seed: int = 0) -> None:
@@ -145,11 +77,17 @@ def _client(url: str, duration_s: float, result: dict, task: str | None = None, 
                 msg = ws.recv(timeout=max(0.0, next_send - time.monotonic()))
             except TimeoutError:
                 continue
+            if isinstance(msg, str) and pusher is not None:
+                info = json.loads(msg)
+                if info.get("type") == "scene":  # the POSES body order, for the pusher's fingertip
+                    pusher.set_bodies([int(b["id"]) for b in info["bodies"]])
             if isinstance(msg, bytes) and msg[0] == MsgType.POSES:
                 recv_t = time.monotonic()
                 frames += 1
                 sizes.append(len(msg))
                 poses = PosesMessage.decode(msg)
+                if pusher is not None:
+                    pusher.observe(poses.poses)
                 applied = poses.hand_seq
                 if recv_t - t0 >= WARMUP_S:
                     counted_frames += 1

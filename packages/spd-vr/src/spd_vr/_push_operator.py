@@ -1,0 +1,199 @@
+"""`PushOperator`: the stand-in headset of `spd bench vr`, whose right hand pushes one object of the scene.
+
+Like the scripted operator (`spd_vr._scripted.operator`), it watches what it does: the server's POSES frames
+carry the robot's finger links, so the stand-in computes where the robot's index fingertip is and corrects its
+wrist by the error (a visual servo), instead of replaying an open-loop path that the arm misses by centimetres.
+
+The path (world frame, the index fingertip's targets; the left hand stays at home):
+    0.0-0.5 s   both wrists at the robot's home wrist poses (the retargeter's clutch maps them onto the robot)
+    0.5-2.0 s   to a point `APPROACH_BACK_M` behind and `APPROACH_UP_M` above the contact point
+    2.0-2.8 s   to the contact point (a side push: `LEAD_M` short of the object's near side; a press: just
+                above the object's top)
+    2.8-5.5 s   the push: `PUSH_DEPTH_M` past the near side along the push direction (a press first sinks
+                `PRESS_DEPTH_M` into the object's top, then slides along)
+The pushed object: a Jenga tower's middle brick of layer 8, along its length (the extraction move); otherwise
+the free object nearest the objects' centroid, pushed away from the robot (+x). Objects taller than
+`MIN_SIDE_PUSH_TOP_M` are pushed from the side at mid-height (at least `MIN_SIDE_PUSH_Z_M` above the table,
+where the hand clears it); flat ones (a loose Jenga brick, a lying block) are pressed from above and
+slid, since a fingertip that reaches under their top would run into the table.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from spd_sim import FINGERTIP_SITES, WRIST_SITES, tasks
+from spd_vr._hand_stream import message_from_wrists_world
+from spd_vr._messages import HandsMessage
+
+PUSH_DEPTH_M = 0.035
+"""The pushing index fingertip goes this far past the pushed object's near side."""
+LEAD_M = 0.02
+"""A side push's contact waypoint: this far before the object's near side."""
+APPROACH_BACK_M = 0.06
+APPROACH_UP_M = 0.06
+PRESS_DEPTH_M = 0.012
+"""A press's fingertip target this far below the object's top (the object stops the finger: it presses)."""
+MIN_SIDE_PUSH_Z_M = 0.04
+"""Lowest fingertip height of a side push: below it the hand (pitched `PITCH_RAD`) meets the table."""
+MIN_SIDE_PUSH_TOP_M = 0.05
+"""Objects whose top is lower are pressed from above rather than pushed from the side."""
+PITCH_RAD = 0.5
+"""The pushing hand's wrist pitched this much fingers-down from its home orientation."""
+SERVO_GAIN = 0.08
+"""Fraction of the seen fingertip error added to the wrist command per frame."""
+SERVO_LIMIT_M = 0.08
+"""The servo correction's largest size [m]."""
+PATH_TIMES_S = (0.5, 1.5, 2.2, 6.0)
+
+
+class PushOperator:
+    """Hand frames for one task's scene (same task and seed as the server's), see the module docstring.
+
+    `message(seq, t_s)` is the frame to send now; `observe(poses)` takes each POSES frame's (n, 7) body poses
+    (`PosesMessage.poses`), `bodies` the POSES body ids of the scene (`SceneInfo.bodies`).
+    """
+
+    def __init__(self, task: str, seed: int):
+        from spd_vr._scripted.operator import hand_shape
+
+        scene, _ = tasks.reset_task(task, seed)
+        m, d = scene.model, scene.data
+        self.home: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for side in ("left", "right"):
+            site = m.site(WRIST_SITES[side]).id
+            self.home[side] = (d.site_xpos[site].copy(), d.site_xmat[site].reshape(3, 3).copy())
+        self.body, axis = _pushed_object(scene)
+        lo, hi = _world_aabb(m, d, self.body)
+        centre = 0.5 * (lo + hi)
+        half = float(np.abs(axis) @ (0.5 * (hi - lo)))
+        near = centre - axis * half
+        # The pushing hand: its home orientation pitched fingers-down about the horizontal axis normal to
+        # the push (the wrist site's z runs along the fingers).
+        pitch_axis = np.cross([0.0, 0.0, 1.0], axis)
+        R_pitch = _rotation(pitch_axis, PITCH_RAD)
+        self.R_push = R_pitch @ self.home["right"][1]
+        tip_site = m.site(FINGERTIP_SITES["right"][1]).id
+        self.tip_body = int(m.site_bodyid[tip_site])
+        self.tip_in_body_m = m.site_pos[tip_site].copy()
+        R_home = self.home["right"][1]
+        self.tip_in_wrist_m = R_home.T @ (d.site_xpos[tip_site] - self.home["right"][0])
+        self.press = bool(hi[2] < MIN_SIDE_PUSH_TOP_M)
+        if self.press:
+            over = np.array([*(near + axis * min(half, 0.02))[:2], hi[2]])
+            contact = over + [0.0, 0.0, 0.003]
+            tips = [
+                over - APPROACH_BACK_M * axis + [0.0, 0.0, APPROACH_UP_M],
+                contact,
+                over + PUSH_DEPTH_M * axis - [0.0, 0.0, PRESS_DEPTH_M],
+            ]
+        else:
+            z = min(max(centre[2] - 0.002, MIN_SIDE_PUSH_Z_M), hi[2] - 0.005)
+            near[2] = z
+            tips = [
+                near - APPROACH_BACK_M * axis + [0.0, 0.0, APPROACH_UP_M],
+                near - LEAD_M * axis,
+                near + PUSH_DEPTH_M * axis,
+            ]
+        home_tip = self.home["right"][0] + R_home @ self.tip_in_wrist_m
+        self.tip_path_m = list(zip(PATH_TIMES_S, [home_tip, *tips], strict=True))
+        """(time [s], index fingertip target (3,) [m] in the world) waypoints."""
+        self.shapes = {
+            "left": hand_shape("left", rest=0.0),
+            "right": hand_shape("right", rest=1.0, index=0.0, thumb=0.9),
+        }
+        self.correction_m = np.zeros(3)
+        self._t_s = 0.0
+        self._poses_index: int | None = None
+        self.seen_tip_m: np.ndarray | None = None
+        """The robot's index fingertip in the world at the last POSES frame (None before the first)."""
+
+    def set_bodies(self, body_ids: list[int]) -> None:
+        """The POSES body order of the server's scene (`SceneInfo.bodies` ids)."""
+        self._poses_index = body_ids.index(self.tip_body) if self.tip_body in body_ids else None
+
+    def observe(self, poses: np.ndarray) -> None:
+        """One POSES frame's (n, 7) body poses (px, py, pz, qw, qx, qy, qz): where the fingertip is now."""
+        if self._poses_index is None or self._poses_index >= len(poses):
+            return
+        p = np.asarray(poses[self._poses_index], dtype=np.float64)
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, p[3:] / np.linalg.norm(p[3:]))
+        self.seen_tip_m = p[:3] + R.reshape(3, 3) @ self.tip_in_body_m
+
+    def tip_target_m(self, t_s: float) -> np.ndarray:
+        """The fingertip's target at `t_s` on the path (minimum jerk between waypoints)."""
+        path = self.tip_path_m
+        if t_s <= path[0][0]:
+            return path[0][1]
+        for (t_a, p_a), (t_b, p_b) in zip(path, path[1:], strict=False):
+            if t_s < t_b:
+                a = (t_s - t_a) / (t_b - t_a)
+                a = a**3 * (10 - 15 * a + 6 * a * a)
+                return (1 - a) * p_a + a * p_b
+        return path[-1][1]
+
+    def message(self, seq: int, t_s: float) -> HandsMessage:
+        target = self.tip_target_m(t_s)
+        pitch = min(max((t_s - PATH_TIMES_S[0]) / (PATH_TIMES_S[1] - PATH_TIMES_S[0]), 0.0), 1.0)
+        R = _interp_rotation(self.home["right"][1], self.R_push, pitch)
+        if self.seen_tip_m is not None and t_s > PATH_TIMES_S[0]:
+            c = self.correction_m + SERVO_GAIN * (target - self.seen_tip_m)
+            norm = float(np.linalg.norm(c))
+            self.correction_m = c if norm < SERVO_LIMIT_M else c * (SERVO_LIMIT_M / norm)
+        wrist = target - R @ self.tip_in_wrist_m + self.correction_m
+        wrists = {"left": self.home["left"], "right": (wrist, R)}
+        return message_from_wrists_world(seq, t_s, wrists, self.shapes)
+
+
+def _pushed_object(scene) -> tuple[str, np.ndarray]:
+    """(body, unit push direction in the world xy plane, pointing away from the robot)."""
+    m, d = scene.model, scene.data
+    free = [o.body for o in scene.objects if o.free]
+    if not free:
+        raise ValueError(f"scene {scene.name!r} has no free object to push")
+    if len(free) == 54 and "brick_25" in free:  # the Jenga tower: layer 8's middle brick, along its length
+        body = "brick_25"
+        axis = d.xmat[m.body(body).id].reshape(3, 3)[:, 0].copy()
+    else:
+        pos = d.xpos[[m.body(b).id for b in free]]
+        body = free[int(np.argmin(np.linalg.norm(pos - pos.mean(axis=0), axis=1)))]
+        axis = np.array([1.0, 0.0, 0.0])
+    axis[2] = 0.0
+    axis /= np.linalg.norm(axis)
+    return body, (axis if axis[0] >= 0 else -axis)
+
+
+def _world_aabb(m: mujoco.MjModel, d: mujoco.MjData, body: str) -> tuple[np.ndarray, np.ndarray]:
+    """(lo (3,), hi (3,)) [m]: world axis-aligned box around the colliding geoms of `body` and its children."""
+    root = m.body(body).id
+    inside = np.zeros(m.nbody, dtype=bool)
+    inside[root] = True
+    for b in range(root + 1, m.nbody):
+        inside[b] = inside[m.body_parentid[b]]
+    geoms = [
+        g for g in np.flatnonzero(inside[m.geom_bodyid]) if m.geom_contype[g] or m.geom_conaffinity[g]
+    ]
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for g in geoms:
+        R = d.geom_xmat[g].reshape(3, 3)
+        c = d.geom_xpos[g] + R @ m.geom_aabb[g, :3]
+        h = np.abs(R) @ m.geom_aabb[g, 3:]
+        lo, hi = np.minimum(lo, c - h), np.maximum(hi, c + h)
+    return lo, hi
+
+
+def _rotation(axis: np.ndarray, angle_rad: float) -> np.ndarray:
+    """(3, 3) rotation by `angle_rad` about the unit `axis`."""
+    q = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(q, np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis), angle_rad)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    return R.reshape(3, 3)
+
+
+def _interp_rotation(R0: np.ndarray, R1: np.ndarray, s: float) -> np.ndarray:
+    from spd_vr._scripted.operator import interp_rot
+
+    return interp_rot(R0, R1, s)
