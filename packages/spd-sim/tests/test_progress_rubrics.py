@@ -37,6 +37,7 @@ def test_registry_names_every_evaluation_rubric():
         "bottle_on_mark",
         "bottles_in_bin",
         "brick_relay",
+        "cup_pyramids_of_three",
         "cup_stacking",
         "jenga",
         "mug_across",

@@ -189,6 +189,12 @@ class CupStacking(Rubric):
     """
 
     name = "cup_stacking"
+    rows: tuple[int, int, int] = (3, 2, 1)
+    """Most cups counted per level (bottom, middle, top): the pyramid of six."""
+    exclusive_supports = False
+    """Whether a counted cup may support only one upper cup (separate small pyramids)."""
+    complete = "pyramid, nests apart"
+    """What the last stage's name calls the finished state."""
 
     def __init__(self, scene: Scene):
         super().__init__(scene)
@@ -207,10 +213,10 @@ class CupStacking(Rubric):
         self.nests = self._starting_nests(scene)
         """Cup indices of each starting nest of two or more cups (from the state at construction)."""
         self.destacked = np.zeros(len(self.nests), dtype=bool)
-        self.n_correct_cups = min(6, len(self.cups))
+        self.n_correct_cups = min(sum(self.rows), len(self.cups))
         self.max_score = self.n_correct_cups + len(self.nests)
         self.stages = tuple(
-            f"{i} of {self.max_score}" + (" (pyramid, nests apart)" if i == self.max_score else "")
+            f"{i} of {self.max_score}" + (f" ({self.complete})" if i == self.max_score else "")
             for i in range(1, self.max_score + 1)
         )
 
@@ -257,13 +263,20 @@ class CupStacking(Rubric):
         over = self.nested_over(scene)
         bottom = [k for k in range(len(self.ids)) if level[k] == 0 and not over[k].any()]
 
-        def supported(candidates: list[int], supports: list[int]) -> list[int]:
+        def supported(candidates: list[int], supports: list[int], most: int) -> list[int]:
             lo, hi = self.support_dist_m
-            return [k for k in candidates if sum(lo < dist[k, s] < hi for s in supports) >= 2]
+            free, out = list(supports), []
+            for k in candidates:
+                under = [s for s in free if lo < dist[k, s] < hi]
+                if len(under) >= 2 and len(out) < most:
+                    out.append(k)
+                    if self.exclusive_supports:
+                        free = [s for s in free if s not in under[:2]]
+            return out
 
-        middle = supported([k for k in range(len(self.ids)) if level[k] == 1], bottom)[:2]
-        top = supported([k for k in range(len(self.ids)) if level[k] == 2], middle)[:1]
-        return min(3, len(bottom)), len(middle), len(top)
+        middle = supported([k for k in range(len(self.ids)) if level[k] == 1], bottom, self.rows[1])
+        top = supported([k for k in range(len(self.ids)) if level[k] == 2], middle, self.rows[2])
+        return min(self.rows[0], len(bottom)), len(middle), len(top)
 
     def update(self, scene: Scene) -> int:
         over = self.nested_over(scene)
@@ -272,6 +285,19 @@ class CupStacking(Rubric):
         b, mid, t = self.placement(scene)
         self.score = int(self.destacked.sum()) + min(self.n_correct_cups, b + mid + t)
         return self.score
+
+
+class CupPyramidsOfThree(CupStacking):
+    """Two small pyramids from two nests of three (two cups mouth down side by side, one on them): the
+    destacking moves plus six correct cups; max 8.
+
+    As `CupStacking`, with other rows: bottom cups count up to four, middle cups (one level up, each on two
+    counted bottom cups that carry no other middle cup) up to two, none on top."""
+
+    name = "cup_pyramids_of_three"
+    rows = (4, 2, 0)
+    exclusive_supports = True
+    complete = "two pyramids, nests apart"
 
 
 class JengaExtract(Rubric):
@@ -756,6 +782,7 @@ RUBRICS: dict[str, type[Rubric]] = {
     "bottle_on_mark": BottleOnMark,
     "bottles_in_bin": BottlesInBin,
     "brick_relay": BrickRelay,
+    "cup_pyramids_of_three": CupPyramidsOfThree,
     "cup_stacking": CupStacking,
     "jenga": JengaExtract,
     "mug_across": MugAcross,

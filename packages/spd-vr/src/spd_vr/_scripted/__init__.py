@@ -12,6 +12,7 @@ from spd_vr._errors import UnknownScriptedTask
 from spd_vr._scripted.bottles import bottles_toss
 from spd_vr._scripted.bottles_more import bottle_on_mark
 from spd_vr._scripted.cups import cups_pyramid
+from spd_vr._scripted.cups_more import cups_two_pyramids
 from spd_vr._scripted.dishes import plate_dishes, rack_dishes
 from spd_vr._scripted.jenga import jenga_push
 from spd_vr._scripted.jenga_more import jenga_slide_across
@@ -25,6 +26,7 @@ SCRIPTS: dict[str, Script] = {
     "bottles_stand_on_mark": bottle_on_mark,
     "bottles_toss_in_bin": bottles_toss,
     "cups_pyramid": cups_pyramid,
+    "cups_stack_two_threes": cups_two_pyramids,
     "dishes_plate_dishes": plate_dishes,
     "dishes_rack_dishes": rack_dishes,
     "jenga_slide_across": jenga_slide_across,
