@@ -9,7 +9,11 @@ standing in for the headset: it streams synthetic hand frames at 60 Hz and reads
                              last `--seconds` of ticks (client start-up left out); wall time, so it includes
                              time lost to other processes on a shared machine
     tick_cpu_ms_p50 / p99    the same ticks in sim-thread CPU time (what the tick itself costs)
-    retarget_ms_p50          spd-retarget's share of a tick
+    retarget_ms_p50          spd-retarget's time per applied frame (on the retarget thread by default:
+                             `SimLoopConfig.retarget_thread`, then not part of the tick)
+    retarget_plan_ms_p50/p99 each plan of the retarget thread (wall; `_cpu_ms_p99`: its CPU time);
+                             retarget_late: ticks whose plan was not ready (they held the robot);
+                             rows_recorded: episode rows queued to the writer
     pose_frame_bytes         one POSES message;  mesh_bytes: all MESH messages of the scene (sent once)
     latency_ms_p50 / p99     loopback: a HANDS frame sent -> the first POSES frame whose hand_seq shows it was
                              applied (includes waiting for the next tick: up to 16.7 ms by design)
@@ -19,15 +23,18 @@ standing in for the headset: it streams synthetic hand frames at 60 Hz and reads
                              object: the stand-in headset's right hand pushes one object
                              (`spd_vr._push_operator.PushOperator`: a Jenga tower's middle brick from the
                              side; tall objects from the side at mid-height; flat ones pressed from above and
-                             slid), servoing its fingertip by the POSES it receives; `--no-push`: the
+                             slid); `--no-push`: the
                              synthetic operator's hands in the air. Jenga: one entry per task layout
 The sim thread runs under SCHED_FIFO priority 10 as in `spd collect` (`--rt-priority 0`: normal scheduling;
-see `SimLoopConfig.realtime_priority`).
+see `SimLoopConfig.realtime_priority`). `--baseline`: each entry first runs with `BASELINE_LOOP` (the loop
+before the retarget thread: retargeting inside the tick, no GC freeze, Python's 5 ms GIL switch interval),
+reported under the entry's "baseline" key, measured back to back in the same run.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import subprocess
@@ -47,6 +54,21 @@ from spd_vr._push_operator import PushOperator
 from spd_vr._server import ServerConfig, SimServer
 from spd_vr._sim_loop import SimLoop, SimLoopConfig
 
+BASELINE_LOOP = SimLoopConfig(retarget_thread=False, freeze_gc=False, gil_switch_interval_s=None)
+"""The sim loop as it was before issue 18's changes (`--baseline`)."""
+BASELINE_KEYS = (
+    "hand_contact_fraction",
+    "tick_ms_p50",
+    "tick_ms_p99",
+    "tick_ms_max",
+    "tick_cpu_ms_p50",
+    "tick_cpu_ms_p99",
+    "retarget_ms_p50",
+    "ticks_late",
+    "latency_ms_p50",
+    "latency_ms_p99",
+    "pose_rate_hz",
+)
 WARMUP_S = 1.0
 """Client time left out of the contact figure (the first second: start-up, as for the tick times)."""
 
@@ -77,17 +99,11 @@ def _client(url: str, duration_s: float, result: dict, task: str | None = None, 
                 msg = ws.recv(timeout=max(0.0, next_send - time.monotonic()))
             except TimeoutError:
                 continue
-            if isinstance(msg, str) and pusher is not None:
-                info = json.loads(msg)
-                if info.get("type") == "scene":  # the POSES body order, for the pusher's fingertip
-                    pusher.set_bodies([int(b["id"]) for b in info["bodies"]])
             if isinstance(msg, bytes) and msg[0] == MsgType.POSES:
                 recv_t = time.monotonic()
                 frames += 1
                 sizes.append(len(msg))
                 poses = PosesMessage.decode(msg)
-                if pusher is not None:
-                    pusher.observe(poses.poses)
                 applied = poses.hand_seq
                 if recv_t - t0 >= WARMUP_S:
                     counted_frames += 1
@@ -129,12 +145,14 @@ def bench_scene(
     rt_priority: int | None = None,
     task: str | None = None,
     push: bool = True,
+    loop: SimLoopConfig = SimLoopConfig(),
 ) -> dict:
     """One scene's task (default its first) served in real time; with `push` the stand-in headset's right
-    hand pushes an object (`PushOperator`), else it streams the synthetic operator (hands in the air)."""
+    hand pushes an object (`PushOperator`), else it streams the synthetic operator (hands in the air).
+    `loop`: the sim loop's settings (its `realtime_priority` is replaced by `rt_priority`)."""
     task = task or tasks.list_tasks(scene)[0]
     collection = Collection(CollectionConfig(scene=scene, task=task, out_dir=out_dir, seed=0))
-    sim = SimLoop(collection, retargeter, SimLoopConfig(realtime_priority=rt_priority))
+    sim = SimLoop(collection, retargeter, dataclasses.replace(loop, realtime_priority=rt_priority))
     retarget_ms: list[float] = []
     late_at_start: list[int] = []
 
@@ -165,6 +183,9 @@ def bench_scene(
         warm = times[-n:]
         cpu = sim.tick_times_snapshot_ms(cpu=True)[-n:]
         rt = retarget_ms[-n:]
+        worker = sim.retarget_thread
+        plan_ms = np.array(list(worker.plan_ms)[-n:] if worker else rt)
+        plan_cpu = np.array(list(worker.plan_cpu_ms)[-n:] if worker else [np.nan])
         lat = np.array(result.get("latencies_ms") or [np.nan])
         mesh_bytes = sum(len(m) for m in sim.assets.meshes)
         return {
@@ -178,6 +199,13 @@ def bench_scene(
             "tick_cpu_ms_p50": round(float(np.percentile(cpu, 50)), 3),
             "tick_cpu_ms_p99": round(float(np.percentile(cpu, 99)), 3),
             "retarget_ms_p50": round(float(np.median(rt)), 3),
+            "retarget_thread": worker is not None,
+            "retarget_plan_ms_p50": round(float(np.percentile(plan_ms, 50)), 3),
+            "retarget_plan_ms_p99": round(float(np.percentile(plan_ms, 99)), 3),
+            "retarget_plan_cpu_ms_p99": round(float(np.nanpercentile(plan_cpu, 99)), 3) if worker else None,
+            "retarget_late": int(worker.late) if worker else 0,
+            "retarget_errors": int(sim.retarget_errors),
+            "rows_recorded": int(collection.ticks),
             "ticks_late": int(sim.ticks_late - (late_at_start[0] if late_at_start else 0)),
             "realtime_priority": bool(sim.realtime),
             "pose_frame_bytes": int(np.median(result["frame_bytes"])) if result.get("frame_bytes") else 0,
@@ -215,6 +243,11 @@ def run(argv: list[str] | None = None) -> dict:
     parser.add_argument(
         "--no-push", action="store_true", help="hands in the air (synthetic operator) instead of pushing"
     )
+    parser.add_argument(
+        "--baseline",
+        action="store_true",
+        help="also run each entry with the loop before issue 18 (BASELINE_LOOP), same run",
+    )
     args = parser.parse_args(argv or [])
     if args.client:
         result: dict = {}
@@ -239,17 +272,28 @@ def run(argv: list[str] | None = None) -> dict:
                 key = scene if k == 0 else task  # Jenga: "jenga" is the tower, then one entry per layout
                 if not args.quiet:
                     print(f"bench vr: {key} ({task}) ...", flush=True)
-                out["scenes"][key] = bench_scene(
-                    scene,
-                    args.seconds,
-                    retargeter,
-                    Path(tmp) / key,
-                    args.rt_priority or None,
-                    task=task,
-                    push=not args.no_push,
-                )
+
+                def one(loop: SimLoopConfig, name: str, scene: str = scene, task: str = task) -> dict:
+                    return bench_scene(
+                        scene,
+                        args.seconds,
+                        retargeter,
+                        Path(tmp) / name,
+                        args.rt_priority or None,
+                        task=task,
+                        push=not args.no_push,
+                        loop=loop,
+                    )
+
+                before = one(BASELINE_LOOP, f"{key}_baseline") if args.baseline else None
+                out["scenes"][key] = one(SimLoopConfig(), key)
+                if before is not None:
+                    out["scenes"][key]["baseline"] = {k: before[k] for k in BASELINE_KEYS}
     p99 = [s["tick_ms_p99"] for s in out["scenes"].values()]
     out["worst_tick_ms_p99"] = max(p99) if p99 else None
+    if args.baseline:
+        p99 = [s["baseline"]["tick_ms_p99"] for s in out["scenes"].values()]
+        out["baseline_worst_tick_ms_p99"] = max(p99) if p99 else None
     out["tick_budget_ms"] = round(1e3 / 60, 2)
     return out
 

@@ -1,24 +1,25 @@
 """`PushOperator`: the stand-in headset of `spd bench vr`, whose right hand pushes one object of the scene.
 
-Like the scripted operator (`spd_vr._scripted.operator`), it watches what it does: the server's POSES frames
-carry the robot's finger links, so the stand-in computes where the robot's index fingertip is and corrects its
-wrist by the error (a visual servo), instead of replaying an open-loop path that the arm misses by centimetres.
-
-The path (world frame, the index fingertip's targets; the left hand stays at home):
+Open loop (it streams a timed path, as the sim bench's push motion does); the path (world frame, the index
+fingertip's targets, the wrist placed by the fingertip's offset at home; the left hand stays at home):
     0.0-0.5 s   both wrists at the robot's home wrist poses (the retargeter's clutch maps them onto the robot)
-    0.5-2.0 s   to a point `APPROACH_BACK_M` behind and `APPROACH_UP_M` above the contact point
-    2.0-2.8 s   to the contact point (a side push: `LEAD_M` short of the object's near side; a press: just
+    0.5-1.5 s   to a point `APPROACH_BACK_M` behind and `APPROACH_UP_M` above the contact point, the wrist
+                pitching `PITCH_RAD` fingers-down
+    1.5-2.2 s   to the contact point (a side push: `LEAD_M` short of the object's near side; a press: just
                 above the object's top)
-    2.8-5.5 s   the push: `PUSH_DEPTH_M` past the near side along the push direction (a press first sinks
-                `PRESS_DEPTH_M` into the object's top, then slides along)
+    2.2-6.0 s   the push: `PUSH_DEPTH_M` past the near side along the push direction (a press sinks
+                `PRESS_DEPTH_M` into the object's top and slides along)
 The pushed object: a Jenga tower's middle brick of layer 8, along its length (the extraction move); otherwise
 the free object nearest the objects' centroid, pushed away from the robot (+x). Objects taller than
 `MIN_SIDE_PUSH_TOP_M` are pushed from the side at mid-height (at least `MIN_SIDE_PUSH_Z_M` above the table,
-where the hand clears it); flat ones (a loose Jenga brick, a lying block) are pressed from above and
-slid, since a fingertip that reaches under their top would run into the table.
+where the pitched hand clears it); flat ones (a loose Jenga brick, a lying block) are pressed from above
+and slid: a fingertip aimed at their side, 7 mm above the table, never reached it (the hand meets the table
+first), so those bench entries had measured hands near, not on, the bricks.
 """
 
 from __future__ import annotations
+
+import itertools
 
 import mujoco
 import numpy as np
@@ -28,7 +29,7 @@ from spd_vr._hand_stream import message_from_wrists_world
 from spd_vr._messages import HandsMessage
 
 PUSH_DEPTH_M = 0.035
-"""The pushing index fingertip goes this far past the pushed object's near side."""
+"""The index fingertip goes this far past the pushed object's near side (a tower brick comes ~3 cm out)."""
 LEAD_M = 0.02
 """A side push's contact waypoint: this far before the object's near side."""
 APPROACH_BACK_M = 0.06
@@ -41,19 +42,13 @@ MIN_SIDE_PUSH_TOP_M = 0.05
 """Objects whose top is lower are pressed from above rather than pushed from the side."""
 PITCH_RAD = 0.5
 """The pushing hand's wrist pitched this much fingers-down from its home orientation."""
-SERVO_GAIN = 0.08
-"""Fraction of the seen fingertip error added to the wrist command per frame."""
-SERVO_LIMIT_M = 0.08
-"""The servo correction's largest size [m]."""
 PATH_TIMES_S = (0.5, 1.5, 2.2, 6.0)
 
 
 class PushOperator:
     """Hand frames for one task's scene (same task and seed as the server's), see the module docstring.
 
-    `message(seq, t_s)` is the frame to send now; `observe(poses)` takes each POSES frame's (n, 7) body poses
-    (`PosesMessage.poses`), `bodies` the POSES body ids of the scene (`SceneInfo.bodies`).
-    """
+    `message(seq, t_s)` is the frame to send at `t_s` [s] since the stream started."""
 
     def __init__(self, task: str, seed: int):
         from spd_vr._scripted.operator import hand_shape
@@ -65,6 +60,7 @@ class PushOperator:
             site = m.site(WRIST_SITES[side]).id
             self.home[side] = (d.site_xpos[site].copy(), d.site_xmat[site].reshape(3, 3).copy())
         self.body, axis = _pushed_object(scene)
+        depth = PUSH_DEPTH_M
         lo, hi = _world_aabb(m, d, self.body)
         centre = 0.5 * (lo + hi)
         half = float(np.abs(axis) @ (0.5 * (hi - lo)))
@@ -75,8 +71,6 @@ class PushOperator:
         R_pitch = _rotation(pitch_axis, PITCH_RAD)
         self.R_push = R_pitch @ self.home["right"][1]
         tip_site = m.site(FINGERTIP_SITES["right"][1]).id
-        self.tip_body = int(m.site_bodyid[tip_site])
-        self.tip_in_body_m = m.site_pos[tip_site].copy()
         R_home = self.home["right"][1]
         self.tip_in_wrist_m = R_home.T @ (d.site_xpos[tip_site] - self.home["right"][0])
         self.press = bool(hi[2] < MIN_SIDE_PUSH_TOP_M)
@@ -86,7 +80,7 @@ class PushOperator:
             tips = [
                 over - APPROACH_BACK_M * axis + [0.0, 0.0, APPROACH_UP_M],
                 contact,
-                over + PUSH_DEPTH_M * axis - [0.0, 0.0, PRESS_DEPTH_M],
+                over + depth * axis - [0.0, 0.0, PRESS_DEPTH_M],
             ]
         else:
             z = min(max(centre[2] - 0.002, MIN_SIDE_PUSH_Z_M), hi[2] - 0.005)
@@ -94,7 +88,7 @@ class PushOperator:
             tips = [
                 near - APPROACH_BACK_M * axis + [0.0, 0.0, APPROACH_UP_M],
                 near - LEAD_M * axis,
-                near + PUSH_DEPTH_M * axis,
+                near + depth * axis,
             ]
         home_tip = self.home["right"][0] + R_home @ self.tip_in_wrist_m
         self.tip_path_m = list(zip(PATH_TIMES_S, [home_tip, *tips], strict=True))
@@ -103,31 +97,13 @@ class PushOperator:
             "left": hand_shape("left", rest=0.0),
             "right": hand_shape("right", rest=1.0, index=0.0, thumb=0.9),
         }
-        self.correction_m = np.zeros(3)
-        self._t_s = 0.0
-        self._poses_index: int | None = None
-        self.seen_tip_m: np.ndarray | None = None
-        """The robot's index fingertip in the world at the last POSES frame (None before the first)."""
-
-    def set_bodies(self, body_ids: list[int]) -> None:
-        """The POSES body order of the server's scene (`SceneInfo.bodies` ids)."""
-        self._poses_index = body_ids.index(self.tip_body) if self.tip_body in body_ids else None
-
-    def observe(self, poses: np.ndarray) -> None:
-        """One POSES frame's (n, 7) body poses (px, py, pz, qw, qx, qy, qz): where the fingertip is now."""
-        if self._poses_index is None or self._poses_index >= len(poses):
-            return
-        p = np.asarray(poses[self._poses_index], dtype=np.float64)
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, p[3:] / np.linalg.norm(p[3:]))
-        self.seen_tip_m = p[:3] + R.reshape(3, 3) @ self.tip_in_body_m
 
     def tip_target_m(self, t_s: float) -> np.ndarray:
         """The fingertip's target at `t_s` on the path (minimum jerk between waypoints)."""
         path = self.tip_path_m
         if t_s <= path[0][0]:
             return path[0][1]
-        for (t_a, p_a), (t_b, p_b) in zip(path, path[1:], strict=False):
+        for (t_a, p_a), (t_b, p_b) in itertools.pairwise(path):
             if t_s < t_b:
                 a = (t_s - t_a) / (t_b - t_a)
                 a = a**3 * (10 - 15 * a + 6 * a * a)
@@ -138,11 +114,7 @@ class PushOperator:
         target = self.tip_target_m(t_s)
         pitch = min(max((t_s - PATH_TIMES_S[0]) / (PATH_TIMES_S[1] - PATH_TIMES_S[0]), 0.0), 1.0)
         R = _interp_rotation(self.home["right"][1], self.R_push, pitch)
-        if self.seen_tip_m is not None and t_s > PATH_TIMES_S[0]:
-            c = self.correction_m + SERVO_GAIN * (target - self.seen_tip_m)
-            norm = float(np.linalg.norm(c))
-            self.correction_m = c if norm < SERVO_LIMIT_M else c * (SERVO_LIMIT_M / norm)
-        wrist = target - R @ self.tip_in_wrist_m + self.correction_m
+        wrist = target - R @ self.tip_in_wrist_m
         wrists = {"left": self.home["left"], "right": (wrist, R)}
         return message_from_wrists_world(seq, t_s, wrists, self.shapes)
 
@@ -172,9 +144,7 @@ def _world_aabb(m: mujoco.MjModel, d: mujoco.MjData, body: str) -> tuple[np.ndar
     inside[root] = True
     for b in range(root + 1, m.nbody):
         inside[b] = inside[m.body_parentid[b]]
-    geoms = [
-        g for g in np.flatnonzero(inside[m.geom_bodyid]) if m.geom_contype[g] or m.geom_conaffinity[g]
-    ]
+    geoms = [g for g in np.flatnonzero(inside[m.geom_bodyid]) if m.geom_contype[g] or m.geom_conaffinity[g]]
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
     for g in geoms:
         R = d.geom_xmat[g].reshape(3, 3)

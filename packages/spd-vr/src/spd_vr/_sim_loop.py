@@ -2,12 +2,21 @@
 
 Each tick (every 1/60 s on an absolute schedule; a late tick is not caught up):
     1. run queued pedal actions (`spd_vr._pedal`) against the `Collection`
-    2. take the latest `HandsMessage` of the source in control (older than `hand_timeout_s`: none -> the
-       retargeter holds the robot); see "Input sources" below
-    3. spd-retarget: wrists (clutch engaged while running) + fingers -> the 56 position targets
-    4. record the row (state before the command, hand contacts) through spd-data's writer
-    5. `Scene.step`: 8 physics steps (MuJoCo releases the GIL inside mj_step, so the I/O thread runs)
-    6. encode POSES and hand it, with any cues, to `on_tick` (the server broadcasts on its own thread)
+    2. the tick's plan (`_plan`): take the latest `HandsMessage` of the source in control (older than
+       `hand_timeout_s`: none -> the robot holds; see "Input sources" below) and retarget it with
+       spd-retarget (wrists, clutch engaged while running, + fingers -> the 56 position targets)
+    3. record the row (state before the command, hand contacts) through spd-data's writer (a writer thread)
+    4. `Scene.step`: 8 physics steps (MuJoCo releases the GIL inside mj_step, so the other threads run)
+    5. encode POSES and hand it, with any cues, to `on_tick` (the server broadcasts on its own thread)
+
+Threads (`run`, `SimLoopConfig.retarget_thread`, on by default): step 2 runs on its own thread
+(`spd_vr._retarget_thread`) `retarget_lead_s` before the tick that applies it, so the sim thread's tick is
+the physics and little else; `tick()` called directly (tests, offline tools) plans inline, in order. A plan
+made before a reset or a revert is dropped (the robot holds for that tick). A plan that raises (a bug in
+retargeting: inputs are validated before) holds the robot and is counted in `retarget_errors`; the loop
+goes on. Garbage collection: each scene's objects are frozen out of the cyclic collector once built
+(`freeze_gc`): a full collection of the ~110k objects of a server process takes ~75 ms, which on any
+thread stalls the tick that needs the GIL then.
 
 Paused: no stepping and no recording; poses keep streaming and the retargeter's clutch is disengaged, so
 resuming never jumps. No fresh hand frame (client silent or gone): the last targets are applied unchanged,
@@ -26,7 +35,10 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import dataclasses
+import gc
+import logging
 import queue
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -53,6 +65,9 @@ from spd_vr._messages import (
     TextureKind,
     TextureMessage,
 )
+from spd_vr._retarget_thread import RetargetThread
+
+_log = logging.getLogger(__name__)
 
 INPUT_SOURCES: tuple[str, ...] = ("headset", "gizmos")
 """Who may send hand frames, in default priority order (see module docstring)."""
@@ -72,7 +87,22 @@ class SimLoopConfig:
     """Run the sim thread under SCHED_FIFO at this priority (1-99; Linux, needs CAP_SYS_NICE). The thread
     sleeps most of each tick, so this costs others little and keeps ticks on time on a busy machine (were
     ticks to overrun, it would hold one core; the other stays free). None (default) leaves the scheduler
-    alone; `spd collect` and the benchmark use 10."""
+    alone; `spd collect` and the benchmark use 10. The retarget thread gets the same priority."""
+    retarget_thread: bool = True
+    """`run` retargets on its own thread ahead of each tick (see module docstring); False: inside the tick, on
+    the sim thread, as `tick()` called directly always does."""
+    retarget_lead_s: float = 0.006
+    """The retarget thread computes a tick's plan this long before the tick starts [s]: longer than a
+    retargeting step (~1.5 ms, p99 ~5 ms on a loaded 2-core machine), so the plan is ready when the tick
+    starts; a frame arriving in this window waits for the next tick."""
+    retarget_wait_s: float = 0.008
+    """A tick waits this long for a plan still being computed, then holds the robot [s]."""
+    freeze_gc: bool = True
+    """While `run` runs, after building each scene: one full garbage collection, then `gc.freeze()` (see
+    module docstring); `gc.unfreeze()` when it ends."""
+    gil_switch_interval_s: float | None = 0.001
+    """`sys.setswitchinterval` while `run` runs (None: leave Python's 5 ms): how long the sim thread can wait
+    for the GIL when it comes back from `mj_step` while another thread (I/O, writer) runs Python."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,6 +125,18 @@ class TickOutput:
     status: Status | None
     """Set when the collection state changed, or once a second."""
     new_scene: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """What a tick applies (made by `SimLoop._plan`, inline or on the retarget thread)."""
+
+    command: np.ndarray | None
+    """(56,) targets [rad], or None: hold the last targets (paused, no fresh frame, retargeting failed)."""
+    hand_seq: int
+    retarget_ms: float
+    gen: int
+    """`SimLoop._retarget_gen` when it was made: a reset or revert since makes it stale."""
 
 
 class SimLoop:
@@ -142,6 +184,15 @@ class SimLoop:
         self.realtime = False
         """True once the sim thread runs under SCHED_FIFO (`SimLoopConfig.realtime_priority`)."""
         self.last_retarget_ms = 0.0
+        self.retarget_errors = 0
+        """Plans whose retargeting raised (the robot held; logged)."""
+        self.plans_dropped = 0
+        """Plans made before a reset or revert and not applied."""
+        self._retarget_lock = threading.Lock()
+        """Held while the retargeter runs or is reset (the retarget thread and the sim thread share it)."""
+        self._retarget_gen = 0
+        self._retarget_thread: RetargetThread[_Plan] | None = None
+        self._running = False
         self._times_lock = threading.Lock()
         self._scene_gen = 0
         self._last_status_tick = -(10**9)
@@ -220,26 +271,52 @@ class SimLoop:
 
     # ------------------------------------------------------------------------------------- loop
 
+    @property
+    def retarget_thread(self) -> RetargetThread | None:
+        """The running retarget thread (its `late`, `plan_ms`, `plan_cpu_ms`), or None."""
+        return self._retarget_thread
+
     def run(self) -> None:
-        if self.config.realtime_priority is not None:
-            self.realtime = _set_realtime(self.config.realtime_priority)
+        cfg = self.config
+        if cfg.realtime_priority is not None:
+            self.realtime = _set_realtime(cfg.realtime_priority)
+        switch_interval = sys.getswitchinterval()
+        if cfg.gil_switch_interval_s is not None:
+            sys.setswitchinterval(cfg.gil_switch_interval_s)
         next_t = time.monotonic()
-        while not self._stop.is_set():
-            t0, c0 = time.perf_counter(), time.thread_time()
-            out = self.tick()
-            with self._times_lock:
-                self.tick_times_ms.append(1e3 * (time.perf_counter() - t0))
-                self.tick_cpu_ms.append(1e3 * (time.thread_time() - c0))
-            if self.on_tick is not None:
-                self.on_tick(out)
-            next_t += CONTROL_DT_S
-            delay = next_t - time.monotonic()
-            if delay > 0:
-                self._stop.wait(delay)
-            else:
-                self.ticks_late += 1
+        if cfg.retarget_thread:
+            self._retarget_thread = RetargetThread(
+                self._plan, cfg.retarget_lead_s, cfg.retarget_wait_s, cfg.realtime_priority
+            )
+            self._retarget_thread.request(next_t)
+        self._running = True
+        self._freeze_gc()
+        try:
+            while not self._stop.is_set():
+                t0, c0 = time.perf_counter(), time.thread_time()
+                out = self.tick()
+                with self._times_lock:
+                    self.tick_times_ms.append(1e3 * (time.perf_counter() - t0))
+                    self.tick_cpu_ms.append(1e3 * (time.thread_time() - c0))
+                if self.on_tick is not None:
+                    self.on_tick(out)
+                next_t += CONTROL_DT_S
+                delay = next_t - time.monotonic()
                 if delay < -CONTROL_DT_S:
                     next_t = time.monotonic()  # far behind: restart the schedule, don't burst
+                if self._retarget_thread is not None:
+                    self._retarget_thread.request(next_t)
+                if delay > 0:
+                    self._stop.wait(delay)
+                else:
+                    self.ticks_late += 1
+        finally:
+            self._running = False
+            if self._retarget_thread is not None:
+                self._retarget_thread.stop()
+            if cfg.freeze_gc:
+                gc.unfreeze()
+            sys.setswitchinterval(switch_interval)
 
     def tick(self) -> TickOutput:
         """One 60 Hz tick (normally called by `run` on the sim thread)."""
@@ -269,30 +346,15 @@ class SimLoop:
                 self._restart_retargeter()
 
         scene = col.scene
-        hands, source = self._take_hands()
-        if source != self.active_source:
-            self._drop_clutch()  # a new source re-anchors the clutch: no jump
-            self.active_source = source
+        plan = self._next_plan()
         contact = hand_contacts(scene)
-        if col.paused:
-            self._drop_clutch()  # no jump on resume
-        else:
-            if hands is None:  # silent or no client: the targets freeze exactly, the robot holds
-                self._drop_clutch()
-                command = self.last_command
-            else:
-                self._clutch_dropped = False
-                self.hand_seq_applied = hands.seq
+        if not col.paused:
+            command = self.last_command  # no plan / hold: the targets freeze exactly, the robot holds
+            if plan is not None and plan.command is not None:
+                command = self.last_command = plan.command
+                self.hand_seq_applied = plan.hand_seq
                 self.hand_frames_used += 1
-                inputs = {}
-                for side in joints.SIDES:
-                    wrist = hands.wrist(side)
-                    if wrist is not None:
-                        inputs[side] = HandInput(wrist[0], wrist[1], hands.keypoints_m(side))
-                t_rt = time.perf_counter()
-                command = joints.clip_to_limits(self.retargeter.tick(inputs, clutch_engaged=True).q_rad)
-                self.last_retarget_ms = 1e3 * (time.perf_counter() - t_rt)
-                self.last_command = command
+                self.last_retarget_ms = plan.retarget_ms
             col.record(t_ns, command, contact)
             scene.step(command)
         self.tick_count += 1
@@ -319,6 +381,45 @@ class SimLoop:
             observer(self)
         return TickOutput(poses, tuple(cues), status, new_scene)
 
+    def _next_plan(self) -> _Plan | None:
+        """This tick's plan: made now (no retarget thread), or the retarget thread's (None if it is late or
+        was made before a reset / revert)."""
+        if self._retarget_thread is None:
+            return self._plan()
+        _, plan = self._retarget_thread.take()
+        if plan is not None and plan.gen != self._retarget_gen:
+            self.plans_dropped += 1
+            return None
+        return plan
+
+    def _plan(self) -> _Plan:
+        """Steps 2-3 of a tick (see module docstring): the input source in control, its frame, the retarget.
+        Runs on the retarget thread (or inline); touches only the retargeter and the input bookkeeping."""
+        with self._retarget_lock:
+            gen = self._retarget_gen
+            hands, source = self._take_hands()
+            if source != self.active_source:
+                self._drop_clutch()  # a new source re-anchors the clutch: no jump
+                self.active_source = source
+            if self.collection.paused or hands is None:  # no jump on resume; silent client: hold
+                self._drop_clutch()
+                return _Plan(None, 0, 0.0, gen)
+            self._clutch_dropped = False
+            inputs = {}
+            for side in joints.SIDES:
+                wrist = hands.wrist(side)
+                if wrist is not None:
+                    inputs[side] = HandInput(wrist[0], wrist[1], hands.keypoints_m(side))
+            t_rt = time.perf_counter()
+            try:
+                command = joints.clip_to_limits(self.retargeter.tick(inputs, clutch_engaged=True).q_rad)
+            except Exception:  # never let one frame stop the loop: hold, re-anchor on the next frame
+                self.retarget_errors += 1
+                _log.exception("retargeting raised; the robot holds")
+                self._drop_clutch()
+                return _Plan(None, 0, 0.0, gen)
+            return _Plan(command, hands.seq, 1e3 * (time.perf_counter() - t_rt), gen)
+
     def _drop_clutch(self) -> None:
         """Disengage the retargeter's clutches once, so the next tracked frame re-anchors (no jump)."""
         if not self._clutch_dropped:
@@ -326,10 +427,13 @@ class SimLoop:
             self._clutch_dropped = True
 
     def _restart_retargeter(self) -> None:
-        """Retarget from the scene's current targets (after a reset or a revert); the robot holds."""
-        self.last_command = self.collection.scene.data.ctrl[: joints.NUM_JOINTS].copy()
-        self.retargeter.reset(self.last_command)
-        self._clutch_dropped = True
+        """Retarget from the scene's current targets (after a reset or a revert); the robot holds. A plan
+        made before this is stale (`_Plan.gen`)."""
+        with self._retarget_lock:
+            self._retarget_gen += 1
+            self.last_command = self.collection.scene.data.ctrl[: joints.NUM_JOINTS].copy()
+            self.retargeter.reset(self.last_command)
+            self._clutch_dropped = True
 
     def status(self, contact: tuple[bool, bool] | None = None) -> Status:
         col = self.collection
@@ -384,6 +488,15 @@ class SimLoop:
         self._assets = SceneAssets(
             self._scene_gen, info, encoded, np.array([m.body_id for m in meshes], dtype=np.int64)
         )
+        if self._running:
+            self._freeze_gc()
+
+    def _freeze_gc(self) -> None:
+        """One full collection, then everything alive now leaves the cyclic collector (`freeze_gc`)."""
+        if self.config.freeze_gc:
+            gc.unfreeze()  # the last scene's objects may be garbage now
+            gc.collect()
+            gc.freeze()
 
 
 def _check_source(source: str) -> None:
