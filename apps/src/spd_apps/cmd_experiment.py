@@ -26,11 +26,12 @@ the stages finished with the same configuration and resumes the interrupted one 
 Scales: `spd_apps.study_plan.SCALES`.
 
 `--workers N` (default 1: one stage and one trial at a time, in this process; `auto` or 0: every core of
-the affinity mask) runs the independent stages side by side in spawned processes (`spd_apps.process_pool`):
-every collection stage at once, each set rendered by N processes (spd-data's `render_dataset(processes=)`),
-a variant's fine-tune and from-scratch trainings after its pre-training (on CUDA they share the GPU), and
-each evaluation's trials over N processes (spd-vr's `evaluate_policies(workers=)`, the serial results);
-the parent writes every marker and prints every progress line. `--until PHASE` (collect, data, train,
+the affinity mask) runs the work side by side in N spawned processes: the scripted attempts of every set
+at once, kept as the serial run keeps them (`spd_apps.study_collection`), each set rendered by N processes
+(spd-data's `render_dataset(processes=)`), a variant's fine-tune and from-scratch trainings after its
+pre-training (`spd_apps.process_pool`; on CUDA they share the GPU), and each evaluation's trials (spd-vr's
+`evaluate_policies(workers=)`: the serial results); the parent writes every marker and prints every
+progress line. `--until PHASE` (collect, data, train,
 eval) stops after that phase's stages; the next run resumes from the markers. Paths in markers are
 relative to OUT, so a run folder can move between machines between such parts.
 """
@@ -42,16 +43,14 @@ import dataclasses
 import datetime
 import functools
 import json
-import math
-import os
 import platform
 import shlex
 import sys
 from pathlib import Path
-from typing import Any
 
 from spd_apps.process_pool import cpu_count, parse_workers
 from spd_apps.stage_markers import Stage, StageRunner
+from spd_apps.study_collection import CollectJob, collect_in_processes
 from spd_apps.study_plan import (
     SCALES,
     TARGET_SEED_BASE,
@@ -60,7 +59,9 @@ from spd_apps.study_plan import (
     accepts_scene_config,
     get_scale,
     make_plan,
+    rel_to,
     resize_scale,
+    scene_flags,
     target_domain,
 )
 
@@ -128,68 +129,7 @@ def _workers_arg(value: str) -> int:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
-def _rel(path: str | Path, root: Path) -> str:
-    """`path` relative to the run folder `root` (POSIX), as markers record it: the folder can move."""
-    return Path(os.path.relpath(Path(path), root)).as_posix()
-
-
 # --- stage bodies (each returns the JSON result its marker keeps) -------------------------------------------
-
-
-def collect(
-    task: str, wanted: int, first_seed: int, out_dir: Path, scale, scene_config: Any, root: Path
-) -> dict:
-    """Scripted attempts of `task` from `first_seed` until `wanted` are kept or the attempt budget is spent;
-    OUT_DIR/attempts.json logs each attempt, so an interrupted collection goes on where it stopped. Paths
-    in the result are relative to the run folder `root`."""
-    from spd_vr import run_scripted_episode
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    log_path = out_dir / "attempts.json"
-    attempts = json.loads(log_path.read_text()) if log_path.exists() else []
-    budget = max(wanted, math.ceil(scale.attempts_factor * wanted))
-    kwargs = {} if scene_config is None else {"scene_config": scene_config}
-    while sum(a["kept"] for a in attempts) < wanted and len(attempts) < budget:
-        seed = first_seed + len(attempts)
-        r = run_scripted_episode(
-            task, seed, out_dir, keep_failed=scale.keep_failed, max_duration_s=scale.script_cap_s, **kwargs
-        )
-        kept = bool(r.path) and Path(r.path).exists()
-        attempts.append(
-            {
-                "seed": seed,
-                "success": bool(r.success),
-                "kept": kept,
-                "score": r.score,
-                "max_score": r.max_score,
-                "n_ticks": r.n_ticks,
-                "wall_s": r.wall_s,
-            }
-        )
-        log_path.write_text(json.dumps(attempts, indent=1))
-        print(
-            f"      {task} seed {seed}: score {r.score}/{r.max_score} "
-            f"{'kept' if kept else 'discarded'} ({r.wall_s:.1f} s)",
-            flush=True,
-        )
-    kept = sum(a["kept"] for a in attempts)
-    if kept < wanted:
-        print(f"      {task}: {kept} of {wanted} episodes kept after {len(attempts)} attempts", flush=True)
-    return {
-        "task": task,
-        "attempts": len(attempts),
-        "successes": sum(a["success"] for a in attempts),
-        "kept": kept,
-        "seeds": [attempts[0]["seed"], attempts[-1]["seed"]] if attempts else [],
-        "sim_s": sum(a["n_ticks"] for a in attempts) / 60.0,
-        "attempt_wall_s": sum(a["wall_s"] for a in attempts),
-        "command": shlex.join(
-            ["spd", "script", "--task", task, "--episodes", str(len(attempts)), "--seed", str(first_seed)]
-            + ["--out", _rel(out_dir, root)]
-            + (["--keep-failures"] if scale.keep_failed else [])
-            + ([] if scene_config is None else scene_flags(scene_config))
-        ),
-    }
 
 
 def build_and_render(
@@ -217,14 +157,14 @@ def build_and_render(
     )
     return {
         "episodes": len(report.written) + len(report.kept),
-        "invalid": [_rel(p, root) for p in report.invalid],
+        "invalid": [rel_to(p, root) for p in report.invalid],
         "cut_steps": report.cut_steps,
         "image_steps": image_steps,
         "build_s": build_s,
         "render_s": render_s,
         "commands": [
-            shlex.join(["spd", "data", "build", "EPISODES", _rel(dataset, root)]),
-            shlex.join(["spd", "render", _rel(dataset, root), "--backend", backend]),
+            shlex.join(["spd", "data", "build", "EPISODES", rel_to(dataset, root)]),
+            shlex.join(["spd", "render", rel_to(dataset, root), "--backend", backend]),
         ],
     }
 
@@ -284,6 +224,9 @@ def train(
         argv += ["--ckpt-every", str(scale.ckpt_every), "--seed", "0"]
         if scale.batch_size is not None:
             argv += ["--batch-size", str(scale.batch_size)]
+        loaders = scale.loader_workers if label == "pretrain" else scale.task_loader_workers
+        if loaders:
+            argv += ["--workers", str(loaders)]
         if init_from is not None:
             argv += ["--from", path(init_from)]
         return argv
@@ -297,25 +240,16 @@ def train(
     )
     return {
         **{k: summary[k] for k in ("steps", "final_loss", "steps_per_s")},
-        "run_dir": _rel(summary["run_dir"], root),
-        "loss_csv": _rel(summary["loss_csv"], root),
+        "run_dir": rel_to(summary["run_dir"], root),
+        "loss_csv": rel_to(summary["loss_csv"], root),
         "batch_size": cfg.batch_size,
         "params": params,
         "model": what,
         "variant": variant.name,
         "command": shlex.join(
-            ["spd", "finetune" if init_from is not None else "train", *argv_with(lambda p: _rel(p, root))]
+            ["spd", "finetune" if init_from is not None else "train", *argv_with(lambda p: rel_to(p, root))]
         ),
     }
-
-
-def scene_flags(scene_config) -> list[str]:
-    """The `spd script` / `spd eval` flags of a target-domain `SceneConfig`: `--domain target`, and
-    `--actuation follower` when its arms run on the follower (the study's target domain)."""
-    flags = ["--domain", "target"]
-    if getattr(scene_config, "actuation", None) is not None:
-        flags += ["--actuation", "follower"]
-    return flags
 
 
 def evaluate(
@@ -366,9 +300,9 @@ def evaluate(
         "rows": [dataclasses.asdict(r) for r in report.rows],
         "trial_wall_s": sum(t["wall_s"] for t in report.trials),
         "sim_s": duration_s * len(report.trials),
-        "eval_md": _rel(report.md_path, root),
+        "eval_md": rel_to(report.md_path, root),
         "command": shlex.join(
-            ["spd", "eval", *[f"--policy={n}={_rel(p, root)}" for n, p in runs.items()], "--task", task]
+            ["spd", "eval", *[f"--policy={n}={rel_to(p, root)}" for n, p in runs.items()], "--task", task]
             + [
                 "--trials",
                 str(scale.eval_trials),
@@ -378,7 +312,7 @@ def evaluate(
                 f"{duration_s:g}",
             ]
             + (scene_flags(domain.scene_config) if domain_name == "target" else ["--domain", "source"])
-            + ["--out", _rel(out_dir, root)]
+            + ["--out", rel_to(out_dir, root)]
         ),
     }
 
@@ -468,14 +402,14 @@ def run_study(
         )
         return 0
 
-    # 1-2: collection, every set at once with --workers
+    # 1-2: collection, the attempts of every set side by side with --workers (`spd_apps.study_collection`)
     pre_dirs = [out / "episodes" / "pretrain" / task for task in plan.pretrain_tasks]
     target_all = {task: out / "episodes" / "target" / task for task in plan.eval_tasks}
     collect_stages = [
         Stage(
             f"collect-pretrain-{task}",
             {"task": task, "episodes": scale.pretrain_episodes, "seed": 0, "domain": "source", **scale_keys},
-            functools.partial(collect, task, scale.pretrain_episodes, 0, d, scale, None, out),
+            CollectJob(task, scale.pretrain_episodes, 0, d, scale, None, out),
             f"{scale.pretrain_episodes} scripted episodes, source domain",
             (d,),
         )
@@ -491,16 +425,14 @@ def run_study(
                 "domain": domain.description if target_config is not None else "source",
                 **scale_keys,
             },
-            functools.partial(
-                collect, task, scale.target_episodes, TARGET_SEED_BASE, d, scale, target_config, out
-            ),
+            CollectJob(task, scale.target_episodes, TARGET_SEED_BASE, d, scale, target_config, out),
             f"{scale.target_episodes} scripted episodes, "
             + ("target domain" if target_config is not None else "source domain (no target domain yet)"),
             (d,),
         )
         for task, d in target_all.items()
     ]
-    collected = stages.run_all(collect_stages, workers)
+    collected = stages.run_all(collect_stages, workers, run=collect_in_processes)
     target_dirs = {}
     for (task, d), got in zip(target_all.items(), collected[len(pre_dirs) :], strict=True):
         if got["kept"]:

@@ -88,13 +88,19 @@ class StageRunner:
         """Run stage `name` (or skip it, see the module docstring); returns its result dict."""
         return self.run_all([Stage(name, config, fn, title, tuple(outputs))])[0]
 
-    def run_all(self, stages: list[Stage], workers: int = 1) -> list[dict[str, Any]]:
+    def run_all(
+        self, stages: list[Stage], workers: int = 1, run: Callable[..., Any] | None = None
+    ) -> list[dict[str, Any]]:
         """Run independent `stages` (none reads another's output), up to `workers` at a time in processes
         (1: one after the other in this process); returns their results in the order given. Finished stages
         are skipped as in `run`. A stage that fails lets the others running finish and write their markers,
-        then its error is raised."""
+        then its error is raised. `run` schedules the stage bodies (default
+        `spd_apps.process_pool.run_in_processes`; `spd_apps.study_collection.collect_in_processes` spreads
+        the attempts of collection stages): (fns, workers, labels=, log=, on_start=) -> iterator of
+        (index, result, wall s) as each finishes."""
         from spd_apps.process_pool import run_in_processes
 
+        run = run or run_in_processes
         results: dict[int, dict[str, Any]] = {}
         todo: list[tuple[int, Stage, str]] = []  # (index, stage, progress line)
         for i, stage in enumerate(stages):
@@ -112,7 +118,7 @@ class StageRunner:
 
         fns = [stage.fn for _, stage, _ in todo]
         names = [stage.name for _, stage, _ in todo]
-        for j, result, wall_s in run_in_processes(fns, workers, labels=names, log=self.log, on_start=started):
+        for j, result, wall_s in run(fns, workers, labels=names, log=self.log, on_start=started):
             i, stage, _ = todo[j]
             self._write_marker(stage, result, wall_s, resumed[j])
             self.log(

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import os
+from pathlib import Path
 from typing import Any
 
 
@@ -93,6 +95,10 @@ class StudyScale:
     attempts_factor: float = 2.5
     batch_size: int | None = None
     """None: the model configuration's default."""
+    loader_workers: int = 0
+    """`spd train --workers` (window-loader processes) of the pre-training stage, which trains alone."""
+    task_loader_workers: int = 0
+    """`spd train --workers` of each fine-tune / from-scratch stage (several may train side by side)."""
     render_backend: str = "cpu"
     log_every: int = 10
     ckpt_every: int = 200
@@ -146,6 +152,8 @@ SCALES: dict[str, StudyScale] = {
         model="experiment",
         trial_cap_s=20.0,
         batch_size=32,
+        loader_workers=12,
+        task_loader_workers=1,
         render_backend="cpu",
         log_every=20,
         ckpt_every=200,
@@ -256,6 +264,20 @@ def target_domain() -> DomainChoice:
         return DomainChoice(None, "source domain (" + "; ".join(missing) + ")", False)
     text = " + ".join(parts) + ("" if not missing else " (" + "; ".join(missing) + ")")
     return DomainChoice(config, text, getattr(config, "domain", None) is not None)
+
+
+def scene_flags(scene_config) -> list[str]:
+    """The `spd script` / `spd eval` flags of a target-domain `SceneConfig`: `--domain target`, and
+    `--actuation follower` when its arms run on the follower (the study's target domain)."""
+    flags = ["--domain", "target"]
+    if getattr(scene_config, "actuation", None) is not None:
+        flags += ["--actuation", "follower"]
+    return flags
+
+
+def rel_to(path: str | Path, root: str | Path) -> str:
+    """`path` relative to the run folder `root` (POSIX), as markers record it: the folder can move."""
+    return Path(os.path.relpath(Path(path), Path(root))).as_posix()
 
 
 def accepts_scene_config(fn: Any) -> bool:
