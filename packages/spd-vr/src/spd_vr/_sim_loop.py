@@ -91,10 +91,11 @@ class SimLoopConfig:
     retarget_thread: bool = True
     """`run` retargets on its own thread ahead of each tick (see module docstring); False: inside the tick, on
     the sim thread, as `tick()` called directly always does."""
-    retarget_lead_s: float = 0.006
-    """The retarget thread computes a tick's plan this long before the tick starts [s]: longer than a
-    retargeting step (~1.5 ms, p99 ~5 ms on a loaded 2-core machine), so the plan is ready when the tick
-    starts; a frame arriving in this window waits for the next tick."""
+    retarget_lead_s: float = 0.004
+    """The retarget thread starts a tick's plan this long before the tick starts [s]: about twice a
+    retargeting step (~2 ms median, p99 ~4 ms on the loaded 2-core dev machine), so the plan is usually
+    ready when the tick starts (else the tick waits for it, up to `retarget_wait_s`); a frame arriving in
+    this window waits for the next tick, so a longer lead adds hand-to-pose latency."""
     retarget_wait_s: float = 0.008
     """A tick waits this long for a plan still being computed, then holds the robot [s]."""
     freeze_gc: bool = True
