@@ -28,8 +28,8 @@ Scales: `spd_apps.study_plan.SCALES`.
 `--workers N` (default 1: one stage and one trial at a time, in this process; `auto` or 0: every core of
 the affinity mask) runs the work side by side in N spawned processes: the scripted attempts of every set
 at once, kept as the serial run keeps them (`spd_apps.study_collection`), each set rendered by N processes
-(spd-data's `render_dataset(processes=)`), a variant's fine-tune and from-scratch trainings after its
-pre-training (`spd_apps.process_pool`; on CUDA they share the GPU), and each evaluation's trials (spd-vr's
+(spd-data's `render_dataset(processes=)`), every variant's pre-training, then every fine-tune and
+from-scratch training (`spd_apps.process_pool`; on CUDA they share the GPU), and each evaluation's trials (spd-vr's
 `evaluate_policies(workers=)`: the serial results); the parent writes every marker and prints every
 progress line. `--until PHASE` (collect, data, train,
 eval) stops after that phase's stages; the next run resumes from the markers. Paths in markers are
@@ -487,73 +487,71 @@ def run_study(
     if (rc := stop_after("data")) is not None:
         return rc
 
-    # 4-7: per variant (the main one on every task first, then the ablation): pre-training, then its
-    # fine-tune and from-scratch trainings side by side, then the evaluations (trials side by side)
-    for variant in plan.variants:
-        v = variant.name
-        pre_run = out / "policies" / v / "pretrain"
-        pre_cfg = {
-            "from": upstream("data-pretrain"),
-            "steps": scale.pretrain_steps,
-            "variant": v,
-            "model": scale.model,
-            "batch_size": scale.batch_size,
-        }
-        stages.run(
-            f"pretrain-{v}",
-            pre_cfg,
-            lambda pre_run=pre_run, variant=variant: train(
-                pre_ds, pre_run, scale.pretrain_steps, scale, variant, "pretrain", root=out
-            ),
-            title=f"pre-train one multi-task policy ({v}, {scale.pretrain_steps} steps)",
-            outputs=[pre_run],
-        )
-        tasks = plan.eval_tasks if variant == plan.variants[0] else plan.ablation_tasks
-        training = []
-        for task in tasks:
-            ft_run, sc_run = (
-                out / "policies" / v / f"finetune-{task}",
-                out / "policies" / v / f"scratch-{task}",
+    # 4-7: every variant's pre-training side by side, then every fine-tune and from-scratch training, then
+    # the evaluations (the main variant on every task first, then the ablation), trials side by side
+    def pre_run(v: Variant) -> Path:
+        return out / "policies" / v.name / "pretrain"
+
+    def run_of(v: Variant, kind: str, task: str) -> Path:
+        return out / "policies" / v.name / f"{kind}-{task}"
+
+    def tasks_of(v: Variant) -> tuple[str, ...]:
+        return plan.eval_tasks if v == plan.variants[0] else plan.ablation_tasks
+
+    model_keys = {"model": scale.model, "batch_size": scale.batch_size}
+    stages.run_all(
+        [
+            Stage(
+                f"pretrain-{v.name}",
+                {
+                    "from": upstream("data-pretrain"),
+                    "steps": scale.pretrain_steps,
+                    "variant": v.name,
+                    **model_keys,
+                },
+                functools.partial(
+                    train, pre_ds, pre_run(v), scale.pretrain_steps, scale, v, "pretrain", None, out
+                ),
+                f"pre-train one multi-task policy ({v.name}, {scale.pretrain_steps} steps)",
+                (pre_run(v),),
             )
-            base = {
-                "data": upstream(f"data-target-{task}"),
-                "steps": scale.finetune_steps,
-                "variant": v,
-                "model": scale.model,
-                "batch_size": scale.batch_size,
-            }
-            steps = scale.finetune_steps
+            for v in plan.variants
+        ],
+        workers,
+    )
+    steps = scale.finetune_steps
+    training = []
+    for v in plan.variants:
+        for task in tasks_of(v):
+            base = {"data": upstream(f"data-target-{task}"), "steps": steps, "variant": v.name, **model_keys}
+            ft_run, sc_run = run_of(v, "finetune", task), run_of(v, "scratch", task)
             training += [
                 Stage(
-                    f"finetune-{v}-{task}",
-                    {**base, "from": upstream(f"pretrain-{v}")},
-                    functools.partial(
-                        train, target_ds[task], ft_run, steps, scale, variant, task, pre_run, out
-                    ),
+                    f"finetune-{v.name}-{task}",
+                    {**base, "from": upstream(f"pretrain-{v.name}")},
+                    functools.partial(train, target_ds[task], ft_run, steps, scale, v, task, pre_run(v), out),
                     f"fine-tune on {task} ({steps} steps)",
                     (ft_run,),
                 ),
                 Stage(
-                    f"scratch-{v}-{task}",
+                    f"scratch-{v.name}-{task}",
                     base,
-                    functools.partial(train, target_ds[task], sc_run, steps, scale, variant, task, None, out),
+                    functools.partial(train, target_ds[task], sc_run, steps, scale, v, task, None, out),
                     f"from scratch on {task} (same set, same steps)",
                     (sc_run,),
                 ),
             ]
-        stages.run_all(training, workers)
-        if until == "train":
-            continue
-        for task in tasks:
-            runs = {
-                "fine-tuned": out / "policies" / v / f"finetune-{task}",
-                "scratch": out / "policies" / v / f"scratch-{task}",
-            }
-            ev_dir = out / "eval" / v / task
+    stages.run_all(training, workers)
+    if (rc := stop_after("train")) is not None:
+        return rc
+    for v in plan.variants:
+        for task in tasks_of(v):
+            runs = {"fine-tuned": run_of(v, "finetune", task), "scratch": run_of(v, "scratch", task)}
+            ev_dir = out / "eval" / v.name / task
             stages.run(
-                f"eval-{v}-{task}",
+                f"eval-{v.name}-{task}",
                 {
-                    "policies": upstream(f"finetune-{v}-{task}", f"scratch-{v}-{task}"),
+                    "policies": upstream(f"finetune-{v.name}-{task}", f"scratch-{v.name}-{task}"),
                     "trials": scale.eval_trials,
                     "trial_cap_s": scale.trial_cap_s,
                     "domain": eval_domain,
@@ -565,8 +563,6 @@ def run_study(
                 outputs=[ev_dir],
             )
             write_results(out, results)  # partial results after every evaluation
-    if (rc := stop_after("train")) is not None:
-        return rc
     path = write_results(out, results)
     print(f"spd experiment: {len(stages.ran)} stage(s) run, {len(stages.skipped)} skipped; results in {path}")
     return 0
