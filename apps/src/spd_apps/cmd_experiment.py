@@ -253,11 +253,18 @@ def train(
 
 
 def evaluate(
-    task: str, runs: dict[str, Path], out_dir: Path, scale, domain, root: Path, workers: int = 1
+    task: str,
+    runs: dict[str, Path],
+    out_dir: Path,
+    scale,
+    domain,
+    root: Path,
+    workers: int = 1,
+    trials: int | None = None,
 ) -> dict:
-    """spd-vr's `evaluate_policies` of the named runs on `task` in the target domain: `scale.eval_trials`
-    trials from `EVAL_SEED_BASE` (the same seeds for every policy), each the task's registered duration
-    (capped at `scale.trial_cap_s`), spread over `workers` processes (each loads the policies once); paths
+    """spd-vr's `evaluate_policies` of the named runs on `task` in the target domain: `trials` (default
+    `scale.eval_trials`) trials from `EVAL_SEED_BASE` (the same seeds for every policy), each the task's
+    registered duration (capped at `scale.trial_cap_s`), spread over `workers` processes (each loads the policies once); paths
     in the result are relative to the run folder `root`."""
     from spd_hw import JointSpeedClamp
     from spd_policy import PolicyRuntime
@@ -270,7 +277,8 @@ def evaluate(
     kwargs = {}
     if domain.scene_config is not None and accepts_scene_config(EvalConfig):
         kwargs["scene_config"] = domain.scene_config
-    config = EvalConfig(trials=scale.eval_trials, seed=EVAL_SEED_BASE, duration_s=duration_s, **kwargs)
+    trials = scale.eval_trials if trials is None else trials
+    config = EvalConfig(trials=trials, seed=EVAL_SEED_BASE, duration_s=duration_s, **kwargs)
     import torch
 
     device = "cuda" if torch.cuda.is_available() else "cpu"  # the published model wants its GPU
@@ -305,7 +313,7 @@ def evaluate(
             ["spd", "eval", *[f"--policy={n}={rel_to(p, root)}" for n, p in runs.items()], "--task", task]
             + [
                 "--trials",
-                str(scale.eval_trials),
+                str(trials),
                 "--seed",
                 str(EVAL_SEED_BASE),
                 "--duration-s",
@@ -499,6 +507,10 @@ def run_study(
         return plan.eval_tasks if v == plan.variants[0] else plan.ablation_tasks
 
     model_keys = {"model": scale.model, "batch_size": scale.batch_size}
+    side_by_side = max(1, min(workers, len(plan.variants)))  # pre-trainings at once: loaders shared out
+    pre_scale = dataclasses.replace(
+        scale, loader_workers=scale.loader_workers and max(1, scale.loader_workers // side_by_side)
+    )
     stages.run_all(
         [
             Stage(
@@ -510,7 +522,7 @@ def run_study(
                     **model_keys,
                 },
                 functools.partial(
-                    train, pre_ds, pre_run(v), scale.pretrain_steps, scale, v, "pretrain", None, out
+                    train, pre_ds, pre_run(v), scale.pretrain_steps, pre_scale, v, "pretrain", None, out
                 ),
                 f"pre-train one multi-task policy ({v.name}, {scale.pretrain_steps} steps)",
                 (pre_run(v),),
@@ -545,6 +557,9 @@ def run_study(
     if (rc := stop_after("train")) is not None:
         return rc
     for v in plan.variants:
+        trials = scale.eval_trials
+        if v != plan.variants[0] and scale.ablation_trials is not None:
+            trials = scale.ablation_trials
         for task in tasks_of(v):
             runs = {"fine-tuned": run_of(v, "finetune", task), "scratch": run_of(v, "scratch", task)}
             ev_dir = out / "eval" / v.name / task
@@ -552,14 +567,14 @@ def run_study(
                 f"eval-{v.name}-{task}",
                 {
                     "policies": upstream(f"finetune-{v.name}-{task}", f"scratch-{v.name}-{task}"),
-                    "trials": scale.eval_trials,
+                    "trials": trials,
                     "trial_cap_s": scale.trial_cap_s,
                     "domain": eval_domain,
                 },
-                lambda task=task, runs=runs, ev_dir=ev_dir: evaluate(
-                    task, runs, ev_dir, scale, domain, out, workers
+                lambda task=task, runs=runs, ev_dir=ev_dir, trials=trials: evaluate(
+                    task, runs, ev_dir, scale, domain, out, workers, trials
                 ),
-                title=f"closed-loop evaluation on {task}, {scale.eval_trials} trials per policy",
+                title=f"closed-loop evaluation on {task}, {trials} trials per policy",
                 outputs=[ev_dir],
             )
             write_results(out, results)  # partial results after every evaluation

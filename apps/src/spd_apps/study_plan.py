@@ -68,8 +68,9 @@ ABLATION_VARIANTS: tuple[Variant, ...] = (Variant(1, 8), Variant(1, 32), Variant
 
 @dataclasses.dataclass(frozen=True)
 class StudyScale:
-    """Every size of one study. Episode counts are successful demonstrations wanted per task; a task's
-    collection stops after `attempts_factor` x that many attempts."""
+    """Every size of one study; any field can be resized (`resize_scale`, `--set FIELD=VALUE`). Episode
+    counts are successful demonstrations wanted per task; a task's collection stops after
+    `attempts_factor` x that many attempts."""
 
     name: str
     pretrain_episodes: int
@@ -93,10 +94,13 @@ class StudyScale:
     keep_failed: bool = False
     """Keep unsuccessful scripted attempts as data (smoke only: the pipeline, not the result, is tested)."""
     attempts_factor: float = 2.5
+    ablation_trials: int | None = None
+    """Trials per policy and task of the ablation's other variants (w/c cells); None: `eval_trials`."""
     batch_size: int | None = None
     """None: the model configuration's default."""
     loader_workers: int = 0
-    """`spd train --workers` (window-loader processes) of the pre-training stage, which trains alone."""
+    """`spd train --workers` (window-loader processes) of the pre-training stages, shared out: with
+    `--workers`, the variants' pre-trainings run side by side and each gets its share (at least 1)."""
     task_loader_workers: int = 0
     """`spd train --workers` of each fine-tune / from-scratch stage (several may train side by side)."""
     render_backend: str = "cpu"

@@ -382,7 +382,12 @@ def write_results(out: str | Path, results: str | Path | None = None) -> Path:
         f"from scratch on the same target set for the same {scale['finetune_steps']} steps "
         f"(pre-training {scale['pretrain_steps']} steps). Main comparison: w=32, c=8 (`{main}`).",
         f"* Evaluation: spd-vr's `evaluate_policies`, {scale['eval_trials']} closed-loop trials per policy and task "
-        "on held-out seeds (from 2**31, the same for every policy), each the task's registered duration"
+        + (
+            f"({scale['ablation_trials']} for the ablation's other w/c cells) "
+            if scale.get("ablation_trials") is not None
+            else ""
+        )
+        + "on held-out seeds (from 2**31, the same for every policy), each the task's registered duration"
         + (f" capped at {scale['trial_cap_s']:g} s" if scale["trial_cap_s"] else "")
         + ", scored by spd-sim's task rubric; progress = best score / max score.",
     ]
