@@ -48,6 +48,11 @@ def test_bench_sim_prints_one_json_object_with_named_units():
                 assert m["mean_solver_iterations_in_contact"] >= 1
             assert m["reference_box_bricks"]["speedup_cpu"] > 0
         assert entry["worst_cpu_steps_per_s"] == min(m["cpu_steps_per_s"] for m in entry["motions"].values())
+    # Issue 18's naive reference (0.98 box bricks, MuJoCo defaults) on the tower only.
+    reference = result["scenes"]["jenga"]["issue_reference"]["motions"]
+    assert set(reference) == {"rest", "push"}
+    assert all(m["cpu_steps_per_s"] > 0 and m["cpu_realtime_factor"] > 0 for m in reference.values())
+    assert not any("issue_reference" in e for n, e in result["scenes"].items() if n != "jenga")
     assert (
         result["jenga_tuning"]["rest"]["speedup_cpu"] > 0
         and result["jenga_tuning"]["touch"]["speedup_cpu"] > 0

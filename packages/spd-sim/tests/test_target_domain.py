@@ -63,9 +63,10 @@ def model_digest(model: mujoco.MjModel) -> str:
 # pre-training scene; re-pin only if that is what you meant.
 PINNED_MUJOCO = "4.0.1"
 PINNED_SOURCE = {
+    # Re-pinned for issue 18 (Jenga pads 1 mm, solimp 0.95-0.99, damping ratio 2; brick heights +-0.1 mm).
     ("jenga_tower_extract", 3): (
-        "e877f10287dc46a9084e82907f4c9505cb2a11a8877b866e37a8f780da394744",
-        "0eee51f61ef3d8895d2b0aebbe1127942e45e54f8071bf95e73ef63811bd5fa3",
+        "aba24ced56f997e9d4566f412df3a8b995440bffb2b925f6a9f6b0cabceafc61",
+        "c536f8c9331b7725d1cdd22dfc8a76a354dd361fda7bcdbd6b54cca4a4fbe04b",
     ),
     ("mugs_hang_mug", 1): (
         "c7b57536c1a165ffe42c35672b144e25abb6d281f25d77b2d17b848fbc10aea8",

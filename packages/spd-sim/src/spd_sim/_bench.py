@@ -3,7 +3,9 @@
 For every bench entry (each scene, and each Jenga task layout: tower, loose bricks for the hollow tower and
 the tower, criss-cross, the domino row) and every motion of `MOTIONS` (rest, touch, push, crush: scripted
 60 Hz command trajectories through `spd_sim._motion`): CPU steps/s, mean contact count, the fraction of
-ticks with a hand on an object, and the CPU steps/s and mean Newton iterations of only those ticks; Jenga also on plain box bricks (the model before the contact pads). The
+ticks with a hand on an object, and the CPU steps/s and mean Newton iterations of only those ticks; Jenga also on
+plain box bricks (the model before the contact pads), and the tower also as issue 18's naive reference
+(`issue_reference`: 0.98-size box bricks, MuJoCo's defaults for every option, rest and push). The
 wrapper-overhead figures use the touch motion, where both hands come from home onto the
 scene's objects and sweep through them. The same commands run twice on the same compiled model from the
 same initial state: through `Scene.step` (the wrapper every tool uses) and through a bare `mujoco.mj_step`
@@ -35,6 +37,19 @@ from spd_sim.rates import SIM_HZ, SUBSTEPS_PER_CONTROL
 
 NAIVE_PHYSICS = dataclasses.replace(DEFAULT_PHYSICS, sleep=False)
 """MuJoCo's solver defaults with SPD's fixed settings (480 Hz, implicitfast, elliptic, 1 no-slip pass)."""
+ISSUE_REFERENCE_PHYSICS = PhysicsOptions(
+    timestep_s=0.002,
+    integrator=mujoco.mjtIntegrator.mjINT_EULER,
+    cone=mujoco.mjtCone.mjCONE_PYRAMIDAL,
+    noslip_iterations=0,
+    impratio=1.0,
+    sleep=False,
+)
+"""Issue 18's deliberately naive reference: MuJoCo's defaults for everything (500 Hz, Euler, pyramidal cones, no
+no-slip, impratio 1, no sleeping), none of SPD's fixed settings; with `ISSUE_REFERENCE_OPTIONS` bricks."""
+ISSUE_REFERENCE_OPTIONS = {"brick_contacts": "naive"}
+"""Plain box bricks, 0.98 of the nominal width and height (`spd_sim._assets.jenga.BrickContacts.NAIVE`)."""
+ISSUE_REFERENCE_MOTIONS = ("rest", "push")
 
 
 def _pin_one_core() -> str:
@@ -345,12 +360,19 @@ REFERENCE_OPTIONS = {"brick_contacts": "box"}
 """Jenga as modelled before the contact pads (plain box bricks): the bench's "before" column."""
 
 
-def _motion_result(name: str, seconds: float, options: dict, kind: str, repeats: int) -> dict:
-    scene = build_scene(name, seed=0, options=options)
+def _motion_result(
+    name: str,
+    seconds: float,
+    options: dict,
+    kind: str,
+    repeats: int,
+    physics: PhysicsOptions = DEFAULT_PHYSICS,
+) -> dict:
+    scene = build_scene(name, seed=0, options=options, config=SceneConfig(physics=physics))
     traj = trajectory(scene, kind, seconds)
     runs = [_run_wrapper(scene, traj) for _ in range(repeats)]
     out = {key: _median([r[key] for r in runs]) for key in runs[0] if key != "stable"}
-    out["cpu_realtime_factor"] = out["cpu_steps_per_s"] / SIM_HZ
+    out["cpu_realtime_factor"] = out["cpu_steps_per_s"] * physics.timestep_s
     out["stable"] = all(r["stable"] for r in runs)
     return out
 
@@ -371,6 +393,23 @@ def bench_entry(name: str, seconds: float, repeats: int = 3, reference: bool = F
                 "hand_object_contact_fraction": ref["hand_object_contact_fraction"],
                 "speedup_cpu": result["motions"][kind]["cpu_steps_per_s"] / ref["cpu_steps_per_s"],
             }
+    if reference and options.get("layout", "tower") == "tower":
+        # Issue 18's naive reference, same robot and motions: steps are 500 Hz ones there (2 ms).
+        result["issue_reference"] = {
+            "settings": "brick_contacts=naive (boxes 0.98 x nominal width and height), MuJoCo defaults "
+            "(500 Hz, Euler, pyramidal, no no-slip, impratio 1, no sleeping)",
+            "motions": {
+                kind: _motion_result(
+                    scene_name,
+                    seconds,
+                    {**options, **ISSUE_REFERENCE_OPTIONS},
+                    kind,
+                    repeats,
+                    ISSUE_REFERENCE_PHYSICS,
+                )
+                for kind in ISSUE_REFERENCE_MOTIONS
+            },
+        }
     worst = min(result["motions"], key=lambda k: result["motions"][k]["cpu_steps_per_s"])
     result["worst_motion"] = worst
     result["worst_cpu_steps_per_s"] = result["motions"][worst]["cpu_steps_per_s"]

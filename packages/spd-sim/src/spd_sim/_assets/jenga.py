@@ -9,8 +9,15 @@ with the square of the contacts per body) dominates the step. A padded brick is 
 brick of the layer below crosses it (across the width, near the long edges). The pads touch only brick boxes,
 so a tower stands on 2 contacts per crossing (~300 in all) while the brick's envelope, mass and friction are
 unchanged; anything else (the table, a hand, a brick lying at any other angle) meets the box as before. Pads
-are stiff (time constant `PAD_TIMECONST_S`, impedance `PAD_SOLIMP`) so a loaded pad sinks far less than the 0.5 mm protrusion and the
-boxes of stacked bricks stay apart. `BrickContacts.BOX` is the plain box (the reference the tests compare with).
+are stiff (time constant `PAD_TIMECONST_S`, impedance `PAD_SOLIMP`) so a loaded pad sinks less than half the 1 mm
+protrusion and the boxes of stacked bricks stay apart. `BrickContacts.BOX` is the plain box (the reference the tests
+compare with); `BrickContacts.NAIVE` is issue 18's deliberately naive reference (plain boxes 0.98 of the nominal width
+and height, MuJoCo's default contact softness), for `spd bench sim` only.
+
+Settling: a freshly built tower drops onto its pads and leans to rest; while it moves it costs ~2 ms a step, once
+asleep (`PhysicsOptions.sleep`) nothing. Two choices make it come to rest in ~0.3 s instead of 0.5-1.2 s (issue 18,
+measured in spd-sim's README): the bricks' height tolerance is +-0.1 mm (`HEIGHT_TOLERANCE_M`; length and width keep
++-0.4 mm), so a brick rocks less on uneven supports, and the pads are damped at twice critical (`PAD_DAMPRATIO`).
 """
 
 from __future__ import annotations
@@ -28,21 +35,32 @@ N_LAYERS = 18
 BRICKS_PER_LAYER = 3
 N_BRICKS = N_LAYERS * BRICKS_PER_LAYER  # 54
 WOOD_COLORS = ((0.87, 0.72, 0.53), (0.80, 0.64, 0.45), (0.91, 0.78, 0.60), (0.76, 0.60, 0.42))
+SIZE_TOLERANCE_M = 4e-4
+"""Manufacturing tolerance of a brick's length and width, +- per brick."""
+HEIGHT_TOLERANCE_M = 1e-4
+"""Tolerance of a brick's height, +- per brick: what decides which bricks of a tower carry load (a brick resting on
+two of its three supports is loose). +-0.4 mm made a fresh tower rock for up to 1.2 s and lean ~8-12 mm."""
+NAIVE_SCALE = 0.98
+"""Issue 18's naive reference: every brick a plain box of 0.98 x the nominal width and height."""
 LAYER_GAP_M = 1e-4
 """Vertical gap between layers at build time, so nothing starts in penetration."""
 ACROSS_GAP_M = 5e-4
 """Gap between neighbouring bricks of a layer (centres `BRICK_SIZE_M[1] + ACROSS_GAP_M` apart)."""
 PAD_RADIUS_M = 2e-3
-PAD_PROTRUSION_M = 5e-4
-"""How far the pads reach below the (shortened) box: the gap between the boxes of two stacked bricks."""
+PAD_PROTRUSION_M = 1e-3
+"""How far the pads reach below the (shortened) box: the gap between the boxes of two stacked bricks. A loaded pad
+sinks up to ~0.35 mm (`PAD_SOLIMP`), so the boxes keep >= 0.6 mm apart and a standing tower touches only pads."""
 PAD_TIMECONST_S = 0.005
 """Pad contact stiffness (MuJoCo solref time constant; >= 2 timesteps at 480 Hz). MuJoCo's default 0.02 lets a
 loaded pad sink ~0.5 mm, so the boxes would touch again and the tower would carry both contact sets."""
-PAD_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
-"""Pad contact impedance: harder than MuJoCo's default (0.9, 0.95). With half the contacts of a box crossing,
-each pad carries twice the load, and soft friction lets a tower creep along the bricks (~3 mm in 10 s with
-the default impedance; impratio 1 instead of 10: the tower walks 45 mm); with this impedance the awake tower
-moves about as much as the box tower does (~1 mm in 10 s)."""
+PAD_DAMPRATIO = 2.0
+"""Pad contact damping ratio (MuJoCo solref's second number; 1 = critical). 2: a fresh tower (seeds 0-5) is asleep
+after 0.25-0.42 s instead of 0.5-1.2 s (critical); 3 and 4 give 0.4 and 0.53 s (overdamped pads creep back slower)."""
+PAD_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+"""Pad contact impedance: harder than MuJoCo's default (0.9, 0.95). With half the contacts of a box crossing, each
+pad carries twice the load, and soft friction lets a tower creep along the bricks (~3 mm in 10 s with the default
+impedance). (0.99, 0.999), the first pads' value, made Newton need ~16 iterations on a pushed tower (with no-slip's
+correction as the next step's warm start) against ~9-10 here: measured in spd-sim's README, issue 18."""
 PAD_SOLMIX = 1e3
 """Pads' solref and solimp win when mixed with a brick box's default one (MuJoCo weighs solref by solmix)."""
 PAD_POSITIONS_M = tuple(
@@ -60,6 +78,7 @@ PAD_CONTYPE = 2
 class BrickContacts(enum.Enum):
     PADS = "pads"
     BOX = "box"
+    NAIVE = "naive"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,8 +92,10 @@ class BrickParams:
 
 
 def sample_brick(sampler: Sampler, key: str, shared_friction: float) -> BrickParams:
-    """Manufacturing tolerance +-0.4 mm per side, +-10% mass, friction around the tower's shared value."""
-    tol = sampler.uniform_vec(f"{key}/size_tol_m", [-4e-4] * 3, [4e-4] * 3)
+    """Size within `SIZE_TOLERANCE_M` (length, width) and `HEIGHT_TOLERANCE_M` of nominal, density 590-710 kg/m^3,
+    friction +-10% around the tower's shared value."""
+    tol_m = (SIZE_TOLERANCE_M, SIZE_TOLERANCE_M, HEIGHT_TOLERANCE_M)
+    tol = sampler.uniform_vec(f"{key}/size_tol_m", [-t for t in tol_m], list(tol_m))
     size = tuple(float(s + t) for s, t in zip(BRICK_SIZE_M, tol, strict=True))
     volume = size[0] * size[1] * size[2]
     mass = sampler.uniform(f"{key}/density_kg_m3", 590.0, 710.0) * volume
@@ -100,6 +121,8 @@ def add_brick(
     body.add_freejoint(name=f"{name}_free")
     length, width, height = params.size_m
     friction = [params.friction, 0.005, 0.0001]
+    if contacts is BrickContacts.NAIVE:
+        width, height = NAIVE_SCALE * BRICK_SIZE_M[1], NAIVE_SCALE * BRICK_SIZE_M[2]
     pads = contacts is BrickContacts.PADS
     shorten = PAD_PROTRUSION_M if pads else 0.0
     body.add_geom(
@@ -128,7 +151,7 @@ def add_brick(
                 contype=PAD_CONTYPE,
                 conaffinity=0,
                 condim=3,
-                solref=[PAD_TIMECONST_S, 1.0],
+                solref=[PAD_TIMECONST_S, PAD_DAMPRATIO],
                 solimp=list(PAD_SOLIMP),
                 solmix=PAD_SOLMIX,
                 group=4,  # not drawn: inside the brick's envelope except a 0.5 mm cap
@@ -182,12 +205,17 @@ __all__ = [
     "ACROSS_GAP_M",
     "BRICKS_PER_LAYER",
     "BRICK_SIZE_M",
+    "HEIGHT_TOLERANCE_M",
     "LAYER_GAP_M",
+    "NAIVE_SCALE",
     "N_BRICKS",
     "N_LAYERS",
+    "PAD_DAMPRATIO",
     "PAD_PROTRUSION_M",
     "PAD_RADIUS_M",
+    "PAD_SOLIMP",
     "PAD_TIMECONST_S",
+    "SIZE_TOLERANCE_M",
     "WOOD_COLORS",
     "BrickContacts",
     "BrickParams",
