@@ -57,7 +57,9 @@ def test_two_middle_cups_on_a_shared_support_count_once(scene_params):
     scene, params = scene_params
     row = cups.pyramid_positions_m(params, np.array([0.40, 0.0]), np.pi / 2, rows=(4, 3))
     # Bottom row of four (cups 0, 1, 2, 3), middles over gaps 0-1 and 1-2 (sharing cup 1): one counts.
-    for name, pos in zip(("cup_0", "cup_1", "cup_2", "cup_3", "cup_4", "cup_5"), row[:4] + row[4:6], strict=True):
+    for name, pos in zip(
+        ("cup_0", "cup_1", "cup_2", "cup_3", "cup_4", "cup_5"), row[:4] + row[4:6], strict=True
+    ):
         place(scene, name, pos)
     shared = make_rubric("cup_pyramids_of_three", scene).placement(scene)
     assert shared == (4, 1, 0)

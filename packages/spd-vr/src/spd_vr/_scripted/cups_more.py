@@ -102,7 +102,9 @@ def cups_two_pyramids(op: Operator) -> Iterator[None]:
         for turn in RETRY_YAW_RAD if ok else ():
             if not nested_on(op, geo, middle, bottom):  # taken (set down or dropped): nothing to retry
                 break
-            yield from move_cup(op, plan.side, geo, middle, on_pair, speed, plan.yaw_rad + plan.turn_sign * turn)
+            yield from move_cup(
+                op, plan.side, geo, middle, on_pair, speed, plan.yaw_rad + plan.turn_sign * turn
+            )
         yield from go_home(op, plan.side, speed)
 
     yield from together(*(build(p) for p in small_pyramid_plans(op, geo)))
