@@ -12,10 +12,14 @@ Cup frame: origin at the centre of the underside, +z up through the opening. Geo
   nest rests on 4 sphere-capsule contacts instead of two cones rubbing.
 Walls of different cups do not collide with each other (`WALL_CONTYPE`).
 
-Cost (one core of the shared 2-core dev machine, CPU time, robot moving): ~50 contacts and ~3.5x real time
-with both hands reaching into the nests (`spd bench sim` trajectory); ~135 contacts and ~1.5x real time in
-the worst case of both hands crushing both nests into a heap. Letting lips skip walls too would give ~2x
-there, but then a misplaced upper cup's lip sinks through the wall below instead of sliding off it.
+Wall contacts are stiff (`CONTACT_TIMECONST_S`, the wall's solref winning over the robot's, the table's and
+another cup's part by `CONTACT_SOLMIX`): with MuJoCo's default time constant (0.02 s) a fist squeezing a
+nest pushed fingers through the 1.8 mm walls into the cups inside, each wall crossed adding contacts (`spd
+bench sim`'s crush: 72-103 contacts on average on seeds 0-1, 1.3-1.8x real time); with stiff walls the
+fingers stop at the outer wall (34-46 contacts on seeds 0-3). Stiffening every cup geom cut contacts further
+(25-30) but lowered the scripted pyramid's scores (mean 4.8 of 8 against 5.8 on seeds 0-4; walls only: 5.2,
+all 5 successes either way). Letting lips skip walls would cut contacts too, but then a misplaced upper
+cup's lip sinks through the wall below instead of sliding off it.
 """
 
 from __future__ import annotations
@@ -48,6 +52,11 @@ WALL_CONTYPE = 2
 """Walls collide with everything of contype 1 (robot, table, other cups' bottoms, lips and nubs) but not with
 each other: two thin box walls produce up to 8 contacts per pair, and a squeezed nest or heap had 100+ of
 them. Lips, nubs and bottoms still keep cups from passing through each other's walls."""
+CONTACT_TIMECONST_S = 0.005
+"""solref time constant of the cup walls' contacts [s] (2.4 timesteps at 480 Hz; MuJoCo's default is 0.02)."""
+CONTACT_DAMPRATIO = 1.0
+CONTACT_SOLMIX = 100.0
+"""A wall's solref wins when mixed with another geom's default one (MuJoCo weighs solref by solmix)."""
 _NUB_INSET = 0.3
 """Nub centre inward of the lip's crest, in lip radii: the nest self-centres on the lip's inner shoulder."""
 
@@ -130,6 +139,7 @@ def add_cup(
     body = add_free_body(spec, name, pos_m, quat_wxyz)
     # condim 3: light plastic cups need no torsional friction, and a pyramid has ~100 contacts.
     style = dict(rgba=list(params.rgba), friction=friction(params.friction), condim=3)
+    stiff = dict(solref=[CONTACT_TIMECONST_S, CONTACT_DAMPRATIO], solmix=CONTACT_SOLMIX)
     h = params.height_m
     geoms = [
         body.add_geom(
@@ -156,6 +166,7 @@ def add_cup(
         contype=WALL_CONTYPE,
         conaffinity=1,
         **style,
+        **stiff,
     )
     # Lip: capsule k spans the face of wall segment k; its ends are the polygon's corners.
     rho_v = params.lip_ring_radius_m / np.cos(np.pi / WALL_SEGMENTS)
