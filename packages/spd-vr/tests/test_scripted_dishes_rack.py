@@ -10,8 +10,8 @@ from spd_vr._scripted.dishes import rack_try, rack_view
 from spd_vr._scripted.operator import Operator
 
 SEED = 1
-"""The first plate (plate_0, hooked by the left hand) is lifted by ~14.5 s and stands in slot 3 by ~33 s."""
-RACKED_S = 35.0
+"""The first plate (plate_0, hooked by the left hand) stands in a rack slot, released, within `RACKED_S`."""
+RACKED_S = 45.0
 
 
 def operator_for(task: str, seed: int) -> Operator:

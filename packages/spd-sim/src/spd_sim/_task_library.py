@@ -157,7 +157,8 @@ register(
         60.0,
         {"layout": "table", "n_plates": 2},
         rubric="plate_racking",
-        success_score=1,  # a plate lifted: the scripted operator tips plates up, it does not rack them yet
+        # A plate lifted: the scripted operator racks one on 3/10 held-out seeds (spd-vr README).
+        success_score=1,
     )
 )
 register(
@@ -191,7 +192,7 @@ register(
         40.0,
         {"layout": "nested", "stacks": [3, 3]},
         rubric="cup_pyramids_of_three",
-        success_score=4,  # 4 of 8, e.g. one small pyramid done (what the scripted operator reaches most often)
+        success_score=4,  # 4 of 8, e.g. one small pyramid done (what the scripted operator reaches most)
     )
 )
 register(

@@ -151,7 +151,7 @@ def rack_dishes(op: Operator) -> Iterator[None]:
     plate goes first, every hook's depth, height, arc, stopping angle and speed, and every hand-over's slot,
     brace, lean, looks and carry time come from the seed; the hook is the plate's own-side hand (the other
     one cannot reach across), the stop is the other hand. In the task's 60 s the first plate is racked by
-    ~27-35 s; the second is lifted and its hand-over rarely finishes."""
+    ~30-45 s; the second is lifted and its hand-over rarely finishes."""
     rng = op.rng
     speed = float(rng.uniform(0.9, 1.15))
     plates = [o.body for o in op.scene.objects if o.free and o.body.startswith("plate_")]
@@ -242,6 +242,11 @@ def hook_lift(
             yield
         else:
             continue
+        # Steep enough: the hook holds still where it is (its servo, pushing on, tips the plate over).
+        op.servo[hooker] = False
+        op.correction[hooker] = np.zeros(3)
+        op.set_point(hooker, op.target[hooker].point_in_wrist_m)
+        op.target[hooker].R_world = op.wrist_pose(hooker)[1]
         break
     yield from op.wait(0.5)
     return com_z_m(op, plate.body) > z0_m + LIFTED_M
@@ -542,8 +547,8 @@ def hand_over_to_rack(
 
 LEAN_TOL_RAD = 0.02
 PUSH_STEP_M = 0.004
-MAX_PUSHES = 15
-"""The hook pushes the plate onto the brace in steps of `PUSH_STEP_M`, at most this many (6 cm)."""
+MAX_PUSHES = 25
+"""The hook pushes the plate onto the brace in steps of `PUSH_STEP_M`, at most this many (10 cm)."""
 
 
 def rack_claw(op: Operator, plate: PlateView, side: str, rack: RackView) -> EdgeClaw:
