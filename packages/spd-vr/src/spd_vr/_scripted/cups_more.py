@@ -77,7 +77,7 @@ def small_pyramid_plans(op: Operator, geo: CupGeometry) -> list[SmallPyramidPlan
 
 
 def nested_on(op: Operator, geo: CupGeometry, name: str, under: str) -> bool:
-    """Whether cup `name` sits nested on cup `under` (within a top radius horizontally, less than a level up)."""
+    """Whether cup `name` sits nested on cup `under` (within a top radius across, less than a level up)."""
     d = cup_xyz(op, name) - cup_xyz(op, under)
     return bool(np.linalg.norm(d[:2]) < geo.top_radius_m and 0.0 < d[2] < geo.level_m)
 
