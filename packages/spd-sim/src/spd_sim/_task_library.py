@@ -191,8 +191,7 @@ register(
         "Turn each stack of three cups into a small pyramid: two cups upside down side by side, one on top.",
         40.0,
         {"layout": "nested", "stacks": [3, 3]},
-        rubric="cup_pyramids_of_three",
-        success_score=4,  # 4 of 8, e.g. one small pyramid done (what the scripted operator reaches most)
+        rubric="cup_pyramids_of_three",  # success: all 8 (scripted operator: 9/10 held out, spd-vr README)
     )
 )
 register(
