@@ -61,4 +61,6 @@ def test_the_operator_varies_its_moves_with_the_seed(task):
 def test_the_mug_set_down_spot_lies_past_the_rubrics_midline_margin():
     from spd_sim import RUBRICS
 
-    assert AcrossPlan().spot_out_m[0] > RUBRICS["mug_across"].ACROSS_M + 0.03  # room for the mug shifting on release
+    assert (
+        AcrossPlan().spot_out_m[0] > RUBRICS["mug_across"].ACROSS_M + 0.03
+    )  # room for the mug shifting on release
