@@ -127,6 +127,17 @@ def render_model(model: mujoco.MjModel) -> mujoco.MjModel:
     return m
 
 
+def segmentation_model(model: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of `model` for id-colour (segmentation) rendering with `mujoco.Renderer`: no multisampled
+    offscreen buffer (`vis.quality.offsamples = 0`), so every pixel holds exactly one geom's id colour.
+    With multisampling the resolve averages the id colours of the geoms that meet at an edge, on drivers
+    that multisample id colours (NVIDIA's EGL): such a pixel decodes to another geom, or to an id past
+    the scene's geoms (`IndexError` inside `mujoco.Renderer.render`)."""
+    m = copy.copy(model)
+    m.vis.quality.offsamples = 0
+    return m
+
+
 def _camera_ids(model: mujoco.MjModel, cameras: tuple[str, ...]) -> list[int]:
     ids = []
     for name in cameras:
@@ -168,6 +179,13 @@ class CpuRenderer:
         _load_triton_before_mesa()
         try:
             self._renderer = mujoco.Renderer(self.model, config.height_px, config.width_px)
+            # masks come from a second renderer without a multisample buffer: resolving one averages the
+            # id colours of neighbouring geoms at edges (NVIDIA's EGL does), which decodes to ids of other
+            # or no geoms (past the scene's geoms: mujoco.Renderer raises IndexError)
+            self._seg_renderer = mujoco.Renderer(
+                segmentation_model(self.model), config.height_px, config.width_px
+            )
+            self._seg_renderer.enable_segmentation_rendering()
         except mujoco.FatalError as e:
             raise RenderError(
                 f"mujoco.Renderer could not create an OpenGL context ({e}); headless machines need "
@@ -179,6 +197,7 @@ class CpuRenderer:
 
     def close(self) -> None:
         self._renderer.close()
+        self._seg_renderer.close()
 
     def render_batch(self, states: np.ndarray, spec: int = STATE_SPEC) -> tuple[np.ndarray, np.ndarray]:
         """(B, S) mj_getState rows -> rgb (B, K, H, W, 3) uint8, masks (B, K, H, W) int16."""
@@ -194,13 +213,17 @@ class CpuRenderer:
             for k, cam in enumerate(self._cam_ids):
                 r.update_scene(d, camera=cam, scene_option=self._option)
                 rgb[b, k] = r.render()
-            r.enable_segmentation_rendering()
             for k, cam in enumerate(self._cam_ids):
-                r.update_scene(d, camera=cam, scene_option=self._option)
-                seg = r.render()
+                self._seg_renderer.update_scene(d, camera=cam, scene_option=self._option)
+                try:
+                    seg = self._seg_renderer.render()
+                except IndexError as e:
+                    raise RenderError(
+                        f"segmentation of camera {self.config.cameras[k]!r} read back an id colour that names "
+                        f"no geom of the scene ({e}): the OpenGL driver blended id colours"
+                    ) from e
                 geom = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
                 masks[b, k] = geom_ids_to_instances(geom, self.instances)
-            r.disable_segmentation_rendering()
         return rgb, masks
 
     def render_async(self, states: np.ndarray, spec: int = STATE_SPEC) -> _Rendered:
