@@ -91,3 +91,34 @@ def test_a_rerun_forgets_files_of_attempts_that_were_never_logged(tmp_path, stub
     result = job()
     assert result["attempts"] == 6 and result["kept"] == 4 and result["seeds"] == [0, 5]
     assert sorted(p.name for p in job.out_dir.glob("*.h5")) == [f"a_seed{s:04d}.h5" for s in (1, 2, 4, 5)]
+
+
+def _raise_here():
+    raise IndexError("index 327 is out of bounds for axis 0 with size 301")
+
+
+def test_raised_at_names_the_innermost_frame_of_a_local_error():
+    from spd_apps.cmd_experiment import raised_at
+
+    try:
+        try:
+            _raise_here()
+        except IndexError as e:
+            raise RuntimeError("stage data-pretrain failed") from e
+    except RuntimeError as e:
+        where = raised_at(e)
+    assert where.startswith(f"{__file__}:") and where.endswith(" in _raise_here")
+    line = int(where.rsplit(":", 1)[1].split()[0])
+    assert "raise IndexError" in Path(__file__).read_text().splitlines()[line - 1]
+
+
+def test_raised_at_names_the_worker_frame_of_an_error_from_a_process_pool():
+    import json
+    import multiprocessing as mp
+
+    from spd_apps.cmd_experiment import raised_at
+
+    with mp.get_context("spawn").Pool(1) as pool, pytest.raises(json.JSONDecodeError) as info:
+        pool.map(json.loads, ["{"])
+    where = raised_at(info.value)
+    assert "json" in where and "decoder.py:" in where and "pool.py" not in where

@@ -44,8 +44,10 @@ import datetime
 import functools
 import json
 import platform
+import re
 import shlex
 import sys
+import traceback
 from pathlib import Path
 
 from spd_apps.process_pool import cpu_count, parse_workers
@@ -603,6 +605,32 @@ def print_plan(plan: StudyPlan) -> None:
     print(f"{stage_count(plan)} stages")
 
 
+_FRAME = re.compile(r'File "([^"]+)", line (\d+), in (\S+)')
+_CHAINED = re.compile(
+    r"\n(?:The above exception was the direct cause|During handling of the above exception)"
+)
+
+
+def raised_at(e: BaseException) -> str:
+    """Where the error `e` began, as "FILE:LINE in FUNCTION": the last frame of the traceback of the
+    innermost exception of its `__cause__` chain. An error re-raised from a worker process
+    (multiprocessing's pools, concurrent.futures) has its worker's traceback as text in `__cause__.tb`; of
+    that text the first traceback counts (the worker's own innermost error). "unknown" without a frame."""
+    root = e
+    while root.__cause__ is not None:
+        root = root.__cause__
+    text = getattr(root, "tb", None)
+    if isinstance(text, str):
+        frames = _FRAME.findall(_CHAINED.split(text)[0])
+        if frames:
+            file, line, func = frames[-1]
+            return f"{file}:{line} in {func}"
+    tb = traceback.extract_tb(root.__traceback__) if root.__traceback__ is not None else []
+    if not tb and root is not e:
+        tb = traceback.extract_tb(e.__traceback__) if e.__traceback__ is not None else []
+    return f"{tb[-1].filename}:{tb[-1].lineno} in {tb[-1].name}" if tb else "unknown"
+
+
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     results = Path(args.results) if args.results else out / "results.md"
@@ -633,6 +661,11 @@ def run(args: argparse.Namespace) -> int:
         argv += ["--results", args.results]
     if args.workers != 1:
         argv += ["--workers", str(args.workers)]
-    rc = run_study(plan, out, results, argv, workers=args.workers, until=args.until)  # argv: no --until
+    try:
+        rc = run_study(plan, out, results, argv, workers=args.workers, until=args.until)  # argv: no --until
+    except Exception as e:  # `spd` prints the message alone: name where it was raised first
+        sys.stdout.flush()
+        print(f"spd experiment: {type(e).__name__} raised at {raised_at(e)}", file=sys.stderr, flush=True)
+        raise
     sys.stdout.flush()
     return rc
