@@ -3,7 +3,9 @@
 Regression (device run, 16 processes, NVIDIA EGL): `render_dataset` of the cups scenes (300 geoms) died with
 "index 327 is out of bounds for axis 0 with size 301" inside `mujoco.Renderer.render`: the multisample
 resolve averaged the id colours of geoms meeting at an edge, and an averaged colour decoded to segment id
-327 of a 300-geom scene. Mesa's llvmpipe (this box) does not blend id colours, so the blending itself is not
+327 of a 300-geom scene. Reproduced on an H100 (NVIDIA EGL, mujoco 4.0.1, cups_pyramid seed 0's first
+state, three cameras): the model's 4 offscreen samples gave 9 pixels with id colours of no geom and that
+IndexError (ids 327 and 328, size 301); `segmentation_model` (0 samples) gave none. Mesa's llvmpipe (this box) does not blend id colours, so the blending itself is not
 reproduced here: the tests check that the mask renderer has no multisample buffer whatever the model asks,
 that its masks are those of a plain single-sample render, and that an undecodable id colour is reported as
 a `RenderError` naming the camera.
