@@ -58,7 +58,8 @@ def cli_run(checkpoint, tmp_path_factory):
     from spd_apps import cli
 
     out = tmp_path_factory.mktemp("deploy_episodes")
-    argv = ["deploy", "--real", "--sim", "--checkpoint", str(checkpoint), "--duration", "4", "--quiet"]
+    argv = ["deploy", "--real", "--sim", "--checkpoint", str(checkpoint), "--duration", "8", "--quiet"]
+    # 8 s: the policy process's start (torch import, model load) took most of 4 s at load ~10 on 2 cores
     argv += ["--camera-fps", "5", "--out", str(out)]
     argv += ["--arm-speed", str(ARM_SPEED_RAD_S), "--hand-speed", str(HAND_SPEED_RAD_S)]
     return cli.main(argv), _episode(out)

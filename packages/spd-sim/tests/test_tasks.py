@@ -46,6 +46,7 @@ EVALUATION_RUBRICS = {
     "bottles_stand_on_mark": "bottle_on_mark",
     "bottles_toss_in_bin": "bottles_in_bin",
     "cups_pyramid": "cup_stacking",
+    "cups_stack_two_threes": "cup_pyramids_of_three",
     "dishes_plate_dishes": "plate_placing",
     "dishes_rack_dishes": "plate_racking",
     "jenga_slide_across": "brick_relay",

@@ -33,19 +33,15 @@ def test_the_first_plate_stands_in_the_rack_released_and_records_a_valid_episode
 
 
 @pytest.mark.parametrize("seed", [0, 3])
-def test_the_rack_seen_by_the_operator_matches_the_asset(seed):
-    from spd_sim._assets import dishes as asset
-    from spd_sim._scenes.dishes import RACK
-
+def test_the_rack_seen_by_the_operator_is_the_sampled_rack(seed):
+    """What the script reads off the compiled model (spd-sim's asset constants are private to it): evenly
+    spaced slots between the pins, pins standing above the floor, the rack turned by the sampled yaw."""
     op = operator_for("dishes_rack_dishes", seed)
     rack = rack_view(op)
-    np.testing.assert_allclose(
-        rack.slot_y_m, [asset.slot_y_m(RACK, k) for k in range(RACK.n_slots)], atol=1e-9
-    )
-    assert rack.floor_top_m == pytest.approx(asset.RACK_BASE_HEIGHT_M)
-    assert rack.pin_top_m == pytest.approx(
-        asset.RACK_BASE_HEIGHT_M + asset.RACK_PIN_HEIGHT_M + asset.RACK_PIN_RADIUS_M
-    )
+    gaps = np.diff(rack.slot_y_m)
+    assert len(rack.slot_y_m) >= 2 and np.all(gaps > 0.005), rack.slot_y_m
+    np.testing.assert_allclose(gaps, gaps[0], atol=1e-9)
+    assert rack.pin_top_m > rack.floor_top_m + 0.01
     yaw = float(op.scene.sample.values["dishes/rack_yaw_rad"])
     np.testing.assert_allclose(rack.R_world[:2, 1], [-np.sin(yaw), np.cos(yaw)], atol=1e-9)
     # A slot's world centre sits between two pins of a row, on the floor.
