@@ -58,8 +58,8 @@ def cli_run(checkpoint, tmp_path_factory):
     from spd_apps import cli
 
     out = tmp_path_factory.mktemp("deploy_episodes")
-    argv = ["deploy", "--real", "--sim", "--checkpoint", str(checkpoint), "--duration", "8", "--quiet"]
-    # 8 s: the policy process's start (torch import, model load) took most of 4 s at load ~10 on 2 cores
+    argv = ["deploy", "--real", "--sim", "--checkpoint", str(checkpoint), "--duration", "20", "--quiet"]
+    # 20 s: in the full suite on a contended 2-core box the policy process made 1 step in 8 s (alone: passes in 4 s)
     argv += ["--camera-fps", "5", "--out", str(out)]
     argv += ["--arm-speed", str(ARM_SPEED_RAD_S), "--hand-speed", str(HAND_SPEED_RAD_S)]
     return cli.main(argv), _episode(out)
