@@ -3,6 +3,10 @@
 The package API is what this module re-exports; submodules starting with `_` are internal.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 from spd_sim import _tasks as tasks
 from spd_sim import assets as assets
 from spd_sim import joints as joints
@@ -75,6 +79,9 @@ from spd_sim._viser_view import serve_scene as serve_scene
 from spd_sim._viser_view import served_url as served_url
 from spd_sim._viser_view import viser_url as viser_url
 
+if TYPE_CHECKING:
+    import numpy as np
+
 __version__ = "0.1.0"
 
 
@@ -83,6 +90,15 @@ def run_bench(argv: list[str] | None = None) -> dict:
     from spd_sim._bench import run
 
     return run(list(argv or []))
+
+
+def push_target(scene: Scene) -> tuple[str, np.ndarray, float]:
+    """(body, unit push direction in the world xy plane, half extent along it [m]) of the object the benches'
+    pushing hand pushes: the Jenga tower's layer-8 middle brick along its length, else the free object nearest
+    the objects' centroid; always away from the robot (`spd bench sim` and spd-vr's bench share it)."""
+    from spd_sim._bench import push_target as target
+
+    return target(scene)
 
 
 __all__ = [
@@ -140,6 +156,7 @@ __all__ = [
     "list_tasks",
     "make_rubric",
     "mesh_textures",
+    "push_target",
     "rates",
     "reconstruct",
     "register",

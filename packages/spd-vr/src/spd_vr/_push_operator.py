@@ -24,7 +24,7 @@ import itertools
 import mujoco
 import numpy as np
 
-from spd_sim import FINGERTIP_SITES, WRIST_SITES, tasks
+from spd_sim import FINGERTIP_SITES, WRIST_SITES, push_target, tasks
 from spd_vr._hand_stream import message_from_wrists_world
 from spd_vr._messages import HandsMessage
 
@@ -59,7 +59,7 @@ class PushOperator:
         for side in ("left", "right"):
             site = m.site(WRIST_SITES[side]).id
             self.home[side] = (d.site_xpos[site].copy(), d.site_xmat[site].reshape(3, 3).copy())
-        self.body, axis = _pushed_object(scene)
+        self.body, axis, _ = push_target(scene)
         depth = PUSH_DEPTH_M
         lo, hi = _world_aabb(m, d, self.body)
         centre = 0.5 * (lo + hi)
@@ -117,24 +117,6 @@ class PushOperator:
         wrist = target - R @ self.tip_in_wrist_m
         wrists = {"left": self.home["left"], "right": (wrist, R)}
         return message_from_wrists_world(seq, t_s, wrists, self.shapes)
-
-
-def _pushed_object(scene) -> tuple[str, np.ndarray]:
-    """(body, unit push direction in the world xy plane, pointing away from the robot)."""
-    m, d = scene.model, scene.data
-    free = [o.body for o in scene.objects if o.free]
-    if not free:
-        raise ValueError(f"scene {scene.name!r} has no free object to push")
-    if len(free) == 54 and "brick_25" in free:  # the Jenga tower: layer 8's middle brick, along its length
-        body = "brick_25"
-        axis = d.xmat[m.body(body).id].reshape(3, 3)[:, 0].copy()
-    else:
-        pos = d.xpos[[m.body(b).id for b in free]]
-        body = free[int(np.argmin(np.linalg.norm(pos - pos.mean(axis=0), axis=1)))]
-        axis = np.array([1.0, 0.0, 0.0])
-    axis[2] = 0.0
-    axis /= np.linalg.norm(axis)
-    return body, (axis if axis[0] >= 0 else -axis)
 
 
 def _world_aabb(m: mujoco.MjModel, d: mujoco.MjData, body: str) -> tuple[np.ndarray, np.ndarray]:
