@@ -5,22 +5,10 @@ from __future__ import annotations
 import argparse
 import importlib
 
-import numpy as np
 import pytest
 
 from spd_hw import FollowerActuation
-from spd_sim import SceneConfig
-
-
-class _HoldPolicy:
-    def reset(self) -> None:
-        pass
-
-    def is_image_step(self) -> bool:
-        return False
-
-    def step(self, q_rad, prev_action_rad, t_s, images):
-        return np.asarray(q_rad, dtype=np.float64)[None]
+from spd_sim import HoldPolicy, SceneConfig
 
 
 def command_parser(command: str) -> argparse.ArgumentParser:
@@ -80,6 +68,6 @@ def test_spd_eval_actuation_follower_runs_its_trials_on_the_follower(monkeypatch
 
     monkeypatch.setattr(FollowerActuation, "__init__", spy)
     evaluate(
-        {"a": _HoldPolicy()}, ["mugs_hang_mug"], 1, None, 0.1, tmp_path, False, True, "source", "follower"
+        {"a": HoldPolicy()}, ["mugs_hang_mug"], 1, None, 0.1, tmp_path, False, True, "source", "follower"
     )
     assert len(seen) == 1 and isinstance(seen[0].actuation, FollowerActuation)

@@ -5,21 +5,9 @@ from __future__ import annotations
 import argparse
 import importlib
 
-import numpy as np
 import pytest
 
-from spd_sim import SceneConfig, TargetDomain
-
-
-class _HoldPolicy:
-    def reset(self) -> None:
-        pass
-
-    def is_image_step(self) -> bool:
-        return False
-
-    def step(self, q_rad, prev_action_rad, t_s, images):
-        return np.asarray(q_rad, dtype=np.float64)[None]
+from spd_sim import HoldPolicy, SceneConfig, TargetDomain
 
 
 def test_domain_names_map_to_scene_configs_and_bad_names_list_the_choices():
@@ -71,7 +59,7 @@ def test_spd_eval_domain_reaches_the_recorded_rollouts(domain, tmp_path):
     from spd_apps.cmd_eval import evaluate
     from spd_data import read_sim_episode
 
-    evaluate({"a": _HoldPolicy()}, ["mugs_hang_mug"], 1, None, 0.1, tmp_path, True, True, domain)
+    evaluate({"a": HoldPolicy()}, ["mugs_hang_mug"], 1, None, 0.1, tmp_path, True, True, domain)
     (path,) = sorted((tmp_path / "rollouts").glob("*.h5"))
     values = read_sim_episode(path).task_sample["values"]
     assert any(k.startswith("domain/") for k in values) == (domain == "target")

@@ -6,31 +6,14 @@ from __future__ import annotations
 import csv
 import json
 
-import numpy as np
-
+from spd_sim import HoldPolicy
 from spd_vr import EVAL_SEED_BASE
-
-
-class _HoldPolicy:
-    """Holds the measured joints (a ClosedLoopPolicy without a model)."""
-
-    def __init__(self):
-        self.resets = 0
-
-    def reset(self) -> None:
-        self.resets += 1
-
-    def is_image_step(self) -> bool:
-        return False
-
-    def step(self, q_rad, prev_action_rad, t_s, images):
-        return np.asarray(q_rad, dtype=np.float64)[None]
 
 
 def test_spd_eval_reports_rates_and_progress_with_intervals_on_shared_held_out_seeds(tmp_path):
     from spd_apps.cmd_eval import evaluate
 
-    a, b = _HoldPolicy(), _HoldPolicy()
+    a, b = HoldPolicy(), HoldPolicy()
     rows, csv_path, md_path, png = evaluate(
         {"a": a, "b": b}, ["cups_pyramid"], 2, None, 0.1, tmp_path, record=False, quiet=True
     )
@@ -45,3 +28,19 @@ def test_spd_eval_reports_rates_and_progress_with_intervals_on_shared_held_out_s
     assert float(line["success_ci95_high"]) > 0.5  # Wilson upper end at 0 of 2
     assert "| a | cups_pyramid | 2 (" in md_path.read_text()
     assert png.stat().st_size > 0
+
+
+def test_spd_eval_baseline_scores_the_hold_still_policy_beside_the_others(tmp_path, capsys):
+    """`spd eval --baseline` alone: the `hold` row on the held-out seeds; a `--policy` may not take its name."""
+    from spd_apps.cli import main
+
+    out = tmp_path / "eval"
+    argv = ["eval", "--baseline", "--task", "cups_pyramid", "--trials", "1", "--duration-s", "0.1"]
+    assert main([*argv, "--out", str(out), "--quiet"]) == 0
+    trials = json.loads((out / "trials.json").read_text())
+    assert [(t["policy"], t["seed"]) for t in trials] == [("hold", EVAL_SEED_BASE)]
+    assert "| hold | cups_pyramid | 1 (" in capsys.readouterr().out
+    assert main([*argv, "--policy", f"hold={tmp_path}", "--out", str(out)]) == 2
+    assert "'hold' is the --baseline row's" in capsys.readouterr().err
+    assert main(["eval", "--task", "cups_pyramid", "--out", str(out)]) == 2
+    assert "or --baseline" in capsys.readouterr().err

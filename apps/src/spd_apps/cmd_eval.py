@@ -3,6 +3,7 @@ randomized placements, each as long as the task's registered duration, scored by
 
     spd eval runs/demo/policy --task bottles_toss_in_bin --trials 20 --out runs/eval
     spd eval --policy trained=runs/a --policy untrained=runs/b --task jenga_tower_extract --out runs/eval
+    spd eval runs/demo/policy --baseline --task cups_pyramid     # + the hold-still baseline on the same seeds
 
 Writes `eval.csv` and `eval.md` (one row per policy and task: success rate with its standard error and
 Wilson 95 % interval, normalized progress = best score / max score with its standard error and 95 %
@@ -23,6 +24,9 @@ from spd_apps.cmd_deploy import add_policy_arguments
 from spd_apps.scene_actuation import add_actuation_argument, with_actuation
 from spd_apps.scene_domain import add_domain_argument, scene_config_for
 
+BASELINE_NAME = "hold"
+"""The row name of `--baseline` (spd-sim's `HoldPolicy`); not a name `--policy` may take."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_policy_arguments(parser)
@@ -32,6 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         metavar="NAME=CKPT",
         help="a named policy to compare (repeatable)",
+    )
+    parser.add_argument(
+        "--baseline",
+        action="store_true",
+        help=f"also score the hold-still baseline (spd_sim.HoldPolicy) as {BASELINE_NAME!r} on the same seeds: "
+        "the progress a task gives for doing nothing",
     )
     parser.add_argument(
         "--task",
@@ -106,11 +116,19 @@ def run(args: argparse.Namespace) -> int:
         name, sep, ckpt = item.partition("=")
         if not sep or not name or not ckpt:
             raise ValueError(f"--policy expects NAME=CKPT, got {item!r}")
+        if name == BASELINE_NAME:
+            raise ValueError(f"--policy name {BASELINE_NAME!r} is the --baseline row's; choose another name")
+        if name in policies:
+            raise ValueError(f"--policy name {name!r} is given twice")
         policies[name] = load_local_policy(ckpt, device=args.device, norm_stats=args.norm_stats)
     if args.checkpoint is not None or args.checkpoint_opt is not None or args.server is not None:
         policies["policy"] = make_policy(args)
+    if args.baseline:
+        from spd_sim import HoldPolicy
+
+        policies[BASELINE_NAME] = HoldPolicy()
     if not policies:
-        raise ValueError("give a checkpoint, --server, or one or more --policy NAME=CKPT")
+        raise ValueError("give a checkpoint, --server, one or more --policy NAME=CKPT, or --baseline")
     out = Path(args.out)
     tasks = args.task or ["jenga_tower_extract"]
     _, csv_path, md_path, png = evaluate(

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spd_sim import ClosedLoop, joints
+from spd_sim import ClosedLoop, HoldPolicy, joints
 from spd_sim.rates import TICKS_PER_POLICY_STEP, TRAIN_HZ
 
 N = joints.NUM_JOINTS
@@ -120,3 +120,18 @@ def test_ticks_interpolate_so_no_tick_moves_more_than_its_share_of_the_step_limi
         if (i + 1) % TICKS_PER_POLICY_STEP == 0:
             np.testing.assert_array_equal(cmd, loop.prev_rad)
         prev = cmd
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-3.0, 3.0), min_size=N, max_size=N))
+def test_the_hold_policy_commands_the_measured_joints_and_never_asks_for_images(q):
+    q = np.array(q)
+    policy = HoldPolicy()
+    loop = ClosedLoop(policy, SpeedLimit())
+    loop.reset(q)
+    assert policy.resets == 1 and not policy.is_image_step()
+    for _ in range(3):
+        assert np.array_equal(loop.step(q, None), q)
+    assert np.array_equal(policy.step(q, q, 0.0, None), q[None])
+    with pytest.raises(ValueError, match=r"\(56,\)"):
+        policy.step(q[:-1], q, 0.0, None)

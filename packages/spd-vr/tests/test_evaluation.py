@@ -161,22 +161,6 @@ def test_eval_config_rejects_bad_settings(kwargs, match):
         EvalConfig(**kwargs)
 
 
-class _HoldPolicy:
-    """Holds the measured joints (a ClosedLoopPolicy without a model)."""
-
-    def __init__(self):
-        self.resets = 0
-
-    def reset(self) -> None:
-        self.resets += 1
-
-    def is_image_step(self) -> bool:
-        return False
-
-    def step(self, q_rad, prev_action_rad, t_s, images):
-        return np.asarray(q_rad, dtype=np.float64)[None]
-
-
 class _NoClamp:
     def safe_command(self, a_rad, prev_rad, dt_s):
         return np.asarray(a_rad), 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spd_sim import SceneConfig, TargetDomain, reconstruct, reset_task
+from spd_sim import HoldPolicy, SceneConfig, TargetDomain, reconstruct, reset_task
 from spd_vr import EvalConfig, TrialResult, evaluate_policies, rollout, run_scripted_episode
 
 TARGET = SceneConfig(domain=TargetDomain())
@@ -38,19 +38,6 @@ def test_a_scripted_episode_runs_and_records_in_the_target_domain(tmp_path):
     assert not is_target(read_sim_episode(plain.path).task_sample)
 
 
-class _HoldPolicy:
-    """Holds the measured joints and never asks for images."""
-
-    def reset(self) -> None:
-        pass
-
-    def is_image_step(self) -> bool:
-        return False
-
-    def step(self, q_rad, prev_action_rad, t_s, images):
-        return np.asarray(q_rad, dtype=np.float64)[None]
-
-
 class _NoClamp:
     def safe_command(self, a_rad, prev_rad, dt_s):
         return np.asarray(a_rad), 0
@@ -62,7 +49,7 @@ def test_a_policy_rollout_runs_in_the_target_domain(tmp_path):
     path = tmp_path / "r.h5"
     try:
         r = rollout(
-            _HoldPolicy(),
+            HoldPolicy(),
             "bottles_toss_in_bin",
             1,
             clamp=_NoClamp(),

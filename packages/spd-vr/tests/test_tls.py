@@ -46,7 +46,9 @@ def test_page_and_websocket_are_served_over_tls(make_server, self_signed):
     server = make_server(record=False, tls_cert=cert, tls_key=key)
     assert server.url.startswith("https://localhost:")
     ctx = ssl.create_default_context(cafile=str(cert))
-    https = urllib.request.build_opener(urllib.request.ProxyHandler({}), urllib.request.HTTPSHandler(context=ctx))
+    https = urllib.request.build_opener(
+        urllib.request.ProxyHandler({}), urllib.request.HTTPSHandler(context=ctx)
+    )
     with https.open(f"https://127.0.0.1:{server.port}/", timeout=20) as r:
         assert r.status == 200 and b"app.js" in r.read()
     # The headset's side in one event loop, as a browser has it. websockets' threaded (sync) client reads and
@@ -62,7 +64,9 @@ def test_page_and_websocket_are_served_over_tls(make_server, self_signed):
 
 
 async def _first_message(url: str, ctx: ssl.SSLContext) -> dict:
-    async with connect(url, ssl=ctx, open_timeout=20, proxy=None, max_size=None, max_queue=None, compression=None) as ws:
+    async with connect(
+        url, ssl=ctx, open_timeout=20, proxy=None, max_size=None, max_queue=None, compression=None
+    ) as ws:
         return json.loads(await asyncio.wait_for(ws.recv(), 20))
 
 

@@ -18,6 +18,7 @@ from spd_sim._body_meshes import render_geom_groups as render_geom_groups
 from spd_sim._closed_loop import ClosedLoop as ClosedLoop
 from spd_sim._closed_loop import ClosedLoopPolicy as ClosedLoopPolicy
 from spd_sim._closed_loop import CommandFilter as CommandFilter
+from spd_sim._closed_loop import HoldPolicy as HoldPolicy
 from spd_sim._contacts import ContactIndex as ContactIndex
 from spd_sim._contacts import contact_index as contact_index
 from spd_sim._contacts import hand_object_contacts as hand_object_contacts
@@ -118,6 +119,7 @@ __all__ = [
     "ClosedLoopPolicy",
     "CommandFilter",
     "ContactIndex",
+    "HoldPolicy",
     "InvalidInputError",
     "InvalidTaskSample",
     "MenagerieModelError",

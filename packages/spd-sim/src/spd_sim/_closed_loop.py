@@ -56,6 +56,30 @@ class ClosedLoopPolicy(Protocol):
         the queued ones."""
 
 
+class HoldPolicy:
+    """The do-nothing baseline: every step returns the measured joints as a one-action chunk, never asks for
+    images. Its evaluation row (`spd eval --baseline`) is the progress a task gives for holding still: the floor a
+    trained policy is read against. Also the stand-in policy of tests. `resets` counts `reset` calls."""
+
+    def __init__(self) -> None:
+        self.resets = 0
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def is_image_step(self) -> bool:
+        return False
+
+    def step(
+        self, q_rad: np.ndarray, prev_action_rad: np.ndarray, t_s: float, images: np.ndarray | None
+    ) -> np.ndarray:
+        """(1, 56) [rad]: the measured joints `q_rad` (56,)."""
+        q = np.asarray(q_rad, dtype=np.float64)
+        if q.shape != (joints.NUM_JOINTS,):
+            raise ValueError(f"q_rad must have shape ({joints.NUM_JOINTS},), got {q.shape}")
+        return q[None].copy()
+
+
 class CommandFilter(Protocol):
     """The safety filter between policy and robot (spd-hw's `JointSpeedClamp`)."""
 
