@@ -27,10 +27,7 @@ def scene() -> Scene:
 
 
 def place(scene: Scene, body: str, pos: np.ndarray) -> None:
-    adr = scene.model.jnt_qposadr[scene.model.body_jntadr[scene.model.body(body).id]]
-    scene.data.qpos[adr : adr + 3] = pos
-    scene.data.qpos[adr + 3 : adr + 7] = [1.0, 0.0, 0.0, 0.0]
-    mujoco.mj_forward(scene.model, scene.data)
+    scene.place_object(body, pos, [1.0, 0.0, 0.0, 0.0])
 
 
 def naive_hand_object_contacts(scene: Scene) -> dict[str, set[str]]:

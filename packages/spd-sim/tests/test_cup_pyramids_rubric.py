@@ -1,7 +1,6 @@
 """The two-small-pyramids rubric (`cup_pyramids_of_three`, task cups_stack_two_threes): states built by placing
 cups, scored stage by stage; a middle cup needs two bottom cups of its own."""
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -12,13 +11,7 @@ from spd_sim._tasks import get, reset_task
 
 
 def place(scene, body: str, pos: np.ndarray, quat: np.ndarray = cups.INVERTED_QUAT) -> None:
-    m = scene.model
-    joint = m.body_jntadr[m.body(body).id]
-    adr, dof = m.jnt_qposadr[joint], m.jnt_dofadr[joint]
-    scene.data.qpos[adr : adr + 3] = pos
-    scene.data.qpos[adr + 3 : adr + 7] = quat
-    scene.data.qvel[dof : dof + 6] = 0.0
-    mujoco.mj_forward(m, scene.data)
+    scene.place_object(body, pos, quat)
 
 
 @pytest.fixture

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -14,14 +13,7 @@ FLAT_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 def place(scene, body: str, pos, quat=None) -> None:
-    m = scene.model
-    joint = m.body_jntadr[m.body(body).id]
-    adr, dof = m.jnt_qposadr[joint], m.jnt_dofadr[joint]
-    scene.data.qpos[adr : adr + 3] = pos
-    if quat is not None:
-        scene.data.qpos[adr + 3 : adr + 7] = quat
-    scene.data.qvel[dof : dof + 6] = 0.0
-    mujoco.mj_forward(m, scene.data)
+    scene.place_object(body, pos, quat)
 
 
 def tilted_quat(cos_normal_z: float) -> np.ndarray:

@@ -1,7 +1,6 @@
 """Progress rubrics: states built by placing objects (free-joint qpos), scores checked stage by stage,
 including that later stages do not count before earlier ones."""
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -16,15 +15,7 @@ from spd_sim._tasks import get, list_tasks, reset_task
 
 
 def place(scene: Scene, body: str, pos: np.ndarray, quat: np.ndarray | None = None) -> None:
-    """Teleport a free body (world pose) and recompute positions and contacts."""
-    m = scene.model
-    joint = m.body_jntadr[m.body(body).id]
-    adr, dof = m.jnt_qposadr[joint], m.jnt_dofadr[joint]
-    scene.data.qpos[adr : adr + 3] = pos
-    if quat is not None:
-        scene.data.qpos[adr + 3 : adr + 7] = quat
-    scene.data.qvel[dof : dof + 6] = 0.0
-    mujoco.mj_forward(m, scene.data)
+    scene.place_object(body, pos, quat)
 
 
 def body_pose(scene: Scene, body: str) -> tuple[np.ndarray, np.ndarray]:

@@ -19,14 +19,7 @@ UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 def place(scene: Scene, body: str, pos: np.ndarray, quat: np.ndarray = UPRIGHT) -> None:
-    """Teleport a free body (world pose, wxyz) and recompute positions."""
-    m = scene.model
-    joint = m.body_jntadr[m.body(body).id]
-    adr, dof = m.jnt_qposadr[joint], m.jnt_dofadr[joint]
-    scene.data.qpos[adr : adr + 3] = pos
-    scene.data.qpos[adr + 3 : adr + 7] = quat
-    scene.data.qvel[dof : dof + 6] = 0.0
-    mujoco.mj_forward(m, scene.data)
+    scene.place_object(body, pos, quat)
 
 
 def tilted_about_x(angle_rad: float) -> np.ndarray:

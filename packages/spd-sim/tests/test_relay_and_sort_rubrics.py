@@ -2,7 +2,6 @@
 rubrics: states built by placing objects (free-joint qpos) with the hand contacts given, scores checked stage by
 stage, just above and below each documented threshold, and against a reference over generated placements."""
 
-import mujoco
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -21,12 +20,8 @@ SORT_TASK = "spelling_blocks_sort_vowels_consonants"
 
 def move_to(scene: Scene, body: str, xy_m: np.ndarray) -> None:
     """Teleport free body `body` to world `xy_m` at its height, at rest, and recompute positions."""
-    m = scene.model
-    joint = m.body_jntadr[m.body(body).id]
-    adr, dof = m.jnt_qposadr[joint], m.jnt_dofadr[joint]
-    scene.data.qpos[adr : adr + 2] = xy_m
-    scene.data.qvel[dof : dof + 6] = 0.0
-    mujoco.mj_forward(m, scene.data)
+    z = scene.data.xpos[scene.model.body(body).id][2]
+    scene.place_object(body, [*xy_m, z])
 
 
 def touching(monkeypatch, left: set[str] = frozenset(), right: set[str] = frozenset()) -> None:

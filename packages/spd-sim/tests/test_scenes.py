@@ -314,3 +314,29 @@ def test_furniture_parts_do_not_collide_with_each_other():
         ids = [g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body(furniture).id]
         assert ids and all(m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 1 for g in ids)
         assert m.body_weldid[m.body(furniture).id] == 0  # static
+
+
+def test_place_object_teleports_a_free_object_at_rest_and_refuses_bad_poses():
+    from spd_sim import InvalidInputError
+
+    scene = build_scene("mugs", seed=0)
+    body = scene.objects[0].body
+    m, d = scene.model, scene.data
+    joint = m.body_jntadr[m.body(body).id]
+    adr, dof = m.jnt_qposadr[joint], m.jnt_dofadr[joint]
+    d.qvel[dof : dof + 6] = 1.0
+    half_turn_z = np.array([0.0, 0.0, 0.0, 2.0])  # not unit: normalised
+    scene.place_object(body, [0.3, -0.1, 0.2], half_turn_z)
+    assert np.allclose(d.xpos[m.body(body).id], [0.3, -0.1, 0.2])  # positions recomputed
+    assert np.array_equal(d.qpos[adr : adr + 7], [0.3, -0.1, 0.2, 0.0, 0.0, 0.0, 1.0])
+    assert not d.qvel[dof : dof + 6].any()
+    scene.place_object(body, [0.31, -0.1, 0.2])  # orientation kept
+    assert np.array_equal(d.qpos[adr + 3 : adr + 7], [0.0, 0.0, 0.0, 1.0])
+    with pytest.raises(UnknownNameError, match=body):
+        scene.place_object("no_such_object", [0.0, 0.0, 0.0])
+    for pos in ([0.0, 0.0], [0.0, np.nan, 0.0]):
+        with pytest.raises(InvalidInputError, match="pos_m"):
+            scene.place_object(body, pos)
+    for quat in ([0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [np.inf, 0.0, 0.0, 0.0]):
+        with pytest.raises(InvalidInputError, match="quat_wxyz"):
+            scene.place_object(body, [0.3, -0.1, 0.2], quat)

@@ -188,6 +188,30 @@ class Scene:
         raise UnknownNameError("object", body, [o.body for o in self.objects])
 
 
+    def place_object(self, body: str, pos_m: np.ndarray, quat_wxyz: np.ndarray | None = None) -> None:
+        """Teleport the free object `body` to `pos_m` (3,) [m] in the world frame, with orientation `quat_wxyz`
+        (4,) (None: keep it), at rest (its 6 velocities zeroed), then recompute positions and contacts
+        (`mj_forward`). For setting up a situation by hand: a test, a debugging session, a scripted reset."""
+        self.object(body)  # names the scene's objects when `body` is not one
+        m = self.model
+        joint = m.body_jntadr[m.body(body).id]
+        if joint < 0 or m.jnt_type[joint] != mujoco.mjtJoint.mjJNT_FREE:
+            raise InvalidInputError(f"object {body!r} has no free joint: it cannot be placed")
+        pos = np.asarray(pos_m, dtype=np.float64)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise InvalidInputError(f"pos_m must be 3 finite values [m], got {pos_m!r}")
+        adr, dof = m.jnt_qposadr[joint], m.jnt_dofadr[joint]
+        self.data.qpos[adr : adr + 3] = pos
+        if quat_wxyz is not None:
+            quat = np.asarray(quat_wxyz, dtype=np.float64)
+            norm = float(np.linalg.norm(quat)) if quat.shape == (4,) else 0.0
+            if not np.isfinite(norm) or norm < 1e-9:
+                raise InvalidInputError(f"quat_wxyz must be 4 finite values, not all 0, got {quat_wxyz!r}")
+            self.data.qpos[adr + 3 : adr + 7] = quat / norm
+        self.data.qvel[dof : dof + 6] = 0.0
+        mujoco.mj_forward(m, self.data)
+
+
 def compile_scene(
     name: str,
     builder: SceneBuilder,
