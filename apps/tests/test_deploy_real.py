@@ -1,8 +1,8 @@
 """`spd deploy --real --sim`: a policy checkpoint in closed loop on spd-hw's hardware-in-the-loop graph.
 
 Two runs of the graph (emulated DM motors on a virtual CAN bus, sim hands, sim cameras at 5 fps to fit two
-cores, the recorder): the CLI for a few seconds, and `start_real_deploy` with the policy process SIGKILLed
-mid-run. The policy is an untrained small policy saved as a checkpoint (its commands move the arms).
+cores, the recorder): the CLI with a local checkpoint for a few seconds, and `start_real_deploy` with the policy
+node stepping a policy server, SIGKILLed mid-run. The policy is an untrained small policy saved as a checkpoint (its commands move the arms).
 """
 
 from __future__ import annotations
@@ -103,28 +103,51 @@ def test_the_arms_tracked_the_policys_commands(cli_run):
         assert rms < 0.08, (side, rms)
 
 
-def test_killing_the_policy_process_makes_the_arms_safe_within_the_bound(checkpoint, tmp_path_factory):
-    from spd_hw import FAULT_CODES, SIM_WATCHDOG, Safety, WatchdogConfig, read_node_stats
+def test_killing_a_server_backed_policy_process_makes_the_arms_safe_within_the_bound(checkpoint, tmp_path_factory):
+    """`spd deploy --real --sim --server ws://...`: the policy node steps a `spd serve` server instead of a local
+    checkpoint; SIGKILLing that node mid-run makes both arms damp, then switch off, within the watchdog's bound.
 
-    out = tmp_path_factory.mktemp("kill_episodes")
-    policy = PolicyNodeConfig(checkpoint=str(checkpoint), arm_speed_rad_s=ARM_SPEED_RAD_S)
-    launcher = start_real_deploy(RealDeployConfig(policy, sim=True, camera_fps=5.0), out)
+    One graph run for both (the CLI run above covers the local-checkpoint policy node): each run of the ~10-process
+    graph costs about a minute of the suite on two cores."""
+    import threading
+
+    from spd_hw import FAULT_CODES, SIM_WATCHDOG, Safety, WatchdogConfig, read_node_stats
+    from spd_policy import PolicyRuntime, PolicyServer
+
+    srv = PolicyServer(PolicyRuntime.load(checkpoint).new_session, "127.0.0.1", 0, token=None)
+    thread = threading.Thread(target=srv.serve_forever, daemon=True)
+    thread.start()
+    assert srv.ready.wait(30)
+    out = tmp_path_factory.mktemp("server_kill_episodes")
+    policy = PolicyNodeConfig(server=f"ws://127.0.0.1:{srv.port}", arm_speed_rad_s=ARM_SPEED_RAD_S)
     try:
-        t_end = time.monotonic() + 30
-        while read_node_stats(launcher.run_dir).get(POLICY_PROCESS, {}).get("commands", 0) < 60:
-            assert time.monotonic() < t_end, "the policy node published no commands"
-            launcher.poll()
-            time.sleep(0.05)
-        kill_ns = time.monotonic_ns()
-        launcher.send_signal(POLICY_PROCESS, signal.SIGKILL)
-        t_end = time.monotonic() + 2.5
-        while time.monotonic() < t_end:
-            launcher.poll()
-            time.sleep(0.02)
+        launcher = start_real_deploy(RealDeployConfig(policy, sim=True, camera_fps=5.0), out)
+        try:
+            t_end = time.monotonic() + 60
+            while True:
+                stats = read_node_stats(launcher.run_dir).get(POLICY_PROCESS, {})
+                if stats.get("image_steps", 0) >= 2 and stats.get("commands", 0) >= 60:
+                    break
+                assert time.monotonic() < t_end, f"the policy node stepped too little through the server: {stats}"
+                launcher.poll()
+                time.sleep(0.05)
+            kill_ns = time.monotonic_ns()
+            launcher.send_signal(POLICY_PROCESS, signal.SIGKILL)
+            t_end = time.monotonic() + 2.5
+            while time.monotonic() < t_end:
+                launcher.poll()
+                time.sleep(0.02)
+        finally:
+            launcher.stop("test over")
     finally:
-        launcher.stop("test over")
-    wd = WatchdogConfig(**SIM_WATCHDOG)
+        srv.stop()
+        thread.join(10)
     ep = _episode(out)
+    cmd = _stream(ep, "command")["command"]
+    assert len(cmd) > 16
+    step = np.abs(np.diff(cmd, axis=0))
+    assert np.all(step <= JointSpeedClamp(ARM_SPEED_RAD_S, 6.0).limits_rad_s() / 60.0 * (1 + 1e-6) + 1e-9)
+    wd = WatchdogConfig(**SIM_WATCHDOG)
     for side in joints.SIDES:
         arm = _stream(ep, f"{side}_arm")
         damped = np.flatnonzero(arm["safety"] == Safety.DAMPED)
@@ -138,38 +161,6 @@ def test_killing_the_policy_process_makes_the_arms_safe_within_the_bound(checkpo
         assert (t_off - t_damped) / 1e9 <= wd.damped_hold_s + 1 / 120 + MARGIN_S
     exits = [w for _, n, w in launcher.events if n == POLICY_PROCESS and w.startswith("exited")]
     assert exits == ["exited rc=-9"]
-
-
-def test_the_policy_node_can_use_a_policy_server(checkpoint, tmp_path_factory):
-    """`spd deploy --real --sim --server ws://...`: the policy node steps a `spd serve` server instead."""
-    import threading
-
-    from spd_hw import read_node_stats
-    from spd_policy import PolicyRuntime, PolicyServer
-
-    srv = PolicyServer(PolicyRuntime.load(checkpoint).new_session, "127.0.0.1", 0, token=None)
-    thread = threading.Thread(target=srv.serve_forever, daemon=True)
-    thread.start()
-    assert srv.ready.wait(30)
-    out = tmp_path_factory.mktemp("server_episodes")
-    policy = PolicyNodeConfig(server=f"ws://127.0.0.1:{srv.port}", arm_speed_rad_s=ARM_SPEED_RAD_S)
-    try:
-        launcher = start_real_deploy(RealDeployConfig(policy, sim=True, camera_fps=5.0), out)
-        try:
-            t_end = time.monotonic() + 30
-            while read_node_stats(launcher.run_dir).get(POLICY_PROCESS, {}).get("image_steps", 0) < 2:
-                assert time.monotonic() < t_end, "the policy node published nothing through the server"
-                launcher.poll()
-                time.sleep(0.05)
-        finally:
-            launcher.stop("test over")
-    finally:
-        srv.stop()
-        thread.join(10)
-    cmd = _stream(_episode(out), "command")["command"]
-    assert len(cmd) > 16
-    step = np.abs(np.diff(cmd, axis=0))
-    assert np.all(step <= JointSpeedClamp(ARM_SPEED_RAD_S, 6.0).limits_rad_s() / 60.0 * (1 + 1e-6) + 1e-9)
 
 
 def _deploy_args(*flags: str):
