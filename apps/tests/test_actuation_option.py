@@ -2,19 +2,11 @@
 
 from __future__ import annotations
 
-import argparse
-import importlib
-
 import pytest
 
+from spd_apps.cli import command_parser
 from spd_hw import FollowerActuation
 from spd_sim import HoldPolicy, SceneConfig
-
-
-def command_parser(command: str) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=f"spd {command}")
-    importlib.import_module(f"spd_apps.cmd_{command}").add_arguments(parser)
-    return parser
 
 
 def test_actuation_names_map_to_scene_configs_and_bad_names_list_the_choices():

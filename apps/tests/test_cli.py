@@ -22,11 +22,16 @@ def test_every_issue_command_is_in_the_registry():
 def test_each_command_module_imports_and_builds_its_parser(name):
     module = importlib.import_module(cli.COMMANDS[name][0])
     assert hasattr(module, "run")
-    assert (
-        getattr(module, "PASSTHROUGH", False)
-        or hasattr(module, "add_arguments")
-        or hasattr(module, "build_parser")
-    )
+    parser = cli.command_parser(name)
+    if getattr(module, "PASSTHROUGH", False):
+        assert parser is None
+    else:
+        assert parser.prog == f"spd {name}"
+
+
+def test_command_parser_names_the_commands_for_an_unknown_one():
+    with pytest.raises(LookupError, match="choose one of: .*deploy"):
+        cli.command_parser("frobnicate")
 
 
 @pytest.mark.parametrize(

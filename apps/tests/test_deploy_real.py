@@ -103,7 +103,9 @@ def test_the_arms_tracked_the_policys_commands(cli_run):
         assert rms < 0.08, (side, rms)
 
 
-def test_killing_a_server_backed_policy_process_makes_the_arms_safe_within_the_bound(checkpoint, tmp_path_factory):
+def test_killing_a_server_backed_policy_process_makes_the_arms_safe_within_the_bound(
+    checkpoint, tmp_path_factory
+):
     """`spd deploy --real --sim --server ws://...`: the policy node steps a `spd serve` server instead of a local
     checkpoint; SIGKILLing that node mid-run makes both arms damp, then switch off, within the watchdog's bound.
 
@@ -128,7 +130,9 @@ def test_killing_a_server_backed_policy_process_makes_the_arms_safe_within_the_b
                 stats = read_node_stats(launcher.run_dir).get(POLICY_PROCESS, {})
                 if stats.get("image_steps", 0) >= 2 and stats.get("commands", 0) >= 60:
                     break
-                assert time.monotonic() < t_end, f"the policy node stepped too little through the server: {stats}"
+                assert time.monotonic() < t_end, (
+                    f"the policy node stepped too little through the server: {stats}"
+                )
                 launcher.poll()
                 time.sleep(0.05)
             kill_ns = time.monotonic_ns()
@@ -165,13 +169,9 @@ def test_killing_a_server_backed_policy_process_makes_the_arms_safe_within_the_b
 
 def _deploy_args(*flags: str):
     """`spd deploy --real --checkpoint runs/ckpt FLAGS` parsed by the command's own parser."""
-    import argparse
+    from spd_apps.cli import command_parser
 
-    from spd_apps import cmd_deploy
-
-    parser = argparse.ArgumentParser(prog="spd deploy")
-    cmd_deploy.add_arguments(parser)
-    return parser.parse_args(["--real", "--checkpoint", "runs/ckpt", *flags])
+    return command_parser("deploy").parse_args(["--real", "--checkpoint", "runs/ckpt", *flags])
 
 
 def test_station_flags_fill_the_robot_graph_without_hardware(tmp_path):

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import argparse
-import importlib
-
 import pytest
 
+from spd_apps.cli import command_parser
 from spd_sim import HoldPolicy, SceneConfig, TargetDomain
 
 
@@ -17,13 +15,6 @@ def test_domain_names_map_to_scene_configs_and_bad_names_list_the_choices():
     assert scene_config_for("target") == SceneConfig(domain=TargetDomain())
     with pytest.raises(ValueError, match="source, target"):
         scene_config_for("real")
-
-
-def command_parser(command: str) -> argparse.ArgumentParser:
-    """The options of `spd COMMAND` (the CLI adds them to the chosen command's subparser)."""
-    parser = argparse.ArgumentParser(prog=f"spd {command}")
-    importlib.import_module(f"spd_apps.cmd_{command}").add_arguments(parser)
-    return parser
 
 
 @pytest.mark.parametrize("command", ["script", "eval"])

@@ -86,6 +86,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def command_parser(name: str) -> argparse.ArgumentParser | None:
+    """The parser of `spd NAME`'s own flags, as `main` parses them; None for a command whose library parses its
+    flags itself (`PASSTHROUGH`). LookupError naming the commands for an unknown NAME."""
+    if name not in COMMANDS:
+        raise LookupError(f"unknown command {name!r}; choose one of: {', '.join(COMMANDS)}")
+    module_name, help_text = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    if getattr(module, "PASSTHROUGH", False):
+        return None
+    if hasattr(module, "build_parser"):
+        return module.build_parser(f"spd {name}", help_text)
+    parser = argparse.ArgumentParser(
+        prog=f"spd {name}",
+        description=help_text + ("\n\n" + module.__doc__ if module.__doc__ else ""),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    module.add_arguments(parser)
+    return parser
+
+
 def _environment_defaults() -> None:
     """Defaults that must be set before torch / mujoco are imported; an explicit setting always wins.
 
@@ -115,20 +135,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name = argv[0]
     module = importlib.import_module(COMMANDS[name][0])
-    if getattr(module, "PASSTHROUGH", False):
+    sub = command_parser(name)
+    if sub is None:
         # The library parses its own flags (and --help); `args.argv` is everything after the command.
-        sub = None
         args = argparse.Namespace(argv=argv[1:])
-    elif hasattr(module, "build_parser"):
-        sub = module.build_parser(f"spd {name}", COMMANDS[name][1])
     else:
-        sub = argparse.ArgumentParser(
-            prog=f"spd {name}",
-            description=COMMANDS[name][1] + ("\n\n" + module.__doc__ if module.__doc__ else ""),
-            formatter_class=argparse.RawDescriptionHelpFormatter,
-        )
-        module.add_arguments(sub)
-    if sub is not None:
         args = sub.parse_args(argv[1:])
     try:
         return int(module.run(args) or 0)
