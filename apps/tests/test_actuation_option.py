@@ -63,3 +63,12 @@ def test_spd_eval_actuation_follower_runs_its_trials_on_the_follower(monkeypatch
         {"a": HoldPolicy()}, ["mugs_hang_mug"], 1, None, 0.1, tmp_path, False, True, "source", "follower"
     )
     assert len(seen) == 1 and isinstance(seen[0].actuation, FollowerActuation)
+
+
+def test_a_follower_episode_is_recorded_as_follower_actuation():
+    """The name `run_trial` writes into each episode (`spd_data.SimEpisode.actuation`) for `--actuation`."""
+    from spd_apps.scene_actuation import with_actuation
+    from spd_sim import actuation_name
+
+    assert actuation_name(with_actuation(SceneConfig(), "follower").actuation) == "FollowerActuation"
+    assert actuation_name(with_actuation(SceneConfig(), "servo").actuation) == "servo"

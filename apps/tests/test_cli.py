@@ -30,7 +30,7 @@ def test_each_command_module_imports_and_builds_its_parser(name):
 
 
 def test_command_parser_names_the_commands_for_an_unknown_one():
-    with pytest.raises(LookupError, match="choose one of: .*deploy"):
+    with pytest.raises(LookupError, match=r"choose one of: .*deploy"):
         cli.command_parser("frobnicate")
 
 

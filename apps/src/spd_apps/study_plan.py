@@ -260,7 +260,7 @@ def target_domain() -> DomainChoice:
     else:
         missing.append("no spd_sim.TargetDomain: source-domain scenes")
     if getattr(config, "actuation", None) is not None:
-        name = getattr(config.actuation, "__name__", type(config.actuation).__name__)
+        name = spd_sim.actuation_name(config.actuation)
         parts.append(f"actuation {name} (spd-hw's follower PD + gravity compensation, 120 Hz)")
     else:
         missing.append("no FollowerActuation: ideal position servos")

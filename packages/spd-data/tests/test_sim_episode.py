@@ -10,6 +10,7 @@ import pytest
 from spd_data import (
     EpisodeFormatError,
     IncompleteEpisodeError,
+    InvalidConfigError,
     ReplayMismatchError,
     SchemaVersionError,
     SimEpisodeWriter,
@@ -48,6 +49,33 @@ def test_replay_reports_the_tick_where_a_recorded_state_was_altered(tmp_path, re
         replay_sim_episode(ep, build_robot_scene)
     report = replay_sim_episode(ep, build_robot_scene, strict=False)
     assert report.first_mismatch_tick == 25 and not report.bit_exact
+
+
+def test_the_actuation_is_recorded_older_files_read_as_servo_and_other_actuations_do_not_replay(tmp_path):
+    import mujoco
+
+    import spd_sim
+
+    model = spd_sim.robot_model()
+    for name in ("servo", "FollowerActuation"):
+        data = mujoco.MjData(model)
+        with SimEpisodeWriter(tmp_path / f"{name}.h5", model, {"task": "t"}, actuation=name) as w:
+            for i in range(3):
+                w.append(10**9 + i * 16_666_667, spd_sim.home_qpos(), data, (False, False))
+                data.ctrl[:56] = spd_sim.home_qpos()
+                for _ in range(8):
+                    mujoco.mj_step(model, data)
+        assert read_sim_episode(tmp_path / f"{name}.h5").actuation == name
+    assert replay_sim_episode(tmp_path / "servo.h5", build_robot_scene).ticks_compared == 2
+    with pytest.raises(ReplayMismatchError, match=r"actuation 'FollowerActuation', not 'servo'"):
+        replay_sim_episode(tmp_path / "FollowerActuation.h5", build_robot_scene)
+    with h5py.File(tmp_path / "FollowerActuation.h5", "r+") as f:  # a file written before the attribute
+        del f.attrs["actuation"]
+    assert read_sim_episode(tmp_path / "FollowerActuation.h5").actuation == "servo"
+    for bad in ("", None, 3):
+        with pytest.raises(InvalidConfigError, match="actuation must be a non-empty name"):
+            SimEpisodeWriter(tmp_path / "bad.h5", model, {"task": "t"}, actuation=bad)
+    assert not (tmp_path / "bad.h5").exists()
 
 
 def test_replay_rejects_a_model_of_another_scene(tmp_path, record_sim_episode):

@@ -138,3 +138,15 @@ def test_a_bad_command_is_refused_before_the_actuation_sees_it():
 def test_scene_config_keeps_actuation_none_by_default():
     assert SceneConfig().actuation is None
     assert dataclasses.replace(SceneConfig(), actuation=RecordingActuation).actuation is RecordingActuation
+
+
+def test_actuation_name_is_servo_for_none_else_the_factorys_name():
+    import functools
+
+    def zero_torques(scene):
+        return RecordingActuation(scene)
+
+    assert spd_sim.actuation_name(None) == spd_sim.SERVO_ACTUATION == "servo"
+    assert spd_sim.actuation_name(RecordingActuation) == "RecordingActuation"  # a class (spd-hw's follower)
+    assert spd_sim.actuation_name(zero_torques) == "zero_torques"
+    assert spd_sim.actuation_name(functools.partial(RecordingActuation)) == "partial"  # no __name__: its type

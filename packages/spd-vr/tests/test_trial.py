@@ -46,6 +46,54 @@ def test_a_source_that_ends_stops_the_trial_and_every_tick_is_recorded_from_the_
     assert ep.complete and ep.n_ticks == 12
     assert ep.task_sample["task"] == "jenga_tower_extract" and ep.task_sample["seed"] == 4
     assert ep.versions["operator"] == "test"
+    assert ep.actuation == "servo"  # the default SceneConfig: the model's position servos took the commands
+
+
+class _ZeroArmTorques:
+    """A stand-in `spd_sim.Actuation`: no torque on the arms, the hands' position targets as commanded."""
+
+    def __init__(self, scene):
+        self.command = None
+
+    def reset(self, scene):
+        self.command = scene.qpos_robot.copy()
+
+    def set_command(self, command_rad):
+        self.command = command_rad
+
+    def apply(self, scene):
+        from spd_sim import joints
+
+        ctrl = np.array(self.command)
+        for side in joints.SIDES:
+            ctrl[joints.arm_slice(side)] = 0.0
+        scene.data.ctrl[:56] = ctrl
+
+
+def test_a_trial_under_another_actuation_records_its_name_and_replay_refuses_it(tmp_path):
+    """The episode says how its commands reached the actuators; ctrl = command replay would silently be
+    another trajectory, so it is refused up front, naming the actuation."""
+    import pytest
+
+    from spd_data import ReplayMismatchError, read_sim_episode, replay_sim_episode
+    from spd_sim import SceneConfig, tasks
+
+    start, _ = _hold_home(3)
+    path = tmp_path / "t.h5"
+    config = SceneConfig(actuation=_ZeroArmTorques)
+    run_trial(
+        "jenga_tower_extract",
+        4,
+        start=start,
+        max_ticks=10,
+        operator="test",
+        record_path=path,
+        scene_config=config,
+    )
+    ep = read_sim_episode(path)
+    assert ep.actuation == "_ZeroArmTorques" and ep.n_ticks == 3
+    with pytest.raises(ReplayMismatchError, match=r"actuation '_ZeroArmTorques', not 'servo'"):
+        replay_sim_episode(ep, lambda sample: tasks.reconstruct(sample, config).model)
 
 
 def test_max_ticks_bounds_a_source_that_never_ends_and_may_depend_on_the_scene():

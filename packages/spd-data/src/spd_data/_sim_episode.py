@@ -5,7 +5,10 @@ File layout (`spd.sim_episode` v1, one HDF5 file per episode, rows = 60 Hz contr
     attrs   schema, schema_version, episode_id, task_sample_json (the task registry's sample, opaque JSON),
             versions_json (software versions), state_spec (int, mjSTATE_INTEGRATION), state_layout_json
             ({component: [start, stop]} within a state row), substeps_per_tick, timestep_s, control_hz,
-            model_dims_json (nq, nv, nu, na, nbody, nmocap, neq, state_size), robot_qpos_adr (56,)
+            model_dims_json (nq, nv, nu, na, nbody, nmocap, neq, state_size), robot_qpos_adr (56,),
+            actuation (`spd_sim.actuation_name` of the scene's `SceneConfig.actuation`: "servo", the model's
+            position servos took `command` as ctrl; else the controller that turned it into arm torques;
+            absent in files written before it, which are "servo")
     t_ns       (N,)   int64    monotonic time of the tick [ns]                       attrs units="ns"
     command    (N, 56) float64  the command applied from this tick for `substeps_per_tick` physics steps
                                [rad]; attrs units="rad", joint_names (the 56, spd_sim.joints.JOINT_NAMES)
@@ -57,7 +60,7 @@ from spd_data._schema import (
     migrate,
     write_joint_attrs,
 )
-from spd_sim import rates
+from spd_sim import SERVO_ACTUATION, rates
 from spd_sim.joints import JOINT_NAMES, NUM_JOINTS
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -143,6 +146,9 @@ class SimEpisodeWriter:
             computed from `model` when None.
         episode_id: defaults to the file stem.
         versions: extra software versions to record (merged into `software_versions()`).
+        actuation: how `command` reached the actuators: `spd_sim.actuation_name(scene_config.actuation)`
+            ("servo": ctrl = command, what `replay_sim_episode` reproduces; any other name: a controller
+            such as spd-hw's "FollowerActuation" turned it into arm torques at its own rate).
     """
 
     def __init__(
@@ -154,9 +160,14 @@ class SimEpisodeWriter:
         robot_qpos_adr: np.ndarray | None = None,
         episode_id: str | None = None,
         versions: dict[str, str] | None = None,
+        actuation: str = SERVO_ACTUATION,
         config: SimEpisodeWriterConfig = SimEpisodeWriterConfig(),
     ):
         self.path = Path(path)
+        if not isinstance(actuation, str) or not actuation:
+            raise InvalidConfigError(
+                f"actuation must be a non-empty name (spd_sim.actuation_name), got {actuation!r}"
+            )
         if self.path.exists():
             raise EpisodeFormatError(self.path, "refusing to overwrite an existing episode file")
         try:
@@ -193,6 +204,7 @@ class SimEpisodeWriter:
             a["control_hz"] = rates.CONTROL_HZ
             a["model_dims_json"] = json.dumps(_model_dims(model))
             a["robot_qpos_adr"] = robot_qpos_adr
+            a["actuation"] = actuation
             self._rows = RowTable(
                 self._f,
                 {
@@ -351,6 +363,8 @@ class SimEpisode:
     robot_qpos_adr: np.ndarray
     """(56,) qpos addresses of the canonical joints."""
     complete: bool
+    actuation: str = SERVO_ACTUATION
+    """How `command` reached the actuators (`SimEpisodeWriter`'s `actuation`; "servo" for older files)."""
 
     @property
     def n_ticks(self) -> int:
@@ -448,6 +462,7 @@ def _episode_from_raw(raw: dict[str, Any], path: Path) -> SimEpisode:
         model_dims=dims,
         robot_qpos_adr=np.asarray(raw["robot_qpos_adr"], dtype=np.int64),
         complete=bool(raw["complete"]),
+        actuation=_attr_str(raw.get("actuation")) or SERVO_ACTUATION,
     )
 
 
@@ -483,9 +498,18 @@ def replay_sim_episode(
     row's command `substeps_per_tick` times, compared bit for bit (`np.array_equal`, NaNs never equal).
     `on_tick(i, model, data)` is called with the data at each tick (after the state is loaded/compared).
     With `strict`, the first mismatch raises `ReplayMismatchError` naming the file, tick and state component.
+    An episode recorded with another actuation than "servo" raises `ReplayMismatchError` before any step:
+    its controller wrote ctrl at its own rate from state MuJoCo's does not hold, so ctrl = command cannot
+    reproduce it (its recorded states are the episode: rendering and training read those).
     """
     if not isinstance(episode, SimEpisode):
         episode = read_sim_episode(episode)
+    if episode.actuation != SERVO_ACTUATION:
+        raise ReplayMismatchError(
+            f"{episode.path}: recorded with actuation {episode.actuation!r}, not {SERVO_ACTUATION!r}: its "
+            "commands went through that controller, whose state is not in the recorded MuJoCo state, so a "
+            "ctrl = command replay cannot reproduce it; its recorded states are the episode (render those)"
+        )
     built = build_model(episode.task_sample)
     initial = None
     if isinstance(built, tuple):

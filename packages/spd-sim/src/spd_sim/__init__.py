@@ -11,7 +11,9 @@ from spd_sim import _tasks as tasks
 from spd_sim import assets as assets
 from spd_sim import joints as joints
 from spd_sim import rates as rates
+from spd_sim._actuation import SERVO_ACTUATION as SERVO_ACTUATION
 from spd_sim._actuation import Actuation as Actuation
+from spd_sim._actuation import actuation_name as actuation_name
 from spd_sim._body_meshes import body_meshes as body_meshes
 from spd_sim._body_meshes import mesh_textures as mesh_textures
 from spd_sim._body_meshes import render_geom_groups as render_geom_groups
@@ -112,6 +114,7 @@ __all__ = [
     "PALM_BODIES",
     "RUBRICS",
     "SCENES",
+    "SERVO_ACTUATION",
     "WRIST_SITES",
     "Actuation",
     "CameraIntrinsics",
@@ -142,6 +145,7 @@ __all__ = [
     "TaskSample",
     "TaskScorer",
     "UnknownNameError",
+    "actuation_name",
     "actuator_ids",
     "add_robot",
     "apply_physics_options",

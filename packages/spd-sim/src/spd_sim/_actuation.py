@@ -57,6 +57,18 @@ class Actuation(Protocol):
 ActuationFactory = Callable[["Scene"], Actuation]
 """`SceneConfig.actuation`: builds the scene's actuation once, on the compiled scene."""
 
+SERVO_ACTUATION = "servo"
+"""`actuation_name(None)`: the model's ideal position servos (`SceneConfig.actuation` None)."""
+
+
+def actuation_name(factory: ActuationFactory | None) -> str:
+    """The name a record gives `SceneConfig.actuation`: "servo" for None, else the factory's `__name__`
+    (a class such as spd-hw's `FollowerActuation`, or a function), else its type's name (a `partial`,
+    a callable object). Sim episodes log it (`spd_data.SimEpisode.actuation`)."""
+    if factory is None:
+        return SERVO_ACTUATION
+    return getattr(factory, "__name__", None) or type(factory).__name__
+
 
 def arm_actuator_names() -> list[str]:
     """The 12 arm actuators (= joints) that an actuation drives with torque, canonical order."""
@@ -86,4 +98,12 @@ def torque_driven_arms(spec: mujoco.MjSpec) -> None:
             body.gravcomp = 0.0
 
 
-__all__ = ["Actuation", "ActuationFactory", "arm_actuator_ids", "arm_actuator_names", "torque_driven_arms"]
+__all__ = [
+    "SERVO_ACTUATION",
+    "Actuation",
+    "ActuationFactory",
+    "actuation_name",
+    "arm_actuator_ids",
+    "arm_actuator_names",
+    "torque_driven_arms",
+]

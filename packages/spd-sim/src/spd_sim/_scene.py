@@ -187,7 +187,6 @@ class Scene:
 
         raise UnknownNameError("object", body, [o.body for o in self.objects])
 
-
     def place_object(self, body: str, pos_m: np.ndarray, quat_wxyz: np.ndarray | None = None) -> None:
         """Teleport the free object `body` to `pos_m` (3,) [m] in the world frame, with orientation `quat_wxyz`
         (4,) (None: keep it), at rest (its 6 velocities zeroed), then recompute positions and contacts

@@ -86,7 +86,7 @@ def run_trial(
     (a trial is regenerated exactly from its seed). `scene_config` builds the scene (e.g. `domain`: the
     target domain; `spd_sim.reconstruct` of the logged sample rebuilds it)."""
     from spd_data import SimEpisodeWriter
-    from spd_sim import task_scorer, tasks
+    from spd_sim import actuation_name, task_scorer, tasks
     from spd_vr._collection_session import hand_contacts
 
     t0 = time.perf_counter()
@@ -102,7 +102,11 @@ def run_trial(
         # The recorded initial state is the settled scene, so the task sample alone does not reproduce it;
         # the episode's first state row does (replay starts from recorded states).
         writer = SimEpisodeWriter(
-            record_path, scene.model, json.loads(sample.to_json()), versions={"operator": operator}
+            record_path,
+            scene.model,
+            json.loads(sample.to_json()),
+            versions={"operator": operator},
+            actuation=actuation_name(scene_config.actuation),
         )
     command_for = start(scene)
     limit = max_ticks(scene) if callable(max_ticks) else int(max_ticks)
