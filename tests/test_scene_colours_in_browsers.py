@@ -240,6 +240,10 @@ def test_webxr_page_shows_the_colours_and_textures_mujoco_renders(browser, retar
 # ----------------------------------------------------------------------------------------- Viser view
 
 
+VIEW_SETTLE_S = 30.0
+"""Longest wait for the Viser view to show the scene (it took ~4 s per scene on the loaded 2-core box)."""
+
+
 @pytest.mark.parametrize("scene_name", SCENES)
 def test_viser_view_shows_the_colours_and_textures_mujoco_renders(browser, free_port, tmp_path, scene_name):
     import viser
@@ -264,12 +268,21 @@ def test_viser_view_shows_the_colours_and_textures_mujoco_renders(browser, free_
         client.camera.fov = np.radians(FOVY_DEG)
         client.camera.position = tuple(CAMERA_POSITION_M)
         client.camera.look_at = tuple(CAMERA_TARGET_M)
-        time.sleep(4)  # meshes arrive over the WebSocket; SwiftShader draws them
         page.add_style_tag(content=_HIDE_VISER_PANELS_CSS)  # the control panel and notices cover the view
         box = page.evaluate(_LARGEST_CANVAS_JS)  # the 3-D view (beside Viser's control panel)
-        shot = _png(page.screenshot(path=str(tmp_path / f"{scene_name}_viser.png"), clip=box))
-        mj_rgb, mj_geom = _mujoco_render(scene, tmp_path, scene_name, shot.shape[1], shot.shape[0])
-        problems = _compare_objects(scene, mj_rgb, mj_geom, shot)
+        # Meshes and the camera arrive over the WebSocket and SwiftShader draws them: compare until the view
+        # matches or VIEW_SETTLE_S passed (a view still loading mismatches: objects show background or sit
+        # elsewhere), then report the last comparison's problems.
+        deadline = time.monotonic() + VIEW_SETTLE_S
+        mujoco_view = None
+        while True:
+            shot = _png(page.screenshot(path=str(tmp_path / f"{scene_name}_viser.png"), clip=box))
+            if mujoco_view is None:
+                mujoco_view = _mujoco_render(scene, tmp_path, scene_name, shot.shape[1], shot.shape[0])
+            problems = _compare_objects(scene, *mujoco_view, shot)
+            if not problems or time.monotonic() > deadline:
+                break
+            time.sleep(0.25)
         assert not problems, "\n".join(problems)
     finally:
         page.close()

@@ -3,6 +3,7 @@
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -14,7 +15,11 @@ from spd_data._errors import DatasetError
 from spd_data._lerobot_export import export_lerobot, import_lerobot
 from spd_data._training_format import read_index
 
-LEROBOT = "lerobot==0.4.4"
+LEROBOT_REQUIREMENTS = Path(__file__).with_name("lerobot-reader.txt")
+"""The reader's pinned lerobot (one requirement line), shared with `.ci/run`, which creates its environment."""
+LEROBOT = next(
+    line.strip() for line in LEROBOT_REQUIREMENTS.read_text().splitlines() if line.strip() and line[0] != "#"
+)
 
 _READER = r"""
 import json, sys
@@ -40,14 +45,27 @@ def _lerobot_env_or_skip() -> list[str]:
     uv = shutil.which("uv")
     if uv is None:
         pytest.skip("uv is not on PATH: cannot create the isolated lerobot environment")
-    cmd = [uv, "run", "--isolated", "--no-project", "--with", LEROBOT, "python"]
+    # Offline: nothing downloads in tests. The environment comes from uv's cache, where `.ci/run` (or the
+    # command in the skip reason) put it.
+    cmd = [
+        uv,
+        "run",
+        "--offline",
+        "--isolated",
+        "--no-project",
+        "--with-requirements",
+        str(LEROBOT_REQUIREMENTS),
+        "python",
+    ]
     try:
         probe = subprocess.run([*cmd, "-c", "import lerobot"], capture_output=True, text=True, timeout=600)
     except subprocess.TimeoutExpired:
-        pytest.skip(f"creating an isolated {LEROBOT} environment took over 10 minutes (large torch download)")
+        pytest.skip(f"opening the cached isolated {LEROBOT} environment took over 10 minutes")
     if probe.returncode != 0:
+        create = " ".join(c for c in cmd if c != "--offline")
         pytest.skip(
-            f"cannot create an isolated {LEROBOT} environment (offline?): {probe.stderr.strip()[-300:]}"
+            f"no cached isolated {LEROBOT} environment (create it once, online: {create} -c 'import lerobot'):"
+            f" {probe.stderr.strip()[-300:]}"
         )
     return cmd
 

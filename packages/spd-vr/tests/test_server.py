@@ -239,13 +239,17 @@ def test_skip_resets_to_a_new_task_and_resends_the_scene(make_server, headset, t
 
 
 def test_http_serves_the_client_and_only_the_shipped_files(make_server):
-    server = make_server(record=False)
+    # ticks run here, not on the sim thread: /status must count exactly them (a started loop may not have
+    # ticked yet on a loaded machine: CI's failure in the isolated spd-vr install)
+    server = make_server(record=False, start_sim=False)
     status, body, ctype = _get(server, "/")
     assert status == 200 and b"app.js" in body and ctype.startswith("text/html")
     status, body, ctype = _get(server, "/app.js")
     assert status == 200 and ctype.startswith("text/javascript") and len(body) > 100_000
     assert _get(server, "/../pyproject.toml")[0] == 404 and _get(server, "/server.py")[0] == 404
+    assert json.loads(_get(server, "/status")[1])["ticks"] == 0
+    _tick(server, 3)
     status, body, _ = _get(server, "/status")
     counters = json.loads(body)
-    assert status == 200 and counters["ticks"] > 0 and counters["status"]["episode"] == 1
+    assert status == 200 and counters["ticks"] == 3 and counters["status"]["episode"] == 1
     assert HANDS_BYTES == 1444
