@@ -2,7 +2,8 @@
 
 Two runs of the graph (emulated DM motors on a virtual CAN bus, sim hands, sim cameras at 5 fps to fit two
 cores, the recorder): the CLI with a local checkpoint for a few seconds, and `start_real_deploy` with the policy
-node stepping a policy server, SIGKILLed mid-run. The policy is an untrained small policy saved as a checkpoint (its commands move the arms).
+node stepping a policy server, SIGKILLed mid-run. The policy is an untrained small policy saved as a checkpoint
+(its commands move the arms).
 """
 
 from __future__ import annotations
